@@ -1,0 +1,142 @@
+#include "decomposition/decomposition.hpp"
+
+#include <algorithm>
+#include <stdexcept>
+#include <string>
+
+#include "src/core/petsc_check.hpp"
+
+namespace ghostflip {
+
+Decomposition::Decomposition(MPI_Comm comm, const GridGeometry& geometry, int halo)
+    : comm_(comm), halo_(halo), geometry_(geometry) {
+  MPI_Comm_rank(comm_, &rank_);
+  MPI_Comm_size(comm_, &size_);
+  const Index3& n = geometry.cells;
+  if (halo < 1) throw std::invalid_argument("halo width must be at least 1");
+
+  DM cell = nullptr;
+  GF_PETSC(DMDACreate3d(comm_, DM_BOUNDARY_NONE, DM_BOUNDARY_NONE, DM_BOUNDARY_NONE,
+                        DMDA_STENCIL_BOX, n[0], n[1], n[2], PETSC_DECIDE, PETSC_DECIDE,
+                        PETSC_DECIDE, 1, halo, nullptr, nullptr, nullptr, &cell));
+  GF_PETSC(DMSetUp(cell));
+  PetscInt m, nn, p;
+  GF_PETSC(DMDAGetInfo(cell, nullptr, nullptr, nullptr, nullptr, &m, &nn, &p, nullptr, nullptr,
+                       nullptr, nullptr, nullptr, nullptr));
+  procs_ = {static_cast<int>(m), static_cast<int>(nn), static_cast<int>(p)};
+  const PetscInt* ranges[3];
+  GF_PETSC(DMDAGetOwnershipRanges(cell, &ranges[0], &ranges[1], &ranges[2]));
+  std::array<std::vector<PetscInt>, 3> lr;
+  for (int a = 0; a < 3; ++a) {
+    cell_starts_[a].assign(procs_[a] + 1, 0);
+    lr[a].assign(ranges[a], ranges[a] + procs_[a]);
+    for (int r = 0; r < procs_[a]; ++r) {
+      if (lr[a][r] < halo)
+        throw std::runtime_error("decomposition: a rank owns " + std::to_string(lr[a][r]) +
+                                 " cells along axis " + std::to_string(a) +
+                                 ", fewer than the halo width " + std::to_string(halo) +
+                                 "; use fewer ranks or more cells");
+      cell_starts_[a][r + 1] = cell_starts_[a][r] + static_cast<int>(lr[a][r]);
+    }
+  }
+  dm_[0] = cell;
+  for (int a = 0; a < 3; ++a) {
+    std::array<std::vector<PetscInt>, 3> fr = lr;
+    fr[a].back() += 1;  // the last rank along a owns the closing face
+    PetscInt M[3] = {n[0], n[1], n[2]};
+    M[a] += 1;
+    DM face = nullptr;
+    GF_PETSC(DMDACreate3d(comm_, DM_BOUNDARY_NONE, DM_BOUNDARY_NONE, DM_BOUNDARY_NONE,
+                          DMDA_STENCIL_BOX, M[0], M[1], M[2], m, nn, p, 1, halo,
+                          fr[0].data(), fr[1].data(), fr[2].data(), &face));
+    GF_PETSC(DMSetUp(face));
+    dm_[a + 1] = face;
+  }
+  for (int s = 0; s < 4; ++s) {
+    PetscInt xs, ys, zs, xm, ym, zm;
+    GF_PETSC(DMDAGetCorners(dm_[s], &xs, &ys, &zs, &xm, &ym, &zm));
+    owned_[s] = Box3i{{int(xs), int(ys), int(zs)}, {int(xs + xm), int(ys + ym), int(zs + zm)}};
+    GF_PETSC(DMDAGetGhostCorners(dm_[s], &xs, &ys, &zs, &xm, &ym, &zm));
+    ghosted_[s] = Box3i{{int(xs), int(ys), int(zs)}, {int(xs + xm), int(ys + ym), int(zs + zm)}};
+  }
+  // DMDA numbers ranks with x fastest.
+  my_coord_ = {rank_ % procs_[0], (rank_ / procs_[0]) % procs_[1], rank_ / (procs_[0] * procs_[1])};
+  for (int dk = -1; dk <= 1; ++dk)
+    for (int dj = -1; dj <= 1; ++dj)
+      for (int di = -1; di <= 1; ++di) {
+        if (di == 0 && dj == 0 && dk == 0) continue;
+        Index3 c{my_coord_[0] + di, my_coord_[1] + dj, my_coord_[2] + dk};
+        bool inside = true;
+        for (int a = 0; a < 3; ++a) inside = inside && c[a] >= 0 && c[a] < procs_[a];
+        if (!inside) continue;
+        neighbours_.push_back(c[0] + procs_[0] * (c[1] + procs_[1] * c[2]));
+      }
+}
+
+Decomposition::~Decomposition() {
+  for (DM& d : dm_)
+    if (d) DMDestroy(&d);
+}
+
+Index3 Decomposition::cell_of(const Vec3& x) const {
+  Index3 c;
+  for (int a = 0; a < 3; ++a) {
+    int i = static_cast<int>(std::floor(x[a] / geometry_.dx));
+    c[a] = std::clamp(i, 0, geometry_.cells[a] - 1);
+  }
+  return c;
+}
+
+int Decomposition::owner_of_cell(const Index3& c) const {
+  Index3 pc;
+  for (int a = 0; a < 3; ++a) {
+    const auto& st = cell_starts_[a];
+    // The slab r holds cells [st[r], st[r+1]).
+    pc[a] = static_cast<int>(std::upper_bound(st.begin() + 1, st.end() - 1, c[a]) - (st.begin() + 1));
+  }
+  return pc[0] + procs_[0] * (pc[1] + procs_[1] * pc[2]);
+}
+
+std::pair<Vec3, Vec3> Decomposition::owned_region(int r) const {
+  Index3 pc{r % procs_[0], (r / procs_[0]) % procs_[1], r / (procs_[0] * procs_[1])};
+  Vec3 lo, hi;
+  for (int a = 0; a < 3; ++a) {
+    lo[a] = cell_starts_[a][pc[a]] * geometry_.dx;
+    hi[a] = cell_starts_[a][pc[a] + 1] * geometry_.dx;
+  }
+  return {lo, hi};
+}
+
+namespace {
+struct PlacedLocal {
+  DM dm;
+  Vec local = nullptr, global = nullptr;
+  PlacedLocal(DM d, double* data) : dm(d) {
+    GF_PETSC(DMGetLocalVector(dm, &local));
+    GF_PETSC(DMGetGlobalVector(dm, &global));
+    GF_PETSC(VecPlaceArray(local, data));
+  }
+  ~PlacedLocal() {
+    VecResetArray(local);
+    DMRestoreLocalVector(dm, &local);
+    DMRestoreGlobalVector(dm, &global);
+  }
+};
+}  // namespace
+
+void Decomposition::fill_halo(Field& f) const {
+  DM d = dm(f.stagger());
+  PlacedLocal v(d, f.data());
+  GF_PETSC(DMLocalToGlobal(d, v.local, INSERT_VALUES, v.global));
+  GF_PETSC(DMGlobalToLocal(d, v.global, INSERT_VALUES, v.local));
+}
+
+void Decomposition::sum_halo(Field& f) const {
+  DM d = dm(f.stagger());
+  PlacedLocal v(d, f.data());
+  GF_PETSC(VecZeroEntries(v.global));
+  GF_PETSC(DMLocalToGlobal(d, v.local, ADD_VALUES, v.global));
+  GF_PETSC(DMGlobalToLocal(d, v.global, INSERT_VALUES, v.local));
+}
+
+}  // namespace ghostflip

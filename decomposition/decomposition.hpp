@@ -1,0 +1,116 @@
+#pragma once
+// Everything that knows about ranks: the grid layout over processes (a PETSc
+// DMDA per MAC stagger), halo exchange of grid fields, particle migration,
+// halo particles and global reductions. Physics modules in src/ call these and
+// never MPI directly.
+#include <mpi.h>
+#include <petscdmda.h>
+
+#include <array>
+#include <vector>
+
+#include "src/core/vec3.hpp"
+#include "src/grid/field.hpp"
+#include "src/particles/particles.hpp"
+
+namespace ghostflip {
+
+/// Uniform grid geometry: cubic cells of size dx, the domain [0, cells*dx).
+struct GridGeometry {
+  Index3 cells{0, 0, 0};
+  double dx = 0;
+  Vec3 size() const { return {cells[0] * dx, cells[1] * dx, cells[2] * dx}; }
+};
+
+/// Decomposition of a MAC grid over the ranks of a communicator.
+///
+/// The cells are split by a PETSc DMDA (box stencil, ghost width halo()); the
+/// face grids of each axis use DMDAs with the same process grid and the same
+/// ownership ranges, the last rank along an axis also owning the closing face.
+/// So a rank owns exactly the faces on the low side of its owned cells (plus
+/// the domain's last face), and cell ownership decides particle ownership.
+/// Construction is collective.
+class Decomposition {
+ public:
+  /// Collective. halo: ghost layers (cells) of every field; it must cover the
+  /// widest stencil in use (interpolation + one CFL step of advection).
+  Decomposition(MPI_Comm comm, const GridGeometry& geometry, int halo);
+  ~Decomposition();
+  Decomposition(const Decomposition&) = delete;
+  Decomposition& operator=(const Decomposition&) = delete;
+
+  MPI_Comm comm() const { return comm_; }
+  int rank() const { return rank_; }
+  int size() const { return size_; }
+  int halo() const { return halo_; }
+  const GridGeometry& geometry() const { return geometry_; }
+  /// Process grid (ranks per axis).
+  const Index3& process_grid() const { return procs_; }
+
+  /// Indices this rank owns / holds (owned + ghost, clipped to the domain).
+  Box3i owned(Stagger s) const { return owned_[static_cast<int>(s)]; }
+  Box3i ghosted(Stagger s) const { return ghosted_[static_cast<int>(s)]; }
+  /// The PETSc DM of one stagger (for solvers and viewers).
+  DM dm(Stagger s) const { return dm_[static_cast<int>(s)]; }
+
+  /// A field over this rank's ghosted box. Not collective.
+  template <class T = double>
+  BasicField<T> make_field(Stagger s, T value = T{}) const {
+    return BasicField<T>(s, ghosted(s), owned(s), value);
+  }
+
+  /// Cell containing x (clamped into the domain).
+  Index3 cell_of(const Vec3& x) const;
+  /// Rank owning a cell.
+  int owner_of_cell(const Index3& c) const;
+  /// Physical box [lo, hi) of a rank's owned cells.
+  std::pair<Vec3, Vec3> owned_region(int rank) const;
+  /// Ranks adjacent to this one in the process grid (up to 26; not self).
+  const std::vector<int>& neighbours() const { return neighbours_; }
+
+  /// Owner to ghost (insert): ghost values become the owners' values. Collective.
+  void fill_halo(Field& f) const;
+  /// Ghost to owner (add): each owned value gains the deposits other ranks made
+  /// into their ghost copy of it, then ghosts are refreshed. Collective.
+  void sum_halo(Field& f) const;
+
+  /// Moves every particle to the rank owning its cell. Assumes a particle moved
+  /// at most one subdomain since the last migration (CFL <= halo keeps it in a
+  /// neighbour); a particle that skipped past the neighbours is an error.
+  /// Returns early when nothing moves anywhere. Collective.
+  void migrate(Particles& p) const;
+
+  /// Copies (position, velocity, mass, id and every attribute) of the
+  /// particles of other ranks within `radius` of this rank's owned region.
+  /// Collective.
+  Particles gather_halo_particles(const Particles& p, double radius) const;
+
+  /// Global reductions (collective). Sums of doubles are compensated locally
+  /// before the reduction.
+  double sum(double v) const;
+  double max(double v) const;
+  double min(double v) const;
+  long long sum(long long v) const;
+  long long max(long long v) const;
+  /// Exclusive prefix sum over ranks (rank 0 gets 0).
+  long long exscan(long long v) const;
+  /// Element-wise global sum of a small array.
+  void sum(double* v, int n) const;
+  void barrier() const;
+
+ private:
+  /// Sends, for each neighbour slot, a byte buffer and receives theirs.
+  void exchange(const std::vector<std::vector<char>>& send, std::vector<std::vector<char>>& recv) const;
+
+  MPI_Comm comm_;
+  int rank_ = 0, size_ = 1, halo_ = 1;
+  GridGeometry geometry_;
+  Index3 procs_{1, 1, 1};
+  Index3 my_coord_{0, 0, 0};
+  std::array<std::vector<int>, 3> cell_starts_;  ///< per axis, start of each process slab, plus end
+  std::array<DM, 4> dm_{};
+  std::array<Box3i, 4> owned_{}, ghosted_{};
+  std::vector<int> neighbours_;
+};
+
+}  // namespace ghostflip

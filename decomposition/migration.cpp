@@ -1,0 +1,73 @@
+// Particle migration: decide destinations, pack, exchange counts, exchange
+// payloads, unpack. Assumption: between two migrations a particle moves less
+// than one subdomain, so its new owner is this rank or a neighbour (the CFL
+// limit, CFL <= halo width, guarantees it as long as every rank owns at least
+// `halo` cells per axis, which the constructor checks).
+#include <mpi.h>
+
+#include <algorithm>
+#include <stdexcept>
+#include <string>
+
+#include "decomposition/decomposition.hpp"
+
+namespace ghostflip {
+
+void Decomposition::exchange(const std::vector<std::vector<char>>& send,
+                             std::vector<std::vector<char>>& recv) const {
+  const int n = static_cast<int>(neighbours_.size());
+  recv.assign(n, {});
+  if (n == 0) return;
+  std::vector<long long> scount(n), rcount(n);
+  std::vector<MPI_Request> req(2 * n);
+  for (int s = 0; s < n; ++s) {
+    scount[s] = static_cast<long long>(send[s].size());
+    MPI_Irecv(&rcount[s], 1, MPI_LONG_LONG, neighbours_[s], 101, comm_, &req[s]);
+  }
+  for (int s = 0; s < n; ++s) MPI_Isend(&scount[s], 1, MPI_LONG_LONG, neighbours_[s], 101, comm_, &req[n + s]);
+  MPI_Waitall(2 * n, req.data(), MPI_STATUSES_IGNORE);
+  int nreq = 0;
+  for (int s = 0; s < n; ++s) {
+    recv[s].resize(static_cast<size_t>(rcount[s]));
+    if (rcount[s] > 0)
+      MPI_Irecv(recv[s].data(), static_cast<int>(rcount[s]), MPI_BYTE, neighbours_[s], 102, comm_, &req[nreq++]);
+  }
+  for (int s = 0; s < n; ++s)
+    if (scount[s] > 0)
+      MPI_Isend(send[s].data(), static_cast<int>(scount[s]), MPI_BYTE, neighbours_[s], 102, comm_, &req[nreq++]);
+  MPI_Waitall(nreq, req.data(), MPI_STATUSES_IGNORE);
+}
+
+void Decomposition::migrate(Particles& p) const {
+  const size_t rec = p.packed_bytes();
+  const int n = static_cast<int>(neighbours_.size());
+  std::vector<std::vector<char>> send(n);
+  std::vector<char> keep(p.size(), 1);
+  long long moved = 0;
+  for (size_t i = 0; i < p.size(); ++i) {
+    const int dest = owner_of_cell(cell_of(p.position[i]));
+    if (dest == rank_) continue;
+    const auto it = std::find(neighbours_.begin(), neighbours_.end(), dest);
+    if (it == neighbours_.end())
+      throw std::runtime_error("migration: particle " + std::to_string(p.id[i]) + " on rank " +
+                               std::to_string(rank_) + " moved past the neighbouring subdomains to rank " +
+                               std::to_string(dest) + " (time step too large for the decomposition)");
+    auto& buf = send[it - neighbours_.begin()];
+    const size_t off = buf.size();
+    buf.resize(off + rec);
+    p.pack(i, buf.data() + off);
+    keep[i] = 0;
+    ++moved;
+  }
+  if (max(moved) == 0) return;
+  std::vector<std::vector<char>> recv;
+  exchange(send, recv);
+  p.compact(keep);
+  size_t incoming = 0;
+  for (const auto& b : recv) incoming += b.size() / rec;
+  p.reserve(p.size() + incoming);
+  for (const auto& b : recv)
+    for (size_t off = 0; off < b.size(); off += rec) p.unpack_append(b.data() + off);
+}
+
+}  // namespace ghostflip

@@ -1,0 +1,43 @@
+#include <mpi.h>
+
+#include "decomposition/decomposition.hpp"
+
+namespace ghostflip {
+
+double Decomposition::sum(double v) const {
+  double r = 0;
+  MPI_Allreduce(&v, &r, 1, MPI_DOUBLE, MPI_SUM, comm_);
+  return r;
+}
+void Decomposition::sum(double* v, int n) const {
+  MPI_Allreduce(MPI_IN_PLACE, v, n, MPI_DOUBLE, MPI_SUM, comm_);
+}
+double Decomposition::max(double v) const {
+  double r = 0;
+  MPI_Allreduce(&v, &r, 1, MPI_DOUBLE, MPI_MAX, comm_);
+  return r;
+}
+double Decomposition::min(double v) const {
+  double r = 0;
+  MPI_Allreduce(&v, &r, 1, MPI_DOUBLE, MPI_MIN, comm_);
+  return r;
+}
+long long Decomposition::sum(long long v) const {
+  long long r = 0;
+  MPI_Allreduce(&v, &r, 1, MPI_LONG_LONG, MPI_SUM, comm_);
+  return r;
+}
+long long Decomposition::max(long long v) const {
+  long long r = 0;
+  MPI_Allreduce(&v, &r, 1, MPI_LONG_LONG, MPI_MAX, comm_);
+  return r;
+}
+long long Decomposition::exscan(long long v) const {
+  long long r = 0;
+  MPI_Exscan(&v, &r, 1, MPI_LONG_LONG, MPI_SUM, comm_);
+  if (rank_ == 0) r = 0;  // MPI_Exscan leaves rank 0's result undefined
+  return r;
+}
+void Decomposition::barrier() const { MPI_Barrier(comm_); }
+
+}  // namespace ghostflip

@@ -1,0 +1,44 @@
+#pragma once
+// Output of a run: per frame one HDF5 file written collectively by all ranks
+// (particles and, if asked, grid fields), one XDMF time series that ParaView
+// opens directly, and stats.csv. Every file is written under a temporary name
+// and renamed when complete, so an interrupted run leaves only whole frames.
+#include <string>
+#include <vector>
+
+#include "src/sim/simulation.hpp"
+
+namespace ghostflip {
+
+struct FrameRecord {
+  int frame = 0;
+  double time = 0;
+  long long particles = 0;
+  std::string file;  ///< HDF5 file name, relative to the output folder
+  bool grid = false;
+};
+
+class FrameWriter {
+ public:
+  /// Collective. Prepares the output folder: creates it, removes the files of
+  /// an earlier run of this writer there (frame_*.h5, *.xmf, stats.csv).
+  FrameWriter(const Scene& scene, const Decomposition& dec);
+
+  /// Writes frame `frame` at time t. Collective.
+  void write(const Simulation& sim, int frame, double t);
+
+  /// Appends a stats.csv row (rank 0 writes; collective for nothing).
+  void append_stats(const std::string& row);
+
+  const std::string& folder() const { return folder_; }
+  static const char* stats_header();
+
+ private:
+  void write_xdmf() const;
+  const Scene& scene_;
+  const Decomposition& dec_;
+  std::string folder_;
+  std::vector<FrameRecord> frames_;
+};
+
+}  // namespace ghostflip

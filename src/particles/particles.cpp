@@ -1,0 +1,106 @@
+#include "src/particles/particles.hpp"
+
+#include <cstring>
+#include <stdexcept>
+
+namespace ghostflip {
+
+size_t Particles::add_attribute(const std::string& name) {
+  if (find_attribute(name) >= 0) throw std::logic_error("particle attribute added twice: " + name);
+  extra_.emplace_back(name, std::vector<double>(size(), 0.0));
+  return extra_.size() - 1;
+}
+
+long Particles::find_attribute(const std::string& name) const {
+  for (size_t s = 0; s < extra_.size(); ++s)
+    if (extra_[s].first == name) return static_cast<long>(s);
+  return -1;
+}
+
+void Particles::resize(size_t n) {
+  position.resize(n);
+  velocity.resize(n);
+  mass.resize(n);
+  id.resize(n);
+  for (auto& e : extra_) e.second.resize(n);
+}
+
+void Particles::reserve(size_t n) {
+  position.reserve(n);
+  velocity.reserve(n);
+  mass.reserve(n);
+  id.reserve(n);
+  for (auto& e : extra_) e.second.reserve(n);
+}
+
+void Particles::push_back(const Vec3& x, const Vec3& v, double m, std::int64_t pid) {
+  position.push_back(x);
+  velocity.push_back(v);
+  mass.push_back(m);
+  id.push_back(pid);
+  for (auto& e : extra_) e.second.push_back(0.0);
+}
+
+namespace {
+template <class T>
+void compact_array(std::vector<T>& a, const std::vector<char>& keep) {
+  size_t w = 0;
+  for (size_t r = 0; r < a.size(); ++r)
+    if (keep[r]) a[w++] = a[r];
+  a.resize(w);
+}
+template <class T>
+void permute_array(std::vector<T>& a, const std::vector<size_t>& order, std::vector<T>& scratch) {
+  scratch.resize(order.size());
+  for (size_t n = 0; n < order.size(); ++n) scratch[n] = a[order[n]];
+  a.swap(scratch);
+}
+}  // namespace
+
+void Particles::compact(const std::vector<char>& keep) {
+  compact_array(position, keep);
+  compact_array(velocity, keep);
+  compact_array(mass, keep);
+  compact_array(id, keep);
+  for (auto& e : extra_) compact_array(e.second, keep);
+}
+
+void Particles::permute(const std::vector<size_t>& order) {
+  std::vector<Vec3> sv;
+  permute_array(position, order, sv);
+  permute_array(velocity, order, sv);
+  std::vector<double> sd;
+  permute_array(mass, order, sd);
+  std::vector<std::int64_t> si;
+  permute_array(id, order, si);
+  for (auto& e : extra_) permute_array(e.second, order, sd);
+}
+
+void Particles::pack(size_t i, char* out) const {
+  std::memcpy(out, &position[i], sizeof(Vec3)); out += sizeof(Vec3);
+  std::memcpy(out, &velocity[i], sizeof(Vec3)); out += sizeof(Vec3);
+  std::memcpy(out, &mass[i], sizeof(double)); out += sizeof(double);
+  std::memcpy(out, &id[i], sizeof(std::int64_t)); out += sizeof(std::int64_t);
+  for (const auto& e : extra_) { std::memcpy(out, &e.second[i], sizeof(double)); out += sizeof(double); }
+}
+
+void Particles::unpack_append(const char* in) {
+  Vec3 x, v;
+  double m;
+  std::int64_t pid;
+  std::memcpy(&x, in, sizeof(Vec3)); in += sizeof(Vec3);
+  std::memcpy(&v, in, sizeof(Vec3)); in += sizeof(Vec3);
+  std::memcpy(&m, in, sizeof(double)); in += sizeof(double);
+  std::memcpy(&pid, in, sizeof(std::int64_t)); in += sizeof(std::int64_t);
+  position.push_back(x);
+  velocity.push_back(v);
+  mass.push_back(m);
+  id.push_back(pid);
+  for (auto& e : extra_) {
+    double a;
+    std::memcpy(&a, in, sizeof(double)); in += sizeof(double);
+    e.second.push_back(a);
+  }
+}
+
+}  // namespace ghostflip

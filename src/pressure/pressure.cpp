@@ -1,0 +1,245 @@
+#include "src/pressure/pressure.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <memory>
+
+#include "src/core/events.hpp"
+#include "src/core/petsc_check.hpp"
+
+namespace ghostflip {
+
+PressureSolver::PressureSolver(const Decomposition& dec, double theta_min) : dec_(dec), theta_min_(theta_min) {
+  GF_PETSC(KSPCreate(dec.comm(), &ksp_));
+  GF_PETSC(KSPSetOptionsPrefix(ksp_, "pressure_"));
+  GF_PETSC(KSPSetType(ksp_, KSPCG));
+  PC pc;
+  GF_PETSC(KSPGetPC(ksp_, &pc));
+  // Default preconditioner: see docs/performance.md (pressure preconditioners).
+  GF_PETSC(PCSetType(pc, PCGAMG));
+  GF_PETSC(KSPSetTolerances(ksp_, 1e-6, 1e-30, PETSC_DEFAULT, 1000));
+  GF_PETSC(KSPSetInitialGuessNonzero(ksp_, PETSC_TRUE));
+  GF_PETSC(KSPSetNormType(ksp_, KSP_NORM_UNPRECONDITIONED));
+  GF_PETSC(KSPSetFromOptions(ksp_));
+}
+
+PressureSolver::~PressureSolver() {
+  if (ksp_) KSPDestroy(&ksp_);
+}
+
+namespace {
+/// Ghost-fluid fraction: where between a liquid centre and an air centre the
+/// surface lies, from the air cell's interface distance d (section 4 of the
+/// paper: the surface is d from the air centre, so theta = 1 - d/dx),
+/// clamped away from 0 to keep the matrix well conditioned.
+inline double theta(double d_air, double dx, double theta_min) {
+  return std::clamp(1.0 - d_air / dx, theta_min, 1.0);
+}
+}  // namespace
+
+ProjectionStats PressureSolver::project(MacField& u, const Field& phi, const FaceWeights& w, Field& q) {
+  const Box3i own = dec_.owned(Stagger::Cell);
+  const Index3& n = dec_.geometry().cells;
+  const double dx = dec_.geometry().dx;
+  ProjectionStats st;
+  auto build = std::make_unique<Phase>(Events::get().pressure_build);
+
+  // 1. Number the owned liquid cells; share the numbers with the neighbours.
+  Field index = dec_.make_field(Stagger::Cell, -1.0);
+  long long local = 0;
+  for_each(own, [&](int i, int j, int k) { if (phi(i, j, k) < 0) ++local; });
+  const long long first = dec_.exscan(local);
+  st.unknowns = dec_.sum(local);
+  if (st.unknowns == 0) {  // no liquid cell: nothing to project
+    q.fill(0);
+    return st;
+  }
+  {
+    long long next = first;
+    for_each(own, [&](int i, int j, int k) { if (phi(i, j, k) < 0) index(i, j, k) = static_cast<double>(next++); });
+  }
+  dec_.fill_halo(index);
+
+  // Faces of cell (i,j,k): for axis a the low face is (i,j,k) and the high
+  // face (i,j,k)+e_a in the face field of axis a.
+  auto for_faces = [&](int i, int j, int k, auto&& f) {
+    for (int a = 0; a < 3; ++a) {
+      Index3 lo{i, j, k}, hi{i, j, k}, nb_lo{i, j, k}, nb_hi{i, j, k};
+      hi[a] += 1;
+      nb_lo[a] -= 1;
+      nb_hi[a] += 1;
+      f(a, lo, nb_lo, -1.0);
+      f(a, hi, nb_hi, +1.0);
+    }
+  };
+  auto in_domain = [&](const Index3& c) {
+    return c[0] >= 0 && c[0] < n[0] && c[1] >= 0 && c[1] < n[1] && c[2] >= 0 && c[2] < n[2];
+  };
+
+  // 2. Assemble A q = b with A_ii = sum_f w_f (+ w_f/theta to air), A_ij = -w_f,
+  //    b_i = -dx * sum_f w_f u_f . n_out (static solids: u_solid = 0).
+  std::vector<PetscInt> d_nnz(local, 1), o_nnz(local, 0);
+  long long surface_faces = 0;
+  {
+    long long r = 0;
+    for_each(own, [&](int i, int j, int k) {
+      if (phi(i, j, k) >= 0) return;
+      for_faces(i, j, k, [&](int a, const Index3& f, const Index3& nb, double) {
+        if (w[a](f[0], f[1], f[2]) <= 0 || !in_domain(nb)) return;
+        if (index(nb[0], nb[1], nb[2]) >= 0) {
+          if (own.contains(nb[0], nb[1], nb[2])) ++d_nnz[r]; else ++o_nnz[r];
+        } else {
+          ++surface_faces;
+        }
+      });
+      ++r;
+    });
+  }
+  st.singular = dec_.sum(surface_faces) == 0;
+
+  Mat A;
+  Vec b, x;
+  GF_PETSC(MatCreateAIJ(dec_.comm(), local, local, st.unknowns, st.unknowns, 0, d_nnz.data(), 0, o_nnz.data(), &A));
+  GF_PETSC(MatSetOption(A, MAT_SPD, PETSC_TRUE));
+  GF_PETSC(MatCreateVecs(A, &x, &b));
+  {
+    PetscScalar* bb;
+    PetscScalar* xx;
+    GF_PETSC(VecGetArray(b, &bb));
+    GF_PETSC(VecGetArray(x, &xx));
+    long long r = 0;
+    PetscInt cols[7];
+    PetscScalar vals[7];
+    for_each(own, [&](int i, int j, int k) {
+      if (phi(i, j, k) >= 0) return;
+      const PetscInt row = static_cast<PetscInt>(index(i, j, k));
+      int nc = 1;
+      double diag = 0, div = 0;
+      for_faces(i, j, k, [&](int a, const Index3& f, const Index3& nb, double sign) {
+        const double wf = w[a](f[0], f[1], f[2]);
+        if (wf <= 0) return;
+        div += sign * wf * u[a](f[0], f[1], f[2]);
+        if (!in_domain(nb)) return;
+        const double col = index(nb[0], nb[1], nb[2]);
+        if (col >= 0) {
+          diag += wf;
+          cols[nc] = static_cast<PetscInt>(col);
+          vals[nc++] = -wf;
+        } else {
+          diag += wf / theta(phi(nb[0], nb[1], nb[2]), dx, theta_min_);
+        }
+      });
+      cols[0] = row;
+      vals[0] = diag;
+      GF_PETSC(MatSetValues(A, 1, &row, nc, cols, vals, INSERT_VALUES));
+      bb[r] = -dx * div;
+      xx[r] = q(i, j, k);  // warm start from the last solve
+      ++r;
+    });
+    GF_PETSC(VecRestoreArray(b, &bb));
+    GF_PETSC(VecRestoreArray(x, &xx));
+  }
+  GF_PETSC(MatAssemblyBegin(A, MAT_FINAL_ASSEMBLY));
+  GF_PETSC(MatAssemblyEnd(A, MAT_FINAL_ASSEMBLY));
+  if (st.singular) {
+    MatNullSpace ns;
+    GF_PETSC(MatNullSpaceCreate(dec_.comm(), PETSC_TRUE, 0, nullptr, &ns));
+    GF_PETSC(MatSetNullSpace(A, ns));
+    GF_PETSC(MatNullSpaceRemove(ns, b));
+    GF_PETSC(MatNullSpaceDestroy(&ns));
+  }
+
+  build.reset();
+  // 3. Solve; a solve that did not converge stops the run. The liquid cell
+  //    count changes from step to step, and a KSP cannot change its sizes.
+  if (st.unknowns != last_unknowns_ || local != last_local_) GF_PETSC(KSPReset(ksp_));
+  last_unknowns_ = st.unknowns;
+  last_local_ = local;
+  auto solve = std::make_unique<Phase>(Events::get().pressure_solve);
+  GF_PETSC(KSPSetOperators(ksp_, A, A));
+  GF_PETSC(KSPSolve(ksp_, b, x));
+  KSPConvergedReason reason;
+  PetscInt its;
+  GF_PETSC(KSPGetConvergedReason(ksp_, &reason));
+  GF_PETSC(KSPGetIterationNumber(ksp_, &its));
+  GF_PETSC(KSPGetResidualNorm(ksp_, &st.residual));
+  st.iterations = static_cast<int>(its);
+  if (reason < 0) {
+    MatDestroy(&A);
+    VecDestroy(&b);
+    VecDestroy(&x);
+    throw SolverDiverged(std::string("pressure solve did not converge: ") + KSPConvergedReasons[reason] + " after " +
+                             std::to_string(its) + " iterations",
+                         st.iterations, static_cast<int>(reason));
+  }
+
+  // 4. q into the cell field (air cells 0), then the pressure gradient.
+  q.fill(0);
+  {
+    const PetscScalar* xx;
+    GF_PETSC(VecGetArrayRead(x, &xx));
+    long long r = 0;
+    for_each(own, [&](int i, int j, int k) {
+      if (phi(i, j, k) < 0) q(i, j, k) = xx[r++];
+    });
+    GF_PETSC(VecRestoreArrayRead(x, &xx));
+  }
+  MatDestroy(&A);
+  VecDestroy(&b);
+  VecDestroy(&x);
+  dec_.fill_halo(q);
+
+  // 5. u -= grad q on every open face next to a liquid cell; a face between
+  //    liquid and air uses the ghost-fluid pressure q_air = q_liq (theta-1)/theta.
+  for (int a = 0; a < 3; ++a) {
+    Field& ua = u[a];
+    for_each(ua.ghosted(), [&](int i, int j, int k) {
+      const double wf = w[a](i, j, k);
+      if (wf <= 0) {
+        ua(i, j, k) = 0;  // closed face: the (static) solid velocity
+        return;
+      }
+      Index3 lo{i, j, k}, hi{i, j, k};
+      lo[a] -= 1;
+      const bool lo_ok = phi.ghosted().contains(lo[0], lo[1], lo[2]);
+      const bool hi_ok = phi.ghosted().contains(hi[0], hi[1], hi[2]);
+      const double phl = lo_ok ? phi(lo[0], lo[1], lo[2]) : 1.0;
+      const double phh = hi_ok ? phi(hi[0], hi[1], hi[2]) : 1.0;
+      const bool l_liq = phl < 0, h_liq = phh < 0;
+      if (!l_liq && !h_liq) return;  // air face: left to extrapolation
+      double ql, qh;
+      if (l_liq && h_liq) {
+        ql = q(lo[0], lo[1], lo[2]);
+        qh = q(hi[0], hi[1], hi[2]);
+      } else if (l_liq) {
+        ql = q(lo[0], lo[1], lo[2]);
+        const double th = theta(phh, dx, theta_min_);
+        qh = ql * (th - 1) / th;
+      } else {
+        qh = q(hi[0], hi[1], hi[2]);
+        const double th = theta(phl, dx, theta_min_);
+        ql = qh * (th - 1) / th;
+      }
+      ua(i, j, k) -= (qh - ql) / dx;
+    });
+  }
+  return st;
+}
+
+void PressureSolver::divergence(const MacField& u, const Field& phi, const FaceWeights& w, Field& div) const {
+  const Box3i own = dec_.owned(Stagger::Cell);
+  const double dx = dec_.geometry().dx;
+  div.fill(0);
+  for_each(own, [&](int i, int j, int k) {
+    if (phi(i, j, k) >= 0) return;
+    double d = 0;
+    for (int a = 0; a < 3; ++a) {
+      Index3 hi{i, j, k};
+      hi[a] += 1;
+      d += w[a](hi[0], hi[1], hi[2]) * u[a](hi[0], hi[1], hi[2]) - w[a](i, j, k) * u[a](i, j, k);
+    }
+    div(i, j, k) = d / dx;
+  });
+}
+
+}  // namespace ghostflip

@@ -1,0 +1,384 @@
+#include "src/scene/scene.hpp"
+
+#include <cmath>
+#include <fstream>
+#include <set>
+#include <sstream>
+
+#include <toml++/toml.h>
+
+namespace ghostflip {
+namespace {
+
+std::string describe(const toml::node& n) {
+  std::ostringstream s;
+  if (n.is_table()) return "a table";
+  if (n.is_array()) {
+    s << *n.as_array();
+    return s.str();
+  }
+  if (n.is_string()) return "\"" + n.value<std::string>().value() + "\"";
+  n.visit([&](auto&& v) { s << v; });
+  return s.str();
+}
+
+/// Reads keys from the scene table, remembers which were read, and reports
+/// every problem as "file: key 'k': expected ..., got ...".
+class Reader {
+ public:
+  Reader(const toml::table& root, std::string file) : root_(root), file_(std::move(file)) {}
+
+  [[noreturn]] void fail(const std::string& key, const std::string& expected, const toml::node* got) const {
+    std::string msg = file_ + ": key '" + key + "': expected " + expected;
+    if (got) msg += ", got " + describe(*got);
+    throw SceneError(msg);
+  }
+  [[noreturn]] void fail(const std::string& key, const std::string& msg) const {
+    throw SceneError(file_ + ": key '" + key + "': " + msg);
+  }
+
+  const toml::node* find(const toml::table& t, const std::string& prefix, const std::string& key) {
+    const std::string full = prefix.empty() ? key : prefix + "." + key;
+    used_.insert(full);
+    return t.get(key);
+  }
+
+  double number(const toml::table& t, const std::string& prefix, const std::string& key, double def,
+                double lo, double hi, bool lo_open = false) {
+    const std::string full = prefix.empty() ? key : prefix + "." + key;
+    const toml::node* n = find(t, prefix, key);
+    if (!n) return def;
+    if (!n->is_number()) fail(full, "a number", n);
+    const double v = n->value<double>().value();
+    if (!std::isfinite(v) || v < lo || v > hi || (lo_open && v == lo)) {
+      std::ostringstream r;
+      r << "a number in " << (lo_open ? "(" : "[") << lo << ", " << hi << "]";
+      fail(full, r.str(), n);
+    }
+    return v;
+  }
+
+  long long integer(const toml::table& t, const std::string& prefix, const std::string& key, long long def,
+                    long long lo, long long hi) {
+    const std::string full = prefix.empty() ? key : prefix + "." + key;
+    const toml::node* n = find(t, prefix, key);
+    if (!n) return def;
+    if (!n->is_integer()) fail(full, "an integer", n);
+    const long long v = n->value<long long>().value();
+    if (v < lo || v > hi) fail(full, "an integer in [" + std::to_string(lo) + ", " + std::to_string(hi) + "]", n);
+    return v;
+  }
+
+  bool boolean(const toml::table& t, const std::string& prefix, const std::string& key, bool def) {
+    const std::string full = prefix.empty() ? key : prefix + "." + key;
+    const toml::node* n = find(t, prefix, key);
+    if (!n) return def;
+    if (!n->is_boolean()) fail(full, "true or false", n);
+    return n->value<bool>().value();
+  }
+
+  std::string string(const toml::table& t, const std::string& prefix, const std::string& key,
+                     const std::string& def, const std::vector<std::string>& allowed = {}) {
+    const std::string full = prefix.empty() ? key : prefix + "." + key;
+    const toml::node* n = find(t, prefix, key);
+    if (!n) return def;
+    std::string expected = "a string";
+    if (!allowed.empty()) {
+      expected = "one of";
+      for (const auto& a : allowed) expected += " \"" + a + "\"";
+    }
+    if (!n->is_string()) fail(full, expected, n);
+    std::string v = n->value<std::string>().value();
+    if (!allowed.empty() && std::find(allowed.begin(), allowed.end(), v) == allowed.end()) fail(full, expected, n);
+    return v;
+  }
+
+  Vec3 vec3(const toml::table& t, const std::string& prefix, const std::string& key, const Vec3* def,
+            double lo = -1e300, double hi = 1e300) {
+    const std::string full = prefix.empty() ? key : prefix + "." + key;
+    const toml::node* n = find(t, prefix, key);
+    if (!n) {
+      if (!def) fail(full, "is required (an array of 3 numbers)");
+      return *def;
+    }
+    const toml::array* a = n->as_array();
+    if (!a || a->size() != 3) fail(full, "an array of 3 numbers", n);
+    Vec3 v;
+    for (int c = 0; c < 3; ++c) {
+      const toml::node& e = *a->get(c);
+      if (!e.is_number()) fail(full, "an array of 3 numbers", n);
+      v[c] = e.value<double>().value();
+      if (!std::isfinite(v[c]) || v[c] < lo || v[c] > hi) {
+        std::ostringstream r;
+        r << "an array of 3 numbers in [" << lo << ", " << hi << "]";
+        fail(full, r.str(), n);
+      }
+    }
+    return v;
+  }
+
+  Index3 index3(const toml::table& t, const std::string& prefix, const std::string& key, Index3 def,
+                long long lo, long long hi) {
+    const std::string full = prefix.empty() ? key : prefix + "." + key;
+    const toml::node* n = find(t, prefix, key);
+    if (!n) return def;
+    const toml::array* a = n->as_array();
+    if (!a || a->size() != 3) fail(full, "an array of 3 integers", n);
+    Index3 v;
+    for (int c = 0; c < 3; ++c) {
+      const toml::node& e = *a->get(c);
+      if (!e.is_integer()) fail(full, "an array of 3 integers", n);
+      long long x = e.value<long long>().value();
+      if (x < lo || x > hi)
+        fail(full, "an array of 3 integers in [" + std::to_string(lo) + ", " + std::to_string(hi) + "]", n);
+      v[c] = static_cast<int>(x);
+    }
+    return v;
+  }
+
+  const toml::table* table(const toml::table& t, const std::string& prefix, const std::string& key) {
+    const std::string full = prefix.empty() ? key : prefix + "." + key;
+    const toml::node* n = find(t, prefix, key);
+    if (!n) return nullptr;
+    if (!n->is_table()) fail(full, "a table", n);
+    return n->as_table();
+  }
+
+  /// The elements of an array of tables ([[fluid.block]]); prefix of element e is key[e].
+  std::vector<const toml::table*> tables(const toml::table& t, const std::string& prefix, const std::string& key) {
+    const std::string full = prefix.empty() ? key : prefix + "." + key;
+    const toml::node* n = find(t, prefix, key);
+    std::vector<const toml::table*> out;
+    if (!n) return out;
+    const toml::array* a = n->as_array();
+    if (!a || !a->is_array_of_tables()) fail(full, "an array of tables ([[" + full + "]])", n);
+    for (const auto& e : *a) out.push_back(e.as_table());
+    return out;
+  }
+
+  /// Every key present in the file but never read is an error.
+  void check_unknown(const toml::table& t, const std::string& prefix) const {
+    for (auto&& [k, v] : t) {
+      const std::string full = prefix.empty() ? std::string(k.str()) : prefix + "." + std::string(k.str());
+      if (!used_.count(full)) throw SceneError(file_ + ": unknown key '" + full + "' (see ghostflip --help-scene)");
+      if (v.is_table()) check_unknown(*v.as_table(), full);
+      if (v.is_array_of_tables()) {
+        int e = 0;
+        for (const auto& el : *v.as_array()) check_unknown(*el.as_table(), full + "[" + std::to_string(e++) + "]");
+      }
+    }
+  }
+
+  const std::string& file() const { return file_; }
+
+ private:
+  const toml::table& root_;
+  std::string file_;
+  std::set<std::string> used_;
+};
+
+void apply_override(toml::table& root, const std::string& file, const std::string& arg) {
+  const auto eq = arg.find('=');
+  if (eq == std::string::npos || eq == 0)
+    throw SceneError("command line: override '" + arg + "': expected key=value");
+  const std::string key = arg.substr(0, eq);
+  std::string value = arg.substr(eq + 1);
+  toml::table parsed;
+  try {
+    parsed = toml::parse("v = " + value);
+  } catch (const toml::parse_error&) {
+    // A bare word (out/x, sharp) is taken as a string.
+    parsed = toml::table{};
+    parsed.insert("v", value);
+  }
+  toml::table* t = &root;
+  std::string rest = key;
+  for (;;) {
+    const auto dot = rest.find('.');
+    if (dot == std::string::npos) break;
+    const std::string part = rest.substr(0, dot);
+    rest = rest.substr(dot + 1);
+    toml::node* n = t->get(part);
+    if (!n) {
+      t->insert(part, toml::table{});
+      n = t->get(part);
+    }
+    if (!n->is_table())
+      throw SceneError(file + ": override '" + arg + "': '" + part + "' is not a table in the scene");
+    t = n->as_table();
+  }
+  if (toml::node* existing = t->get(rest); existing && existing->is_table())
+    throw SceneError(file + ": override '" + arg + "': key '" + key + "' is a table, not a value");
+  t->insert_or_assign(rest, *parsed.get("v"));
+}
+
+}  // namespace
+
+Scene load_scene(const std::string& file, const std::vector<std::string>& overrides) {
+  toml::table root;
+  {
+    std::ifstream probe(file);
+    if (!probe) throw SceneError(file + ": cannot open the scene file");
+  }
+  try {
+    root = toml::parse_file(file);
+  } catch (const toml::parse_error& e) {
+    std::ostringstream s;
+    s << file << ":" << e.source().begin.line << ":" << e.source().begin.column << ": not valid TOML: "
+      << e.description();
+    throw SceneError(s.str());
+  }
+  for (const auto& o : overrides) apply_override(root, file, o);
+
+  Reader r(root, file);
+  Scene s;
+  s.file = file;
+  s.name = r.string(root, "", "name", "");
+  if (s.name.empty()) r.fail("name", "a non-empty string naming the scene", root.get("name"));
+
+  // [domain]
+  const toml::table* dom = r.table(root, "", "domain");
+  if (!dom) r.fail("domain", "is required (a table with size and cells)");
+  const Vec3 size = r.vec3(*dom, "domain", "size", nullptr, 1e-9, 1e9);
+  s.grid.cells = r.index3(*dom, "domain", "cells", {0, 0, 0}, 4, 4096);
+  if (s.grid.cells[0] == 0) r.fail("domain.cells", "is required (an array of 3 integers >= 4)");
+  s.grid.dx = size.x / s.grid.cells[0];
+  for (int a = 1; a < 3; ++a)
+    if (std::abs(size[a] / s.grid.cells[a] - s.grid.dx) > 1e-9 * s.grid.dx)
+      r.fail("domain.cells", "cells per axis giving cubic cells (size[a]/cells[a] equal on every axis)",
+             dom->get("cells"));
+
+  // [time]
+  if (const toml::table* t = r.table(root, "", "time")) {
+    s.end_time = r.number(*t, "time", "end", s.end_time, 0, 1e6, true);
+    s.fps = r.number(*t, "time", "fps", s.fps, 0, 1e6, true);
+    s.cfl = r.number(*t, "time", "cfl", s.cfl, 0, 2, true);
+    s.max_dt = r.number(*t, "time", "max_dt", s.max_dt, 0, 1e3, true);
+    s.max_steps = r.integer(*t, "time", "max_steps", 0, 0, 1000000000);
+  }
+  // [physics]
+  if (const toml::table* t = r.table(root, "", "physics")) {
+    s.gravity = r.vec3(*t, "physics", "gravity", &s.gravity, -1e4, 1e4);
+    s.density = r.number(*t, "physics", "density", s.density, 0, 1e6, true);
+  }
+  // [flip]
+  if (const toml::table* t = r.table(root, "", "flip")) {
+    s.flip_ratio = r.number(*t, "flip", "flip_ratio", s.flip_ratio, 0, 1);
+    const std::string k = r.string(*t, "flip", "kernel", "trilinear", {"trilinear", "sharp"});
+    s.kernel = k == "sharp" ? Kernel::Sharp : Kernel::Trilinear;
+    s.sharp_radius = r.number(*t, "flip", "sharp_radius", s.sharp_radius, 0, 4, true);
+    s.sharp_clamp = r.number(*t, "flip", "sharp_clamp", s.sharp_clamp, 0, 1, true);
+    s.particles_per_axis = static_cast<int>(r.integer(*t, "flip", "particles_per_cell", 2, 1, 4));
+    s.jitter = r.number(*t, "flip", "jitter", s.jitter, 0, 0.5);
+    s.seed = r.integer(*t, "flip", "seed", s.seed, 0, (1LL << 62));
+    s.particle_radius = r.number(*t, "flip", "particle_radius", s.particle_radius, 0, 4);
+  }
+  // Half the domain's shortest side bounds every length below.
+  const Vec3 L = s.grid.size();
+  auto inside_domain = [&](const std::string& key, const Vec3& lo, const Vec3& hi, const toml::table& t,
+                           const char* lo_key, const char* hi_key) {
+    for (int a = 0; a < 3; ++a) {
+      if (!(lo[a] < hi[a])) r.fail(key + "." + hi_key, std::string("greater than ") + lo_key + " on every axis", t.get(hi_key));
+      if (lo[a] < 0 || hi[a] > L[a])
+        r.fail(key, "a region inside the domain [0, size]", t.get(lo[a] < 0 ? lo_key : hi_key));
+    }
+  };
+  // [[fluid.block]], [[fluid.sphere]]
+  if (const toml::table* f = r.table(root, "", "fluid")) {
+    int e = 0;
+    for (const toml::table* b : r.tables(*f, "fluid", "block")) {
+      const std::string p = "fluid.block[" + std::to_string(e++) + "]";
+      const Vec3 zero{};
+      FluidBlock fb{r.vec3(*b, p, "min", nullptr), r.vec3(*b, p, "max", nullptr), r.vec3(*b, p, "velocity", &zero)};
+      inside_domain(p, fb.lo, fb.hi, *b, "min", "max");
+      s.fluid_blocks.push_back(fb);
+    }
+    e = 0;
+    for (const toml::table* b : r.tables(*f, "fluid", "sphere")) {
+      const std::string p = "fluid.sphere[" + std::to_string(e++) + "]";
+      const Vec3 zero{};
+      FluidSphere fs{r.vec3(*b, p, "center", nullptr), r.number(*b, p, "radius", -1, 0, 1e9, true),
+                     r.vec3(*b, p, "velocity", &zero)};
+      if (fs.radius < 0) r.fail(p + ".radius", "is required (a positive number)");
+      const Vec3 rr{fs.radius, fs.radius, fs.radius};
+      inside_domain(p, fs.center - rr, fs.center + rr, *b, "center", "radius");
+      s.fluid_spheres.push_back(fs);
+    }
+  }
+  if (s.fluid_blocks.empty() && s.fluid_spheres.empty())
+    r.fail("fluid", "at least one [[fluid.block]] or [[fluid.sphere]]");
+  // [[solid.box]], [[solid.sphere]]
+  if (const toml::table* f = r.table(root, "", "solid")) {
+    int e = 0;
+    for (const toml::table* b : r.tables(*f, "solid", "box")) {
+      const std::string p = "solid.box[" + std::to_string(e++) + "]";
+      SolidBox sb{r.vec3(*b, p, "min", nullptr), r.vec3(*b, p, "max", nullptr)};
+      for (int a = 0; a < 3; ++a)
+        if (!(sb.lo[a] < sb.hi[a])) r.fail(p + ".max", "greater than min on every axis", b->get("max"));
+      s.solid_boxes.push_back(sb);
+    }
+    e = 0;
+    for (const toml::table* b : r.tables(*f, "solid", "sphere")) {
+      const std::string p = "solid.sphere[" + std::to_string(e++) + "]";
+      SolidSphere ss{r.vec3(*b, p, "center", nullptr), r.number(*b, p, "radius", -1, 0, 1e9, true)};
+      if (ss.radius < 0) r.fail(p + ".radius", "is required (a positive number)");
+      s.solid_spheres.push_back(ss);
+    }
+  }
+  // [output]
+  s.output_folder = "out/" + s.name;
+  if (const toml::table* t = r.table(root, "", "output")) {
+    s.output_folder = r.string(*t, "output", "folder", s.output_folder);
+    if (s.output_folder.empty()) r.fail("output.folder", "a non-empty path", t->get("folder"));
+    s.write_frames = r.boolean(*t, "output", "frames", s.write_frames);
+    const toml::node* g = r.find(*t, "output", "grid");
+    if (g) {
+      const toml::array* a = g->as_array();
+      if (!a) r.fail("output.grid", "an array of field names (\"pressure\", \"divergence\", \"liquid\")", g);
+      for (const auto& e : *a) {
+        const auto v = e.value<std::string>();
+        if (v == "pressure") s.grid_pressure = true;
+        else if (v == "divergence") s.grid_divergence = true;
+        else if (v == "liquid") s.grid_liquid = true;
+        else r.fail("output.grid", "field names among \"pressure\", \"divergence\", \"liquid\"", &e);
+      }
+    }
+  }
+  r.check_unknown(root, "");
+  std::ostringstream text;
+  text << root;
+  s.resolved = text.str();
+  return s;
+}
+
+std::string scene_keys_help() {
+  return R"(Scene keys (TOML; any key can be overridden on the command line as key=value):
+  name                   scene name (required); default output folder is out/<name>
+  [domain]  size         domain extent [x, y, z] in m (required)
+            cells        cells per axis [nx, ny, nz] (required, cubic cells)
+  [time]    end          simulated end time in s (default 1)
+            fps          frames per second written (default 30)
+            cfl          CFL number of the adaptive substeps, (0, 2] (default 1)
+            max_dt       largest substep in s (default 0.006, the paper's time step)
+            max_steps    stop after this many substeps, 0 = no limit (default 0)
+  [physics] gravity      [gx, gy, gz] in m/s^2 (default [0, -9.81, 0])
+            density      liquid density in kg/m^3 (default 1000)
+  [flip]    flip_ratio   FLIP/PIC blend in [0, 1] (default 0.95)
+            kernel       P2G kernel: "trilinear" or "sharp" (paper Eq. 12) (default trilinear)
+            sharp_radius alpha5, W_sharp radius in units of d0 (default 1.0)
+            sharp_clamp  W_sharp is evaluated at |r| >= sharp_clamp*h (default 0.1)
+            particles_per_cell  particles per cell and axis, 1..4 (default 2)
+            jitter       seed jitter as a fraction of d0, [0, 0.5] (default 0.1)
+            seed         seed of the jitter (default 1)
+            particle_radius  r of the free-surface distance in units of d0, [0, 4] (default 1.0)
+  [[fluid.block]]  min, max, velocity   a box of liquid
+  [[fluid.sphere]] center, radius, velocity   a ball of liquid
+  [[solid.box]]    min, max              a static solid box
+  [[solid.sphere]] center, radius        a static solid sphere
+  [output]  folder       output folder (default out/<name>)
+            frames       write HDF5 + XDMF frames (default true)
+            grid         grid fields per frame: any of "pressure", "divergence", "liquid"
+)";
+}
+
+}  // namespace ghostflip

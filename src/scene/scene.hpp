@@ -1,0 +1,65 @@
+#pragma once
+// A scene: everything a run needs, read from a TOML file plus command-line
+// key=value overrides, checked completely before anything is computed.
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "decomposition/decomposition.hpp"
+#include "src/core/vec3.hpp"
+
+namespace ghostflip {
+
+/// A bad scene file or override: names the file, the key and what is expected.
+class SceneError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+struct FluidBlock { Vec3 lo, hi, velocity; };
+struct FluidSphere { Vec3 center; double radius = 0; Vec3 velocity; };
+struct SolidBox { Vec3 lo, hi; };
+struct SolidSphere { Vec3 center; double radius = 0; };
+
+/// P2G kernel: trilinear hat, or the paper's W_sharp (Eq. 12).
+enum class Kernel { Trilinear, Sharp };
+
+struct Scene {
+  std::string file;        ///< where it was read from
+  std::string name;
+  std::string resolved;    ///< the scene after overrides, as TOML (stored in outputs)
+  GridGeometry grid;
+  Vec3 gravity{0, -9.81, 0};
+  double density = 1000;
+  double end_time = 1, fps = 30, cfl = 1, max_dt = 0.006;
+  double flip_ratio = 0.95;
+  Kernel kernel = Kernel::Trilinear;
+  double sharp_radius = 1.0;    ///< alpha5: W_sharp radius in units of d0
+  double sharp_clamp = 0.1;     ///< W_sharp singularity clamp: |r| >= sharp_clamp * h
+  int particles_per_axis = 2;   ///< seeding per cell and axis (2 -> 8 per cell)
+  double jitter = 0.1;          ///< seed jitter, fraction of the particle spacing d0
+  long long seed = 1;
+  double particle_radius = 1.0; ///< r of the free-surface distance, in units of d0
+  std::vector<FluidBlock> fluid_blocks;
+  std::vector<FluidSphere> fluid_spheres;
+  std::vector<SolidBox> solid_boxes;
+  std::vector<SolidSphere> solid_spheres;
+  std::string output_folder;
+  bool write_frames = true;     ///< HDF5 + XDMF per frame
+  bool grid_pressure = false, grid_divergence = false, grid_liquid = false;
+  long long max_steps = 0;      ///< stop after this many substeps (0: no limit)
+
+  /// Initial particle spacing d0 = dx / particles_per_axis.
+  double d0() const { return grid.dx / particles_per_axis; }
+};
+
+/// Reads and checks a scene. overrides are "dotted.key=value" strings whose
+/// value is TOML ("time.end=0.5", "domain.cells=[32,32,32]", "name=\"x\"";
+/// a bare word is taken as a string). Throws SceneError. Not collective: every
+/// rank reads the file itself.
+Scene load_scene(const std::string& file, const std::vector<std::string>& overrides);
+
+/// Help text listing every scene key with its meaning and default.
+std::string scene_keys_help();
+
+}  // namespace ghostflip

@@ -1,0 +1,240 @@
+#include "src/sim/simulation.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <string>
+
+#include "src/core/events.hpp"
+#include "src/core/petsc_check.hpp"
+#include "src/grid/liquid.hpp"
+
+namespace ghostflip {
+
+namespace {
+/// splitmix64: a stateless hash, so the jitter of a particle depends only on
+/// (seed, its id) and not on which rank seeds it.
+std::uint64_t mix(std::uint64_t x) {
+  x += 0x9e3779b97f4a7c15ULL;
+  x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ULL;
+  x = (x ^ (x >> 27)) * 0x94d049bb133111ebULL;
+  return x ^ (x >> 31);
+}
+double uniform(std::uint64_t seed, std::uint64_t id, int c) {
+  return (mix(mix(seed) ^ mix(id * 3 + c)) >> 11) * 0x1.0p-53;
+}
+
+bool in_fluid(const Scene& s, const Vec3& x) {
+  for (const auto& b : s.fluid_blocks)
+    if (x.x >= b.lo.x && x.x < b.hi.x && x.y >= b.lo.y && x.y < b.hi.y && x.z >= b.lo.z && x.z < b.hi.z) return true;
+  for (const auto& sp : s.fluid_spheres)
+    if (norm(x - sp.center) < sp.radius) return true;
+  return false;
+}
+Vec3 fluid_velocity(const Scene& s, const Vec3& x) {
+  for (const auto& b : s.fluid_blocks)
+    if (x.x >= b.lo.x && x.x < b.hi.x && x.y >= b.lo.y && x.y < b.hi.y && x.z >= b.lo.z && x.z < b.hi.z) return b.velocity;
+  for (const auto& sp : s.fluid_spheres)
+    if (norm(x - sp.center) < sp.radius) return sp.velocity;
+  return {};
+}
+}  // namespace
+
+int required_halo(const Scene& scene) {
+  int h = static_cast<int>(std::ceil(scene.cfl)) + 2;
+  if (scene.kernel == Kernel::Sharp) h = std::max(h, static_cast<int>(std::ceil(scene.sharp_radius * scene.d0() / scene.grid.dx)) + 1);
+  return std::max(h, 3);
+}
+
+Simulation::Simulation(const Scene& scene, const Decomposition& dec)
+    : scene_(scene), dec_(dec), solids_(scene), weights_(compute_face_weights(solids_, dec)),
+      u_(MacField::make(dec)), u_old_(MacField::make(dec)), phi_(dec.make_field(Stagger::Cell, 1.0)),
+      q_(dec.make_field(Stagger::Cell, 0.0)), pressure_(dec) {
+  Events::get();
+  kernel_.kind = scene.kernel;
+  kernel_.h = scene.sharp_radius * scene.d0();
+  kernel_.clamp = scene.sharp_clamp;
+  extrapolation_layers_ = std::min(dec.halo(), static_cast<int>(std::ceil(scene.cfl)) + 2);
+  seed();
+}
+
+void Simulation::seed() {
+  const int ppa = scene_.particles_per_axis;
+  const double dx = scene_.grid.dx, d0 = scene_.d0();
+  const double m0 = scene_.density * d0 * d0 * d0;
+  const Index3& n = scene_.grid.cells;
+  const Box3i own = dec_.owned(Stagger::Cell);
+  for_each(own, [&](int i, int j, int k) {
+    const long long cell = i + static_cast<long long>(n[0]) * (j + static_cast<long long>(n[1]) * k);
+    for (int c = 0; c < ppa; ++c)
+      for (int b = 0; b < ppa; ++b)
+        for (int a = 0; a < ppa; ++a) {
+          const std::int64_t id = cell * ppa * ppa * ppa + a + ppa * (b + ppa * c);
+          const int sub[3] = {a, b, c};
+          const int idx[3] = {i, j, k};
+          Vec3 x;
+          for (int ax = 0; ax < 3; ++ax) {
+            const double jit = scene_.jitter * (2 * uniform(scene_.seed, id, ax) - 1);
+            x[ax] = idx[ax] * dx + (sub[ax] + 0.5 + jit) * d0;
+          }
+          if (!in_fluid(scene_, x) || solids_.distance(x) <= 0) continue;
+          particles_.push_back(x, fluid_velocity(scene_, x), m0, id);
+        }
+  });
+}
+
+double Simulation::stable_dt() const {
+  double vmax = 0;
+  for (const Vec3& v : particles_.velocity) vmax = std::max(vmax, dot(v, v));
+  vmax = std::sqrt(dec_.max(vmax));
+  // Bound the speed the step can reach: gravity adds |g| max_dt at most.
+  const double speed = vmax + norm(scene_.gravity) * scene_.max_dt;
+  double dt = scene_.max_dt;
+  if (speed > 0) dt = std::min(dt, scene_.cfl * scene_.grid.dx / speed);
+  return dt;
+}
+
+void Simulation::sort_by_cell() {
+  // Counting sort by owned cell (x fastest): P2G and G2P then walk memory in
+  // grid order. Ties keep their order, so the sort is stable.
+  const Box3i own = dec_.owned(Stagger::Cell);
+  const size_t np = particles_.size();
+  std::vector<int> key(np);
+  std::vector<size_t> count(static_cast<size_t>(own.volume()) + 1, 0);
+  for (size_t p = 0; p < np; ++p) {
+    Index3 c = dec_.cell_of(particles_.position[p]);
+    for (int a = 0; a < 3; ++a) c[a] = std::clamp(c[a], own.lo[a], own.hi[a] - 1);
+    key[p] = (c[0] - own.lo[0]) + own.extent(0) * ((c[1] - own.lo[1]) + own.extent(1) * (c[2] - own.lo[2]));
+    ++count[key[p] + 1];
+  }
+  for (size_t c = 1; c < count.size(); ++c) count[c] += count[c - 1];
+  std::vector<size_t> order(np);
+  for (size_t p = 0; p < np; ++p) order[count[key[p]]++] = p;
+  particles_.permute(order);
+}
+
+void Simulation::advect(double dt) {
+  const double inv_dx = 1.0 / scene_.grid.dx, margin = 1e-3 * scene_.grid.dx;
+  for (size_t p = 0; p < particles_.size(); ++p) {
+    const Vec3 x0 = particles_.position[p];
+    // RK2 (midpoint) through the grid velocity.
+    const Vec3 xm = x0 + (0.5 * dt) * interpolate(u_, x0, inv_dx);
+    Vec3 x1 = x0 + dt * interpolate(u_, xm, inv_dx);
+    if (!solids_.project_out(x1, margin)) x1 = x0;  // never end inside a solid or outside the domain
+    particles_.position[p] = x1;
+  }
+}
+
+void Simulation::step(double dt) {
+  const Events& ev = Events::get();
+  const double dx = scene_.grid.dx;
+  Particles halo;
+  {
+    Phase ph(ev.halo);
+    halo = dec_.gather_halo_particles(particles_, dx);
+  }
+  {
+    Phase ph(ev.liquid);
+    liquid_distance(particles_, halo, scene_.particle_radius * scene_.d0(), dec_, phi_);
+  }
+  {
+    Phase ph(ev.p2g);
+    particles_to_grid(particles_, particles_.mass, kernel_, dec_, u_, u_old_);
+  }
+  {
+    Phase ph(ev.extrapolate);
+    extrapolate(u_, extrapolation_layers_, dec_);
+    for (int a = 0; a < 3; ++a) std::copy(u_[a].data(), u_[a].data() + u_[a].size(), u_old_[a].data());
+  }
+  {
+    Phase ph(ev.forces);
+    for (int a = 0; a < 3; ++a) {
+      const double g = scene_.gravity[a] * dt;
+      if (g == 0) continue;
+      for (size_t n = 0; n < u_[a].size(); ++n) u_[a].data()[n] += g;
+    }
+  }
+  try {
+    last_projection_ = pressure_.project(u_, phi_, weights_, q_);  // logs gfPressureBuild, gfPressureSolve
+  } catch (const SolverDiverged& e) {
+    throw SolverDiverged("step " + std::to_string(steps_ + 1) + " (t = " + std::to_string(time_ + dt) +
+                             " s): " + e.what(),
+                         e.iterations, e.reason);
+  }
+  {
+    Phase ph(ev.extrapolate);
+    // Faces not next to a liquid cell get values extrapolated from the liquid
+    // (every particle lies in a liquid cell, so it only samples those).
+    const double nan = std::numeric_limits<double>::quiet_NaN();
+    for (int a = 0; a < 3; ++a) {
+      Field& ua = u_[a];
+      for_each(ua.ghosted(), [&](int i, int j, int k) {
+        if (weights_[a](i, j, k) <= 0) return;
+        Index3 lo{i, j, k};
+        lo[a] -= 1;
+        const bool l = phi_.ghosted().contains(lo[0], lo[1], lo[2]) && phi_(lo[0], lo[1], lo[2]) < 0;
+        const bool h = phi_.ghosted().contains(i, j, k) && phi_(i, j, k) < 0;
+        if (!l && !h) ua(i, j, k) = nan;
+      });
+    }
+    extrapolate(u_, extrapolation_layers_, dec_);
+  }
+  {
+    Phase ph(ev.g2p);
+    grid_to_particles(particles_, u_, u_old_, scene_.flip_ratio, dx);
+  }
+  {
+    Phase ph(ev.advect);
+    advect(dt);
+  }
+  {
+    Phase ph(ev.migrate);
+    dec_.migrate(particles_);
+    sort_by_cell();
+  }
+  time_ += dt;
+  last_dt_ = dt;
+  ++steps_;
+}
+
+StepStats Simulation::stats() const {
+  StepStats s;
+  // Kahan-compensated local sums; the global sum then adds one value per rank.
+  double acc[6] = {0, 0, 0, 0, 0, 0}, comp[6] = {0, 0, 0, 0, 0, 0};
+  auto add = [&](int k, double v) {
+    const double y = v - comp[k];
+    const double t = acc[k] + y;
+    comp[k] = (t - acc[k]) - y;
+    acc[k] = t;
+  };
+  double vmax = 0;
+  for (size_t p = 0; p < particles_.size(); ++p) {
+    const double m = particles_.mass[p];
+    const Vec3& v = particles_.velocity[p];
+    const Vec3& x = particles_.position[p];
+    add(0, m);
+    add(1, 0.5 * m * dot(v, v));
+    add(2, m * x.x);
+    add(3, m * x.y);
+    add(4, m * x.z);
+    vmax = std::max(vmax, dot(v, v));
+  }
+  dec_.sum(acc, 5);
+  s.particles = dec_.sum(static_cast<long long>(particles_.size()));
+  s.total_mass = acc[0];
+  s.kinetic_energy = acc[1];
+  s.com = acc[0] > 0 ? Vec3{acc[2] / acc[0], acc[3] / acc[0], acc[4] / acc[0]} : Vec3{};
+  s.max_speed = std::sqrt(dec_.max(vmax));
+  return s;
+}
+
+void Simulation::pressure_field(Field& p) const {
+  const double scale = last_dt_ > 0 ? scene_.density / last_dt_ : 0;
+  for (size_t n = 0; n < p.size(); ++n) p.data()[n] = q_.data()[n] * scale;
+}
+
+void Simulation::divergence_field(Field& div) const {
+  pressure_.divergence(u_, phi_, weights_, div);
+}
+
+}  // namespace ghostflip

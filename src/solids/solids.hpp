@@ -1,0 +1,44 @@
+#pragma once
+// Solid geometry by signed distance: the container (the domain box) and the
+// scene's static boxes and spheres, the fractional face weights of the
+// variational boundary (Batty, Bertails & Bridson 2007), and projection of
+// particles out of solids.
+#include <array>
+
+#include "decomposition/decomposition.hpp"
+#include "src/scene/scene.hpp"
+
+namespace ghostflip {
+
+class SolidGeometry {
+ public:
+  explicit SolidGeometry(const Scene& scene);
+  /// Signed distance to the solids alone, positive in free space, negative inside a solid.
+  double solid_distance(const Vec3& x) const;
+  /// Signed distance to everything a particle must avoid (solids and the domain walls).
+  double distance(const Vec3& x) const;
+  /// Moves x out of every solid and into the domain, at least `margin` from
+  /// walls and solids, along the distance gradient. Returns false when it could
+  /// not (the caller then keeps the last valid position).
+  bool project_out(Vec3& x, double margin) const;
+  bool has_solids() const { return !boxes_.empty() || !spheres_.empty(); }
+
+ private:
+  Vec3 gradient(const Vec3& x) const;
+  Vec3 size_;
+  double dx_;
+  std::vector<SolidBox> boxes_;
+  std::vector<SolidSphere> spheres_;
+};
+
+/// Open fraction of each MAC face (1 = fully fluid, 0 = closed), for the
+/// variational pressure boundary. Domain boundary faces are closed walls.
+/// Computed on the whole ghosted box, so no halo exchange is needed.
+using FaceWeights = std::array<BasicField<float>, 3>;
+FaceWeights compute_face_weights(const SolidGeometry& solids, const Decomposition& dec);
+
+/// Fraction of a unit square inside (phi < 0), from the signed distance at its
+/// corners (counter-clockwise), by linear interpolation along the edges.
+double fraction_inside(double bl, double br, double tr, double tl);
+
+}  // namespace ghostflip
