@@ -4,6 +4,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <cstdlib>
 #include <cstdio>
 #include <cstring>
 #include <iostream>
@@ -38,7 +39,7 @@ const char* kUsage =
     "diverged (frames written so far are intact), 1 any other error.\n";
 
 struct Args {
-  std::string scene;
+  std::string scene, error;
   std::vector<std::string> overrides;
   std::vector<char*> petsc;  // argv[0] + PETSc options
   bool help = false, help_scene = false;
@@ -55,6 +56,8 @@ Args split_args(int argc, char** argv) {
     if (!s.empty() && s[0] == '-') petsc_started = true;
     if (s[0] != '-' && s.find('=') != std::string::npos) { a.overrides.push_back(s); continue; }
     if (!petsc_started && a.scene.empty()) { a.scene = s; continue; }
+    if (!petsc_started && a.error.empty())
+      a.error = "unexpected argument '" + s + "': expected key=value (scene overrides) or PETSc options (-name value)";
     a.petsc.push_back(argv[i]);
   }
   a.petsc.push_back(nullptr);
@@ -155,6 +158,11 @@ int main(int argc, char** argv) {
       return 2;
     }
     return 0;
+  }
+  if (!args.error.empty()) {
+    const char* r = std::getenv("OMPI_COMM_WORLD_RANK");
+    if (!r || std::strcmp(r, "0") == 0) std::cerr << "ghostflip: error: " << args.error << "\n";
+    return 2;
   }
   int pargc = static_cast<int>(args.petsc.size()) - 1;
   char** pargv = args.petsc.data();

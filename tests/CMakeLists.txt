@@ -1,1 +1,52 @@
+find_package(GTest REQUIRED)
+# The scripts need h5py and numpy: Debian's interpreter has them (python3-h5py).
+if(EXISTS /usr/bin/python3 AND NOT Python3_EXECUTABLE)
+  set(Python3_EXECUTABLE /usr/bin/python3)
+endif()
+find_package(Python3 REQUIRED COMPONENTS Interpreter)
 
+add_library(ghostflip_test_main OBJECT common/mpi_main.cpp)
+target_link_libraries(ghostflip_test_main PUBLIC GTest::gtest ghostflip_core)
+
+# Open MPI refuses root without these, and 4 ranks on 2 cores need oversubscription.
+set(GHOSTFLIP_TEST_ENV "OMPI_ALLOW_RUN_AS_ROOT=1;OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1;OMPI_MCA_rmaps_base_oversubscribe=1;OMPI_MCA_btl_vader_single_copy_mechanism=none")
+set(GHOSTFLIP_MPIEXEC ${MPIEXEC_EXECUTABLE} ${MPIEXEC_NUMPROC_FLAG})
+
+# ghostflip_mpi_test(NAME SOURCE LABEL RANKS...): one executable, one test per rank count (NAME_np_N).
+function(ghostflip_mpi_test name source label)
+  add_executable(${name} ${source} $<TARGET_OBJECTS:ghostflip_test_main>)
+  target_link_libraries(${name} PRIVATE GTest::gtest ghostflip_core ghostflip_warnings)
+  foreach(n ${ARGN})
+    add_test(NAME ${name}_np_${n} COMMAND ${GHOSTFLIP_MPIEXEC} ${n} $<TARGET_FILE:${name}> -options_left 0)
+    set_tests_properties(${name}_np_${n} PROPERTIES PROCESSORS ${n} LABELS "${label}" ENVIRONMENT "${GHOSTFLIP_TEST_ENV}" TIMEOUT 600)
+  endforeach()
+endfunction()
+
+ghostflip_mpi_test(test_scene scene/test_scene.cpp unit 1)
+ghostflip_mpi_test(test_decomposition decomposition/test_decomposition.cpp mpi 1 2 4)
+ghostflip_mpi_test(test_transfer transfer/test_transfer.cpp mpi 1 2 4)
+ghostflip_mpi_test(test_pressure pressure/test_pressure.cpp mpi 1 2 4)
+ghostflip_mpi_test(test_invariants sim/test_invariants.cpp regression 1 2 4)
+
+# Whole-program tests through the ghostflip binary and an independent reader.
+set(GF_PY ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/scripts)
+set(GF_RUN_ARGS --ghostflip $<TARGET_FILE:ghostflip> --mpiexec ${MPIEXEC_EXECUTABLE} --scenes ${PROJECT_SOURCE_DIR}/scenes --work ${CMAKE_CURRENT_BINARY_DIR}/work)
+
+add_test(NAME bad_scenes COMMAND ${GF_PY}/bad_scenes.py ${GF_RUN_ARGS})
+set_tests_properties(bad_scenes PROPERTIES LABELS "unit" ENVIRONMENT "${GHOSTFLIP_TEST_ENV}" TIMEOUT 300)
+
+add_test(NAME diverged_solve_exit_3 COMMAND ${GF_PY}/diverged.py ${GF_RUN_ARGS})
+set_tests_properties(diverged_solve_exit_3 PROPERTIES LABELS "regression" ENVIRONMENT "${GHOSTFLIP_TEST_ENV}" TIMEOUT 300)
+
+add_test(NAME hydrostatic COMMAND ${GF_PY}/hydrostatic.py ${GF_RUN_ARGS})
+set_tests_properties(hydrostatic PROPERTIES LABELS "regression" PROCESSORS 2 ENVIRONMENT "${GHOSTFLIP_TEST_ENV}" TIMEOUT 900)
+
+foreach(n 1 2 4)
+  add_test(NAME dam_break_run_np_${n} COMMAND ${GF_PY}/dam_break_run.py ${GF_RUN_ARGS} --ranks ${n})
+  set_tests_properties(dam_break_run_np_${n} PROPERTIES LABELS "regression" PROCESSORS ${n} FIXTURES_SETUP dam_break_np_${n}
+                       ENVIRONMENT "${GHOSTFLIP_TEST_ENV}" TIMEOUT 600)
+endforeach()
+add_test(NAME dam_break_ranks_agree COMMAND ${GF_PY}/compare_ranks.py ${GF_RUN_ARGS})
+set_tests_properties(dam_break_ranks_agree PROPERTIES LABELS "regression" FIXTURES_REQUIRED "dam_break_np_1;dam_break_np_2;dam_break_np_4")
+add_test(NAME frame_reader COMMAND ${GF_PY}/read_frame.py ${GF_RUN_ARGS})
+set_tests_properties(frame_reader PROPERTIES LABELS "io" FIXTURES_REQUIRED "dam_break_np_2")

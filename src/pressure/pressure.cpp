@@ -10,7 +10,12 @@
 namespace ghostflip {
 
 PressureSolver::PressureSolver(const Decomposition& dec, double theta_min) : dec_(dec), theta_min_(theta_min) {
-  GF_PETSC(KSPCreate(dec.comm(), &ksp_));
+  create_ksp();
+}
+
+void PressureSolver::create_ksp() {
+  if (ksp_) GF_PETSC(KSPDestroy(&ksp_));
+  GF_PETSC(KSPCreate(dec_.comm(), &ksp_));
   GF_PETSC(KSPSetOptionsPrefix(ksp_, "pressure_"));
   GF_PETSC(KSPSetType(ksp_, KSPCG));
   PC pc;
@@ -44,10 +49,20 @@ ProjectionStats PressureSolver::project(MacField& u, const Field& phi, const Fac
   ProjectionStats st;
   auto build = std::make_unique<Phase>(Events::get().pressure_build);
 
-  // 1. Number the owned liquid cells; share the numbers with the neighbours.
+  // 1. Number the owned liquid cells that have an open face (a cell sealed in
+  //    a solid has no equation); share the numbers with the neighbours.
+  auto is_unknown = [&](int i, int j, int k) {
+    if (phi(i, j, k) >= 0) return false;
+    for (int a = 0; a < 3; ++a) {
+      Index3 hi{i, j, k};
+      hi[a] += 1;
+      if (w[a](i, j, k) > 0 || w[a](hi[0], hi[1], hi[2]) > 0) return true;
+    }
+    return false;
+  };
   Field index = dec_.make_field(Stagger::Cell, -1.0);
   long long local = 0;
-  for_each(own, [&](int i, int j, int k) { if (phi(i, j, k) < 0) ++local; });
+  for_each(own, [&](int i, int j, int k) { if (is_unknown(i, j, k)) index(i, j, k) = 0, ++local; });
   const long long first = dec_.exscan(local);
   st.unknowns = dec_.sum(local);
   if (st.unknowns == 0) {  // no liquid cell: nothing to project
@@ -56,7 +71,7 @@ ProjectionStats PressureSolver::project(MacField& u, const Field& phi, const Fac
   }
   {
     long long next = first;
-    for_each(own, [&](int i, int j, int k) { if (phi(i, j, k) < 0) index(i, j, k) = static_cast<double>(next++); });
+    for_each(own, [&](int i, int j, int k) { if (index(i, j, k) >= 0) index(i, j, k) = static_cast<double>(next++); });
   }
   dec_.fill_halo(index);
 
@@ -83,7 +98,7 @@ ProjectionStats PressureSolver::project(MacField& u, const Field& phi, const Fac
   {
     long long r = 0;
     for_each(own, [&](int i, int j, int k) {
-      if (phi(i, j, k) >= 0) return;
+      if (index(i, j, k) < 0) return;
       for_faces(i, j, k, [&](int a, const Index3& f, const Index3& nb, double) {
         if (w[a](f[0], f[1], f[2]) <= 0 || !in_domain(nb)) return;
         if (index(nb[0], nb[1], nb[2]) >= 0) {
@@ -111,7 +126,7 @@ ProjectionStats PressureSolver::project(MacField& u, const Field& phi, const Fac
     PetscInt cols[7];
     PetscScalar vals[7];
     for_each(own, [&](int i, int j, int k) {
-      if (phi(i, j, k) >= 0) return;
+      if (index(i, j, k) < 0) return;
       const PetscInt row = static_cast<PetscInt>(index(i, j, k));
       int nc = 1;
       double diag = 0, div = 0;
@@ -150,11 +165,11 @@ ProjectionStats PressureSolver::project(MacField& u, const Field& phi, const Fac
   }
 
   build.reset();
-  // 3. Solve; a solve that did not converge stops the run. The liquid cell
-  //    count changes from step to step, and a KSP cannot change its sizes.
-  if (st.unknowns != last_unknowns_ || local != last_local_) GF_PETSC(KSPReset(ksp_));
-  last_unknowns_ = st.unknowns;
-  last_local_ = local;
+  // 3. Solve; a solve that did not converge stops the run. The liquid cells
+  //    change from step to step, and neither a KSP nor the multigrid levels
+  //    inside its PC can change sizes (KSPReset does not clear GAMG's levels
+  //    in PETSc 3.18): a new KSP, configured from the options again.
+  if (solves_++ > 0) create_ksp();
   auto solve = std::make_unique<Phase>(Events::get().pressure_solve);
   GF_PETSC(KSPSetOperators(ksp_, A, A));
   GF_PETSC(KSPSolve(ksp_, b, x));
@@ -180,7 +195,7 @@ ProjectionStats PressureSolver::project(MacField& u, const Field& phi, const Fac
     GF_PETSC(VecGetArrayRead(x, &xx));
     long long r = 0;
     for_each(own, [&](int i, int j, int k) {
-      if (phi(i, j, k) < 0) q(i, j, k) = xx[r++];
+      if (index(i, j, k) >= 0) q(i, j, k) = xx[r++];
     });
     GF_PETSC(VecRestoreArrayRead(x, &xx));
   }

@@ -53,10 +53,11 @@ class PressureSolver {
   KSP ksp() const { return ksp_; }
 
  private:
+  void create_ksp();
   const Decomposition& dec_;
   double theta_min_;
   KSP ksp_ = nullptr;
-  long long last_unknowns_ = -1, last_local_ = -1;
+  long long solves_ = 0;
 };
 
 }  // namespace ghostflip

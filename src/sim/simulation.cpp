@@ -56,6 +56,18 @@ Simulation::Simulation(const Scene& scene, const Decomposition& dec)
   kernel_.clamp = scene.sharp_clamp;
   extrapolation_layers_ = std::min(dec.halo(), static_cast<int>(std::ceil(scene.cfl)) + 2);
   seed();
+  update_liquid();  // frame 0 shows the liquid cells too
+}
+
+void Simulation::update_liquid() {
+  const Events& ev = Events::get();
+  Particles halo;
+  {
+    Phase ph(ev.halo);
+    halo = dec_.gather_halo_particles(particles_, scene_.grid.dx);
+  }
+  Phase ph(ev.liquid);
+  liquid_distance(particles_, halo, scene_.particle_radius * scene_.d0(), dec_, phi_);
 }
 
 void Simulation::seed() {
@@ -128,15 +140,7 @@ void Simulation::advect(double dt) {
 void Simulation::step(double dt) {
   const Events& ev = Events::get();
   const double dx = scene_.grid.dx;
-  Particles halo;
-  {
-    Phase ph(ev.halo);
-    halo = dec_.gather_halo_particles(particles_, dx);
-  }
-  {
-    Phase ph(ev.liquid);
-    liquid_distance(particles_, halo, scene_.particle_radius * scene_.d0(), dec_, phi_);
-  }
+  update_liquid();
   {
     Phase ph(ev.p2g);
     particles_to_grid(particles_, particles_.mass, kernel_, dec_, u_, u_old_);

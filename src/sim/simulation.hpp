@@ -59,6 +59,8 @@ class Simulation {
 
  private:
   void seed();
+  /// Halo particles, then the liquid cells and the interface distance. Collective.
+  void update_liquid();
   void sort_by_cell();
   void advect(double dt);
 

@@ -1,0 +1,129 @@
+// Decomposition invariants: halo values equal the owners' values, ghost-to-owner
+// sums add every deposit exactly once, migration keeps every particle and puts
+// it on the rank owning its cell, halo particles are exactly the neighbours'
+// particles within the radius.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <random>
+#include <set>
+
+#include "decomposition/decomposition.hpp"
+
+using namespace ghostflip;
+
+namespace {
+GridGeometry geometry() { return GridGeometry{{16, 12, 20}, 0.05}; }
+double value_of(Stagger s, int i, int j, int k) { return 1000.0 * int(s) + i + 100.0 * j + 10000.0 * k; }
+}  // namespace
+
+TEST(Decomposition, FillHaloGivesOwnersValues) {
+  Decomposition dec(PETSC_COMM_WORLD, geometry(), 3);
+  for (Stagger s : {Stagger::Cell, Stagger::FaceX, Stagger::FaceY, Stagger::FaceZ}) {
+    Field f = dec.make_field(s, -1.0);
+    for_each(dec.owned(s), [&](int i, int j, int k) { f(i, j, k) = value_of(s, i, j, k); });
+    dec.fill_halo(f);
+    long long bad = 0;
+    for_each(dec.ghosted(s), [&](int i, int j, int k) { bad += f(i, j, k) != value_of(s, i, j, k); });
+    EXPECT_EQ(dec.sum(bad), 0) << "stagger " << int(s);
+  }
+}
+
+TEST(Decomposition, OwnedBoxesTileTheGrid) {
+  Decomposition dec(PETSC_COMM_WORLD, geometry(), 3);
+  const Index3 n = geometry().cells;
+  const long long faces[4] = {1LL * n[0] * n[1] * n[2], 1LL * (n[0] + 1) * n[1] * n[2], 1LL * n[0] * (n[1] + 1) * n[2],
+                              1LL * n[0] * n[1] * (n[2] + 1)};
+  for (int s = 0; s < 4; ++s) EXPECT_EQ(dec.sum(dec.owned(Stagger(s)).volume()), faces[s]);
+}
+
+TEST(Decomposition, SumHaloAddsEachDepositOnce) {
+  Decomposition dec(PETSC_COMM_WORLD, geometry(), 2);
+  for (Stagger s : {Stagger::Cell, Stagger::FaceY}) {
+    Field f = dec.make_field(s, 1.0);  // one unit deposited at every index a rank holds
+    dec.sum_halo(f);
+    double owned_sum = 0;
+    for_each(dec.owned(s), [&](int i, int j, int k) { owned_sum += f(i, j, k); });
+    // Integers below 2^53: the sums are exact.
+    EXPECT_EQ(dec.sum(owned_sum), static_cast<double>(dec.sum(dec.ghosted(s).volume())));
+    long long bad = 0;  // ghosts were refreshed with the owners' totals
+    Field g = f;
+    dec.fill_halo(g);
+    for (size_t m = 0; m < f.size(); ++m) bad += f.data()[m] != g.data()[m];
+    EXPECT_EQ(dec.sum(bad), 0);
+  }
+}
+
+TEST(Decomposition, MigrationKeepsParticlesAndOwnership) {
+  Decomposition dec(PETSC_COMM_WORLD, geometry(), 2);
+  const Vec3 L = geometry().size();
+  const double dx = geometry().dx;
+  Particles p;
+  std::mt19937_64 rng(17 + dec.rank());
+  const auto [lo, hi] = dec.owned_region(dec.rank());
+  std::uniform_real_distribution<double> u(0, 1);
+  const int n = 500;
+  for (int q = 0; q < n; ++q) {
+    Vec3 x;
+    for (int a = 0; a < 3; ++a) x[a] = lo[a] + u(rng) * (hi[a] - lo[a]);
+    p.push_back(x, {}, 1.0, dec.rank() * 1000000LL + q);
+  }
+  const size_t slot = p.add_attribute("tag");
+  for (size_t q = 0; q < p.size(); ++q) p.attribute(slot)[q] = static_cast<double>(p.id[q]);
+  for (int round = 0; round < 4; ++round) {
+    // Move every particle by up to one halo width (the migration assumption).
+    for (auto& x : p.position)
+      for (int a = 0; a < 3; ++a) x[a] = std::clamp(x[a] + (2 * u(rng) - 1) * 2 * dx, 0.0, L[a] * (1 - 1e-12));
+    dec.migrate(p);
+    EXPECT_EQ(dec.sum(static_cast<long long>(p.size())), static_cast<long long>(n) * dec.size());
+    long long outside = 0, tag_mismatch = 0;
+    for (size_t q = 0; q < p.size(); ++q) {
+      outside += dec.owner_of_cell(dec.cell_of(p.position[q])) != dec.rank();
+      tag_mismatch += p.attribute(slot)[q] != static_cast<double>(p.id[q]);
+    }
+    EXPECT_EQ(dec.sum(outside), 0);
+    EXPECT_EQ(dec.sum(tag_mismatch), 0);
+  }
+  // Ids: the set over all ranks is the original set.
+  long long idsum = 0, idsq = 0;
+  for (auto id : p.id) { idsum += id; idsq += (id % 7919) * (id % 7919); }
+  long long e_sum = 0, e_sq = 0;
+  for (int r = 0; r < dec.size(); ++r)
+    for (int q = 0; q < n; ++q) { const long long id = r * 1000000LL + q; e_sum += id; e_sq += (id % 7919) * (id % 7919); }
+  EXPECT_EQ(dec.sum(idsum), e_sum);
+  EXPECT_EQ(dec.sum(idsq), e_sq);
+}
+
+TEST(Decomposition, HaloParticlesAreTheNeighboursWithinRadius) {
+  Decomposition dec(PETSC_COMM_WORLD, geometry(), 2);
+  const double radius = 1.5 * geometry().dx;
+  const auto [lo, hi] = dec.owned_region(dec.rank());
+  Particles p;
+  std::mt19937_64 rng(5 + dec.rank());
+  std::uniform_real_distribution<double> u(0, 1);
+  for (int q = 0; q < 400; ++q) {
+    Vec3 x;
+    for (int a = 0; a < 3; ++a) x[a] = lo[a] + u(rng) * (hi[a] - lo[a]);
+    p.push_back(x, {}, 1.0, dec.rank() * 1000000LL + q);
+  }
+  const Particles halo = dec.gather_halo_particles(p, radius);
+  // Brute force: every rank's particles, filtered by distance to my region.
+  std::vector<double> mine(3 * p.size());
+  for (size_t q = 0; q < p.size(); ++q)
+    for (int a = 0; a < 3; ++a) mine[3 * q + a] = p.position[q][a];
+  std::vector<double> all(3 * 400 * dec.size());
+  MPI_Allgather(mine.data(), 3 * 400, MPI_DOUBLE, all.data(), 3 * 400, MPI_DOUBLE, PETSC_COMM_WORLD);
+  std::multiset<std::tuple<double, double, double>> expected, got;
+  for (int r = 0; r < dec.size(); ++r) {
+    if (r == dec.rank()) continue;
+    for (int q = 0; q < 400; ++q) {
+      const double* x = &all[3 * (r * 400 + q)];
+      bool in = true;
+      for (int a = 0; a < 3; ++a) in = in && x[a] >= lo[a] - radius && x[a] < hi[a] + radius;
+      // Only neighbours send (a rank two subdomains away is farther than the radius here).
+      if (in) expected.insert({x[0], x[1], x[2]});
+    }
+  }
+  for (const auto& x : halo.position) got.insert({x.x, x.y, x.z});
+  EXPECT_EQ(got, expected);
+}

@@ -1,0 +1,91 @@
+// Projection: a uniform inflow into a closed box full of liquid projects to
+// zero with the linear pressure that balances it; with a free surface the
+// divergence left in the liquid is at the solver tolerance.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+#include "src/pressure/pressure.hpp"
+#include "tests/common/test_scene.hpp"
+
+using namespace ghostflip;
+
+namespace {
+const char* kBox = R"(
+name = "box"
+[domain]
+size = [1.0, 1.0, 1.0]
+cells = [12, 12, 12]
+[[fluid.block]]
+min = [0.0, 0.0, 0.0]
+max = [1.0, 1.0, 1.0]
+)";
+}  // namespace
+
+TEST(Pressure, UniformInflowInClosedBoxProjectsToZero) {
+  PetscOptionsSetValue(nullptr, "-pressure_ksp_rtol", "1e-12");
+  const Scene s = test::scene_from_text(kBox);
+  Decomposition dec(PETSC_COMM_WORLD, s.grid, 2);
+  SolidGeometry solids(s);
+  FaceWeights w = compute_face_weights(solids, dec);
+  PressureSolver solver(dec);
+  Field phi = dec.make_field(Stagger::Cell, -0.5 * s.grid.dx);  // every cell liquid
+  Field q = dec.make_field(Stagger::Cell, 0.0);
+  MacField u = MacField::make(dec, 0.0);
+  const Vec3 U{1.0, -0.5, 0.25};
+  for (int a = 0; a < 3; ++a) u[a].fill(U[a]);
+  const ProjectionStats st = solver.project(u, phi, w, q);
+  EXPECT_TRUE(st.singular);
+  EXPECT_EQ(st.unknowns, 12 * 12 * 12);
+  double umax = 0, grad_err = 0;
+  const double dx = s.grid.dx;
+  for (int a = 0; a < 3; ++a)
+    for_each(dec.owned(face_stagger(a)), [&](int i, int j, int k) {
+      umax = std::max(umax, std::abs(u[a](i, j, k)));
+      Index3 lo{i, j, k};
+      lo[a] -= 1;
+      if (lo[a] < 0 || i >= 12 || j >= 12 || k >= 12) return;
+      // Interior face: (q_hi - q_lo)/dx = U_a (the gradient that cancels the inflow).
+      grad_err = std::max(grad_err, std::abs((q(i, j, k) - q(lo[0], lo[1], lo[2])) / dx - U[a]));
+    });
+  // rtol 1e-12 on |b| ~ dx |U| sqrt(n): the velocity error is a few 1e-11.
+  EXPECT_LT(dec.max(umax), 1e-9);
+  EXPECT_LT(dec.max(grad_err), 1e-9);
+  PetscOptionsClearValue(nullptr, "-pressure_ksp_rtol");
+}
+
+TEST(Pressure, FreeSurfaceDivergenceAtSolverTolerance) {
+  const double rtol = 1e-10;
+  PetscOptionsSetValue(nullptr, "-pressure_ksp_rtol", "1e-10");
+  const Scene s = test::scene_from_text(kBox, {"solid.sphere=[{center=[0.5,0.3,0.5],radius=0.18}]"});
+  Decomposition dec(PETSC_COMM_WORLD, s.grid, 2);
+  SolidGeometry solids(s);
+  FaceWeights w = compute_face_weights(solids, dec);
+  PressureSolver solver(dec);
+  const double dx = s.grid.dx;
+  Field phi = dec.make_field(Stagger::Cell, 0.0);
+  for_each(phi.ghosted(), [&](int i, int j, int k) {
+    (void)i; (void)k;
+    phi(i, j, k) = j < 8 ? -0.5 * dx : (j == 8 ? 0.3 * dx : 1.5 * dx);  // liquid below y = 8 dx
+  });
+  Field q = dec.make_field(Stagger::Cell, 0.0);
+  MacField u = MacField::make(dec, 0.0);
+  for (int a = 0; a < 3; ++a)
+    for_each(u[a].ghosted(), [&](int i, int j, int k) {
+      u[a](i, j, k) = std::sin(1.3 * i + 2.1 * j * (a + 1)) + std::cos(0.7 * k - a);  // global, rank independent
+    });
+  const ProjectionStats st = solver.project(u, phi, w, q);
+  EXPECT_FALSE(st.singular);
+  EXPECT_GT(st.iterations, 0);
+  Field div = dec.make_field(Stagger::Cell, 0.0);
+  // Faces inside the sphere are closed; u there is the solid velocity (0).
+  solver.divergence(u, phi, w, div);
+  double dmax = 0;
+  for_each(dec.owned(Stagger::Cell), [&](int i, int j, int k) { dmax = std::max(dmax, std::abs(div(i, j, k))); });
+  // The residual |b - A q| <= rtol |b|, and b = -dx^2 div*: per cell the
+  // divergence left is at most rtol |b| / dx^2; |b| <= dx^2 * 6 max|u|/dx * sqrt(n).
+  const double bound = rtol * 6 * 2.0 / dx * std::sqrt(12.0 * 12 * 8);
+  EXPECT_LT(dec.max(dmax), bound);
+  PetscOptionsClearValue(nullptr, "-pressure_ksp_rtol");
+}

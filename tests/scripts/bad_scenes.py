@@ -1,0 +1,42 @@
+"""Every bad scene or override stops before the run with exit status 2, a
+message naming the file and the key, no crash and nothing in the output folder."""
+import os
+
+import gftest
+
+args = gftest.parse_args()
+work = os.path.join(args.work, "bad_scenes")
+os.makedirs(work, exist_ok=True)
+base = os.path.join(args.scenes, "dam_break.toml")
+c = gftest.Checks()
+
+def case(name, scene, overrides, expect_in):
+    out = gftest.fresh_dir(os.path.join(work, name))
+    r = gftest.run(args, 1, scene, list(overrides) + [f"output.folder={out}"], check=False)
+    msg = r.stderr
+    c.check(r.returncode == 2, f"{name}: exit status 2 (got {r.returncode})")
+    for e in expect_in:
+        c.check(e in msg, f"{name}: message names {e!r}: {msg.strip()[:200]!r}")
+    c.check("PETSC ERROR" not in msg and "Segmentation" not in msg and "MPI_ABORT" not in msg, f"{name}: no crash")
+    c.check(not os.path.exists(out) or not os.listdir(out), f"{name}: no output written")
+
+def scene_file(name, text):
+    path = os.path.join(work, name + ".toml")
+    with open(path, "w") as f:
+        f.write(text)
+    return path
+
+case("unknown_key", base, ["time.speed=2"], ["dam_break.toml", "unknown key 'time.speed'"])
+case("wrong_type", base, ["time.cfl=\"fast\""], ["key 'time.cfl'", "expected a number"])
+case("out_of_range", base, ["flip.flip_ratio=1.5"], ["key 'flip.flip_ratio'", "[0, 1]"])
+case("bad_kernel", base, ["flip.kernel=cubic"], ["key 'flip.kernel'", "\"sharp\""])
+case("non_cubic_cells", base, ["domain.cells=[40,20,40]"], ["key 'domain.cells'", "cubic"])
+case("block_outside", base, ["fluid.block=[{min=[0.0,0.0,0.0],max=[1.5,0.5,1.0]}]"], ["key 'fluid.block[0]'", "inside the domain"])
+case("bad_override", base, ["time.end"], ["unexpected argument 'time.end'", "key=value"])
+case("override_not_a_table", base, ["time.end.x=1"], ["override 'time.end.x=1'", "not a table"])
+case("missing_file", os.path.join(work, "does_not_exist.toml"), [], ["does_not_exist.toml", "cannot open"])
+case("invalid_toml", scene_file("invalid", "name = \"x\"\n[domain\n"), [], ["invalid.toml", "not valid TOML"])
+case("missing_domain", scene_file("nodomain", "name = \"x\"\n[[fluid.block]]\nmin=[0,0,0]\nmax=[1,1,1]\n"), [], ["key 'domain'"])
+# A fluid block entirely inside a solid box gives no particle and no liquid cell.
+case("zero_liquid", base, ["solid.box=[{min=[0.0,0.0,0.0],max=[0.5,0.75,1.0]}]"], ["key 'fluid'", "zero liquid cells"])
+c.finish()

@@ -1,0 +1,34 @@
+"""The dam break on 1, 2 and 4 ranks: same particle count and substeps, and
+the same kinetic energy and centre of mass within a tolerance set by the
+pressure solver.
+
+Each solve stops at rtol = 1e-10; another decomposition changes the
+preconditioner, so each projected velocity may differ by up to rtol relative.
+Errors of successive solves add: after s substeps the velocity differs by at
+most s*rtol relative, the kinetic energy (quadratic) by 2*s*rtol relative, and
+positions by s*rtol times the distance travelled (< the 1 m domain). The
+advection, P2G sums and reductions add round-off only (1e-15 per step)."""
+import os
+
+import gftest
+
+args = gftest.parse_args()
+runs = {n: gftest.read_stats(os.path.join(args.work, f"dam_break_np_{n}")) for n in (1, 2, 4)}
+rtol = 1e-10
+c = gftest.Checks()
+for n in (2, 4):
+    steps = 0
+    for a, b in zip(runs[1], runs[n]):
+        steps += int(a["substeps"])
+        f = a["frame"]
+        c.check(a["particles"] == b["particles"], f"np {n} frame {f}: particles {b['particles']} == {a['particles']}")
+        c.check(a["substeps"] == b["substeps"], f"np {n} frame {f}: substeps equal")
+        ke_a, ke_b = float(a["kinetic_energy"]), float(b["kinetic_energy"])
+        tol_ke = 2 * steps * rtol + 1e-14
+        if ke_a > 0:
+            c.check(abs(ke_a - ke_b) <= tol_ke * ke_a, f"np {n} frame {f}: KE rel diff {abs(ke_a - ke_b) / ke_a:.2e} <= {tol_ke:.1e}")
+        tol_x = steps * rtol * 1.0 + 1e-14
+        for k in ("com_x", "com_y", "com_z"):
+            da = abs(float(a[k]) - float(b[k]))
+            c.check(da <= tol_x, f"np {n} frame {f}: {k} diff {da:.2e} m <= {tol_x:.1e} m")
+c.finish()

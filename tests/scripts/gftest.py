@@ -1,0 +1,62 @@
+"""Helpers of the whole-program tests: run ghostflip under mpiexec, read stats.csv."""
+import argparse
+import csv
+import os
+import shutil
+import subprocess
+import sys
+
+
+def parse_args(extra=None):
+    p = argparse.ArgumentParser()
+    p.add_argument("--ghostflip", required=True)
+    p.add_argument("--mpiexec", required=True)
+    p.add_argument("--scenes", required=True)
+    p.add_argument("--work", required=True)
+    p.add_argument("--ranks", type=int, default=1)
+    if extra:
+        extra(p)
+    return p.parse_args()
+
+
+def run(args, ranks, scene, overrides, petsc=(), check=True, timeout=900):
+    """Runs ghostflip; returns the CompletedProcess (stdout+stderr captured)."""
+    cmd = [args.mpiexec, "-n", str(ranks), "--oversubscribe", args.ghostflip, scene] + list(overrides) + list(petsc)
+    env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
+    r = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=timeout)
+    if check and r.returncode != 0:
+        print(" ".join(cmd))
+        print(r.stdout[-4000:])
+        print(r.stderr[-4000:])
+        sys.exit(f"ghostflip exited with {r.returncode}")
+    return r
+
+
+def fresh_dir(path):
+    shutil.rmtree(path, ignore_errors=True)
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    return path
+
+
+def read_stats(folder):
+    with open(os.path.join(folder, "stats.csv")) as f:
+        return list(csv.DictReader(f))
+
+
+class Checks:
+    """Collects failures so one run reports every broken expectation."""
+
+    def __init__(self):
+        self.failed = 0
+        self.passed = 0
+
+    def check(self, ok, what):
+        print(("ok   " if ok else "FAIL ") + what)
+        if ok:
+            self.passed += 1
+        else:
+            self.failed += 1
+
+    def finish(self):
+        print(f"{self.passed} passed, {self.failed} failed")
+        sys.exit(1 if self.failed else 0)

@@ -1,0 +1,69 @@
+// Whole-step invariants on a dam break with static solids, on any rank count:
+// particle count and total mass constant, no particle inside a solid or
+// outside the domain after any step, particles on the rank owning their cell.
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "src/sim/simulation.hpp"
+#include "tests/common/test_scene.hpp"
+
+using namespace ghostflip;
+
+namespace {
+const char* kDamBreakWithSolids = R"(
+name = "invariants"
+[domain]
+size = [1.0, 1.0, 1.0]
+cells = [16, 16, 16]
+[time]
+max_dt = 0.01
+[[fluid.block]]
+min = [0.0, 0.0, 0.0]
+max = [0.3, 0.7, 1.0]
+[[solid.box]]
+min = [0.55, 0.0, 0.3]
+max = [0.7, 0.25, 0.7]
+[[solid.sphere]]
+center = [0.8, 0.6, 0.5]
+radius = 0.12
+)";
+
+void run_and_check(const Scene& s, int steps) {
+  Decomposition dec(PETSC_COMM_WORLD, s.grid, required_halo(s));
+  Simulation sim(s, dec);
+  const StepStats s0 = sim.stats();
+  ASSERT_GT(s0.particles, 0);
+  const Vec3 L = s.grid.size();
+  for (int n = 0; n < steps; ++n) {
+    sim.step(sim.stable_dt());
+    const StepStats st = sim.stats();
+    ASSERT_EQ(st.particles, s0.particles) << "step " << n;
+    // Masses never change; the sum differs only by summation order (Kahan
+    // locally, one add per rank): a few ulps of the total.
+    ASSERT_NEAR(st.total_mass, s0.total_mass, 8 * 2.2e-16 * s0.total_mass) << "step " << n;
+    long long bad = 0, foreign = 0, nonfinite = 0;
+    const Particles& p = sim.particles();
+    for (size_t q = 0; q < p.size(); ++q) {
+      const Vec3& x = p.position[q];
+      bad += sim.solids().distance(x) < 0 || x.x < 0 || x.y < 0 || x.z < 0 || x.x >= L.x || x.y >= L.y || x.z >= L.z;
+      foreign += dec.owner_of_cell(dec.cell_of(x)) != dec.rank();
+      nonfinite += !std::isfinite(p.velocity[q].x + p.velocity[q].y + p.velocity[q].z);
+    }
+    ASSERT_EQ(dec.sum(bad), 0) << "particles inside a solid or outside the domain after step " << n;
+    ASSERT_EQ(dec.sum(foreign), 0) << "step " << n;
+    ASSERT_EQ(dec.sum(nonfinite), 0) << "step " << n;
+  }
+  EXPECT_GT(sim.stats().kinetic_energy, 0);
+}
+}  // namespace
+
+TEST(Invariants, DamBreakWithSolidsTrilinear) {
+  const Scene s = test::scene_from_text(kDamBreakWithSolids);
+  run_and_check(s, 60);
+}
+
+TEST(Invariants, DamBreakWithSolidsSharpKernel) {
+  const Scene s = test::scene_from_text(kDamBreakWithSolids, {"flip.kernel=sharp"});
+  run_and_check(s, 30);
+}
