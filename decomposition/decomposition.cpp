@@ -125,6 +125,7 @@ struct PlacedLocal {
 }  // namespace
 
 void Decomposition::fill_halo(Field& f) const {
+  if (size_ == 1) return;  // one rank: the ghosted box is the owned box (no periodicity)
   DM d = dm(f.stagger());
   PlacedLocal v(d, f.data());
   GF_PETSC(DMLocalToGlobal(d, v.local, INSERT_VALUES, v.global));
@@ -132,6 +133,7 @@ void Decomposition::fill_halo(Field& f) const {
 }
 
 void Decomposition::sum_halo(Field& f) const {
+  if (size_ == 1) return;
   DM d = dm(f.stagger());
   PlacedLocal v(d, f.data());
   GF_PETSC(VecZeroEntries(v.global));

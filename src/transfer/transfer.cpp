@@ -109,35 +109,64 @@ void grid_to_particles(Particles& p, const MacField& u, const MacField& u_old, d
 }
 
 void extrapolate(MacField& u, int layers, const Decomposition& dec) {
+  // Frontier sweep: only invalid faces next to valid ones are visited, so the
+  // cost follows the liquid's surface band, not the (mostly empty) box.
   for (int a = 0; a < 3; ++a) {
     Field& f = u[a];
     const Box3i& g = f.ghosted();
+    const long long st[3] = {f.stride(0), f.stride(1), f.stride(2)};
+    double* d = f.data();
     std::vector<char> valid(f.size());
-    for (size_t n = 0; n < f.size(); ++n) valid[n] = !std::isnan(f.data()[n]);
-    std::vector<char> next = valid;
-    for (int layer = 0; layer < layers; ++layer) {
-      bool changed = false;
-      for_each(g, [&](int i, int j, int k) {
-        const long long n = f.at(i, j, k);
-        if (valid[n]) return;
+    for (size_t n = 0; n < f.size(); ++n) valid[n] = !std::isnan(d[n]);
+    // Neighbour n +/- stride along c exists when the index stays in the box.
+    auto idx = [&](long long n, int c) {
+      const long long nx = g.extent(0), ny = g.extent(1);
+      return c == 0 ? n % nx : (c == 1 ? (n / nx) % ny : n / (nx * ny));
+    };
+    auto for_neighbours = [&](long long n, auto&& fn) {
+      for (int c = 0; c < 3; ++c) {
+        const long long i = idx(n, c);
+        if (i > 0) fn(n - st[c]);
+        if (i + 1 < g.extent(c)) fn(n + st[c]);
+      }
+    };
+    std::vector<long long> front;
+    std::vector<char> queued(f.size(), 0);
+    {
+      long long n = 0;
+      const int nx = g.extent(0), ny = g.extent(1), nz = g.extent(2);
+      for (int k = 0; k < nz; ++k)
+        for (int j = 0; j < ny; ++j)
+          for (int i = 0; i < nx; ++i, ++n) {
+            if (!valid[n]) continue;
+            auto push = [&](long long m) {
+              if (!valid[m] && !queued[m]) { queued[m] = 1; front.push_back(m); }
+            };
+            if (i > 0) push(n - 1);
+            if (i + 1 < nx) push(n + 1);
+            if (j > 0) push(n - st[1]);
+            if (j + 1 < ny) push(n + st[1]);
+            if (k > 0) push(n - st[2]);
+            if (k + 1 < nz) push(n + st[2]);
+          }
+    }
+    std::vector<std::pair<long long, double>> updates;
+    for (int layer = 0; layer < layers && !front.empty(); ++layer) {
+      updates.clear();
+      for (long long n : front) {
         double sum = 0;
         int cnt = 0;
-        const int idx[3] = {i, j, k};
-        for (int c = 0; c < 3; ++c) {
-          if (idx[c] > g.lo[c] && valid[n - f.stride(c)]) { sum += f.data()[n - f.stride(c)]; ++cnt; }
-          if (idx[c] + 1 < g.hi[c] && valid[n + f.stride(c)]) { sum += f.data()[n + f.stride(c)]; ++cnt; }
-        }
-        if (cnt) {
-          f.data()[n] = sum / cnt;
-          next[n] = 1;
-          changed = true;
-        }
-      });
-      valid = next;
-      if (!changed) break;
+        for_neighbours(n, [&](long long m) { if (valid[m]) { sum += d[m]; ++cnt; } });
+        updates.emplace_back(n, sum / cnt);
+      }
+      std::vector<long long> next;
+      for (const auto& [n, v] : updates) { d[n] = v; valid[n] = 1; }
+      for (const auto& [n, v] : updates)
+        for_neighbours(n, [&](long long m) { if (!valid[m] && !queued[m]) { queued[m] = 1; next.push_back(m); } });
+      front.swap(next);
     }
     for (size_t n = 0; n < f.size(); ++n)
-      if (!valid[n]) f.data()[n] = 0;
+      if (!valid[n]) d[n] = 0;
     dec.fill_halo(f);
   }
 }
