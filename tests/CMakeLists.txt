@@ -38,6 +38,9 @@ set_tests_properties(bad_scenes PROPERTIES LABELS "unit" ENVIRONMENT "${GHOSTFLI
 add_test(NAME diverged_solve_exit_3 COMMAND ${GF_PY}/diverged.py ${GF_RUN_ARGS})
 set_tests_properties(diverged_solve_exit_3 PROPERTIES LABELS "regression" ENVIRONMENT "${GHOSTFLIP_TEST_ENV}" TIMEOUT 300)
 
+add_test(NAME pressure_pc_types COMMAND ${GF_PY}/pc_types.py ${GF_RUN_ARGS})
+set_tests_properties(pressure_pc_types PROPERTIES LABELS "regression" PROCESSORS 2 ENVIRONMENT "${GHOSTFLIP_TEST_ENV}" TIMEOUT 600)
+
 add_test(NAME hydrostatic COMMAND ${GF_PY}/hydrostatic.py ${GF_RUN_ARGS})
 set_tests_properties(hydrostatic PROPERTIES LABELS "regression" PROCESSORS 2 ENVIRONMENT "${GHOSTFLIP_TEST_ENV}" TIMEOUT 900)
 

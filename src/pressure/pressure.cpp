@@ -10,6 +10,12 @@
 namespace ghostflip {
 
 PressureSolver::PressureSolver(const Decomposition& dec, double theta_min) : dec_(dec), theta_min_(theta_min) {
+  // Default: block Jacobi over ranks with ICC(0) in each block, the fastest
+  // per solve in scripts/bench (docs/performance.md). Set through the options
+  // database so that -pressure_sub_pc_type and friends still override it.
+  PetscBool set = PETSC_FALSE;
+  GF_PETSC(PetscOptionsHasName(nullptr, "pressure_", "-sub_pc_type", &set));
+  if (!set) GF_PETSC(PetscOptionsSetValue(nullptr, "-pressure_sub_pc_type", "icc"));
   create_ksp();
 }
 
@@ -21,7 +27,7 @@ void PressureSolver::create_ksp() {
   PC pc;
   GF_PETSC(KSPGetPC(ksp_, &pc));
   // Default preconditioner: see docs/performance.md (pressure preconditioners).
-  GF_PETSC(PCSetType(pc, PCGAMG));
+  GF_PETSC(PCSetType(pc, PCBJACOBI));
   GF_PETSC(KSPSetTolerances(ksp_, 1e-6, 1e-30, PETSC_DEFAULT, 1000));
   GF_PETSC(KSPSetInitialGuessNonzero(ksp_, PETSC_TRUE));
   GF_PETSC(KSPSetNormType(ksp_, KSP_NORM_UNPRECONDITIONED));

@@ -64,7 +64,8 @@ d = servermanager.Fetch(r)
 print('POINTS', d.GetNumberOfPoints())
 """
 pv = None
-if shutil.which("pvbatch"):
+if shutil.which("pvbatch") and subprocess.run(["pvbatch", "-c", "import paraview.simple"], capture_output=True,
+                                              timeout=120).returncode == 0:
     pv = ["pvbatch"]
 if pv:
     script = os.path.join(args.work, "pv_probe.py")
@@ -76,5 +77,5 @@ if pv:
     c.check(bool(pts) and int(pts[-1].split()[1]) == int(last["particles"]),
             f"ParaView reads the last frame: {pts[-1] if pts else r.stderr[-300:]}")
 else:
-    print("note: ParaView (pvbatch) not installed; the ParaView check was skipped")
+    print("note: ParaView (pvbatch with paraview.simple) not installed; the ParaView check was skipped")
 c.finish()
