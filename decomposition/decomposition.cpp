@@ -39,8 +39,12 @@ Decomposition::Decomposition(MPI_Comm comm, const GridGeometry& geometry, int ha
       cell_starts_[a][r + 1] = cell_starts_[a][r] + static_cast<int>(lr[a][r]);
     }
   }
+  // On one rank there is no halo to exchange (the ghosted box is the owned
+  // box), and a DMDA's index maps and scatters cost about 15 bytes per grid
+  // point each: keep only the cell DM there and compute the boxes directly.
   dm_[0] = cell;
   for (int a = 0; a < 3; ++a) {
+    if (size_ == 1) continue;
     std::array<std::vector<PetscInt>, 3> fr = lr;
     fr[a].back() += 1;  // the last rank along a owns the closing face
     PetscInt M[3] = {n[0], n[1], n[2]};
@@ -53,6 +57,12 @@ Decomposition::Decomposition(MPI_Comm comm, const GridGeometry& geometry, int ha
     dm_[a + 1] = face;
   }
   for (int s = 0; s < 4; ++s) {
+    if (!dm_[s]) {  // one rank: owned = ghosted = the whole face grid
+      Index3 hi = n;
+      hi[s - 1] += 1;
+      owned_[s] = ghosted_[s] = Box3i{{0, 0, 0}, hi};
+      continue;
+    }
     PetscInt xs, ys, zs, xm, ym, zm;
     GF_PETSC(DMDAGetCorners(dm_[s], &xs, &ys, &zs, &xm, &ym, &zm));
     owned_[s] = Box3i{{int(xs), int(ys), int(zs)}, {int(xs + xm), int(ys + ym), int(zs + zm)}};

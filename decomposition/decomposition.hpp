@@ -50,7 +50,8 @@ class Decomposition {
   /// Indices this rank owns / holds (owned + ghost, clipped to the domain).
   Box3i owned(Stagger s) const { return owned_[static_cast<int>(s)]; }
   Box3i ghosted(Stagger s) const { return ghosted_[static_cast<int>(s)]; }
-  /// The PETSc DM of one stagger (for solvers and viewers).
+  /// The PETSc DM of one stagger (for solvers and viewers); the face DMs are
+  /// null on a single rank, where no halo is exchanged.
   DM dm(Stagger s) const { return dm_[static_cast<int>(s)]; }
 
   /// A field over this rank's ghosted box. Not collective.

@@ -65,7 +65,10 @@ void Decomposition::migrate(Particles& p) const {
   p.compact(keep);
   size_t incoming = 0;
   for (const auto& b : recv) incoming += b.size() / rec;
-  p.reserve(p.size() + incoming);
+  // Grow with 5% slack: exact reserves would reallocate every substep, and
+  // doubling would leave up to half of every array unused.
+  const size_t needed = p.size() + incoming;
+  if (needed > p.position.capacity()) p.reserve(needed + needed / 20);
   for (const auto& b : recv)
     for (size_t off = 0; off < b.size(); off += rec) p.unpack_append(b.data() + off);
 }

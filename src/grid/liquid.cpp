@@ -24,21 +24,25 @@ void liquid_distance(const Particles& own, const Particles& halo, double radius,
     }
     return (c[0] - box.lo[0]) + static_cast<long long>(nx) * ((c[1] - box.lo[1]) + static_cast<long long>(ny) * (c[2] - box.lo[2]));
   };
+  // Counting sort of particle indices (4 bytes each: this runs at the
+  // memory peak of a step) by bucket.
   std::vector<int> start(static_cast<size_t>(box.volume()) + 1, 0);
   const size_t total = own.size() + halo.size();
-  std::vector<long long> cell(total);
+  auto position = [&](size_t n) -> const Vec3& { return n < own.size() ? own.position[n] : halo.position[n - own.size()]; };
   for (size_t n = 0; n < total; ++n) {
-    const Vec3& x = n < own.size() ? own.position[n] : halo.position[n - own.size()];
-    cell[n] = bucket_of(x);
-    if (cell[n] >= 0) ++start[cell[n] + 1];
+    const long long b = bucket_of(position(n));
+    if (b >= 0) ++start[b + 1];
   }
   for (size_t c = 1; c < start.size(); ++c) start[c] += start[c - 1];
-  std::vector<Vec3> sorted(static_cast<size_t>(start.back()));
-  {
-    std::vector<int> fill(start.begin(), start.end() - 1);
-    for (size_t n = 0; n < total; ++n)
-      if (cell[n] >= 0) sorted[fill[cell[n]]++] = n < own.size() ? own.position[n] : halo.position[n - own.size()];
+  std::vector<unsigned> sorted(static_cast<size_t>(start.back()));
+  // Fill by advancing each bucket's start, then shift the starts back: no
+  // second offset array and no stored bucket per particle.
+  for (size_t n = 0; n < total; ++n) {
+    const long long b = bucket_of(position(n));
+    if (b >= 0) sorted[start[b]++] = static_cast<unsigned>(n);
   }
+  for (size_t c = start.size() - 1; c > 0; --c) start[c] = start[c - 1];
+  start[0] = 0;
   phi.fill(1.5 * dx);
   for_each(owned, [&](int i, int j, int k) {
     auto bucket = [&](int ii, int jj, int kk) {
@@ -57,7 +61,7 @@ void liquid_distance(const Particles& own, const Particles& halo, double radius,
     for (const auto& o : nb) {
       const long long b = bucket(i + o[0], j + o[1], k + o[2]);
       for (int s = start[b]; s < start[b + 1]; ++s) {
-        const Vec3 d = sorted[s] - c;
+        const Vec3 d = position(sorted[s]) - c;
         best2 = std::min(best2, dot(d, d));
       }
     }

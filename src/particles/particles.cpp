@@ -49,12 +49,6 @@ void compact_array(std::vector<T>& a, const std::vector<char>& keep) {
     if (keep[r]) a[w++] = a[r];
   a.resize(w);
 }
-template <class T>
-void permute_array(std::vector<T>& a, const std::vector<size_t>& order, std::vector<T>& scratch) {
-  scratch.resize(order.size());
-  for (size_t n = 0; n < order.size(); ++n) scratch[n] = a[order[n]];
-  a.swap(scratch);
-}
 }  // namespace
 
 void Particles::compact(const std::vector<char>& keep) {
@@ -65,15 +59,41 @@ void Particles::compact(const std::vector<char>& keep) {
   for (auto& e : extra_) compact_array(e.second, keep);
 }
 
-void Particles::permute(const std::vector<size_t>& order) {
-  std::vector<Vec3> sv;
-  permute_array(position, order, sv);
-  permute_array(velocity, order, sv);
-  std::vector<double> sd;
-  permute_array(mass, order, sd);
-  std::vector<std::int64_t> si;
-  permute_array(id, order, si);
-  for (auto& e : extra_) permute_array(e.second, order, sd);
+void Particles::permute(const std::vector<unsigned>& order) {
+  // In place, cycle by cycle: new index n takes old index order[n]. Each
+  // particle record is moved once; the only extra memory is one bit per
+  // particle and one packed record (no second copy of the arrays, which
+  // would be the memory peak of a step).
+  const size_t n = order.size();
+  std::vector<bool> done(n, false);
+  std::vector<char> saved(packed_bytes());
+  auto move = [&](size_t to, size_t from) {
+    position[to] = position[from];
+    velocity[to] = velocity[from];
+    mass[to] = mass[from];
+    id[to] = id[from];
+    for (auto& e : extra_) e.second[to] = e.second[from];
+  };
+  auto restore = [&](size_t to) {
+    const char* in = saved.data();
+    std::memcpy(&position[to], in, sizeof(Vec3)); in += sizeof(Vec3);
+    std::memcpy(&velocity[to], in, sizeof(Vec3)); in += sizeof(Vec3);
+    std::memcpy(&mass[to], in, sizeof(double)); in += sizeof(double);
+    std::memcpy(&id[to], in, sizeof(std::int64_t)); in += sizeof(std::int64_t);
+    for (auto& e : extra_) { std::memcpy(&e.second[to], in, sizeof(double)); in += sizeof(double); }
+  };
+  for (size_t start = 0; start < n; ++start) {
+    if (done[start] || order[start] == start) { done[start] = true; continue; }
+    pack(start, saved.data());
+    size_t to = start;
+    for (;;) {
+      const size_t from = order[to];
+      done[to] = true;
+      if (from == start) { restore(to); break; }
+      move(to, from);
+      to = from;
+    }
+  }
 }
 
 void Particles::pack(size_t i, char* out) const {

@@ -37,8 +37,9 @@ class Particles {
   void push_back(const Vec3& x, const Vec3& v, double m, std::int64_t pid);
   /// Keeps the particles for which keep[i] is true, in order.
   void compact(const std::vector<char>& keep);
-  /// Reorders so that new index n holds old index order[n].
-  void permute(const std::vector<size_t>& order);
+  /// Reorders in place so that new index n holds old index order[n]
+  /// (order must be a permutation).
+  void permute(const std::vector<unsigned>& order);
 
   /// Bytes of one packed particle (for migration and halo buffers).
   size_t packed_bytes() const { return sizeof(Vec3) * 2 + sizeof(double) + sizeof(std::int64_t) + sizeof(double) * extra_.size(); }

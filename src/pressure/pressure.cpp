@@ -62,7 +62,7 @@ ProjectionStats PressureSolver::project(MacField& u, const Field& phi, const Fac
     for (int a = 0; a < 3; ++a) {
       Index3 hi{i, j, k};
       hi[a] += 1;
-      if (w[a](i, j, k) > 0 || w[a](hi[0], hi[1], hi[2]) > 0) return true;
+      if (w(a, i, j, k) > 0 || w(a, hi[0], hi[1], hi[2]) > 0) return true;
     }
     return false;
   };
@@ -106,7 +106,7 @@ ProjectionStats PressureSolver::project(MacField& u, const Field& phi, const Fac
     for_each(own, [&](int i, int j, int k) {
       if (index(i, j, k) < 0) return;
       for_faces(i, j, k, [&](int a, const Index3& f, const Index3& nb, double) {
-        if (w[a](f[0], f[1], f[2]) <= 0 || !in_domain(nb)) return;
+        if (w(a, f[0], f[1], f[2]) <= 0 || !in_domain(nb)) return;
         if (index(nb[0], nb[1], nb[2]) >= 0) {
           if (own.contains(nb[0], nb[1], nb[2])) ++d_nnz[r]; else ++o_nnz[r];
         } else {
@@ -137,7 +137,7 @@ ProjectionStats PressureSolver::project(MacField& u, const Field& phi, const Fac
       int nc = 1;
       double diag = 0, div = 0;
       for_faces(i, j, k, [&](int a, const Index3& f, const Index3& nb, double sign) {
-        const double wf = w[a](f[0], f[1], f[2]);
+        const double wf = w(a, f[0], f[1], f[2]);
         if (wf <= 0) return;
         div += sign * wf * u[a](f[0], f[1], f[2]);
         if (!in_domain(nb)) return;
@@ -215,7 +215,7 @@ ProjectionStats PressureSolver::project(MacField& u, const Field& phi, const Fac
   for (int a = 0; a < 3; ++a) {
     Field& ua = u[a];
     for_each(ua.ghosted(), [&](int i, int j, int k) {
-      const double wf = w[a](i, j, k);
+      const double wf = w(a, i, j, k);
       if (wf <= 0) {
         ua(i, j, k) = 0;  // closed face: the (static) solid velocity
         return;
@@ -257,7 +257,7 @@ void PressureSolver::divergence(const MacField& u, const Field& phi, const FaceW
     for (int a = 0; a < 3; ++a) {
       Index3 hi{i, j, k};
       hi[a] += 1;
-      d += w[a](hi[0], hi[1], hi[2]) * u[a](hi[0], hi[1], hi[2]) - w[a](i, j, k) * u[a](i, j, k);
+      d += w(a, hi[0], hi[1], hi[2]) * u[a](hi[0], hi[1], hi[2]) - w(a, i, j, k) * u[a](i, j, k);
     }
     div(i, j, k) = d / dx;
   });

@@ -76,6 +76,10 @@ void Simulation::seed() {
   const double m0 = scene_.density * d0 * d0 * d0;
   const Index3& n = scene_.grid.cells;
   const Box3i own = dec_.owned(Stagger::Cell);
+  // Two passes (count, then fill) so the arrays are allocated exactly once:
+  // growth by doubling would leave up to half of them unused.
+  for (int pass = 0; pass < 2; ++pass) {
+  size_t count = 0;
   for_each(own, [&](int i, int j, int k) {
     const long long cell = i + static_cast<long long>(n[0]) * (j + static_cast<long long>(n[1]) * k);
     for (int c = 0; c < ppa; ++c)
@@ -90,9 +94,12 @@ void Simulation::seed() {
             x[ax] = idx[ax] * dx + (sub[ax] + 0.5 + jit) * d0;
           }
           if (!in_fluid(scene_, x) || solids_.distance(x) <= 0) continue;
-          particles_.push_back(x, fluid_velocity(scene_, x), m0, id);
+          if (pass == 0) ++count;
+          else particles_.push_back(x, fluid_velocity(scene_, x), m0, id);
         }
   });
+  if (pass == 0) particles_.reserve(count);
+  }
 }
 
 double Simulation::stable_dt() const {
@@ -111,17 +118,16 @@ void Simulation::sort_by_cell() {
   // grid order. Ties keep their order, so the sort is stable.
   const Box3i own = dec_.owned(Stagger::Cell);
   const size_t np = particles_.size();
-  std::vector<int> key(np);
-  std::vector<size_t> count(static_cast<size_t>(own.volume()) + 1, 0);
-  for (size_t p = 0; p < np; ++p) {
+  auto key = [&](size_t p) {
     Index3 c = dec_.cell_of(particles_.position[p]);
     for (int a = 0; a < 3; ++a) c[a] = std::clamp(c[a], own.lo[a], own.hi[a] - 1);
-    key[p] = (c[0] - own.lo[0]) + own.extent(0) * ((c[1] - own.lo[1]) + own.extent(1) * (c[2] - own.lo[2]));
-    ++count[key[p] + 1];
-  }
-  for (size_t c = 1; c < count.size(); ++c) count[c] += count[c - 1];
-  std::vector<size_t> order(np);
-  for (size_t p = 0; p < np; ++p) order[count[key[p]]++] = p;
+    return (c[0] - own.lo[0]) + own.extent(0) * ((c[1] - own.lo[1]) + own.extent(1) * (c[2] - own.lo[2]));
+  };
+  std::vector<unsigned> start(static_cast<size_t>(own.volume()) + 1, 0);
+  for (size_t p = 0; p < np; ++p) ++start[key(p) + 1];
+  for (size_t c = 1; c < start.size(); ++c) start[c] += start[c - 1];
+  std::vector<unsigned> order(np);
+  for (size_t p = 0; p < np; ++p) order[start[key(p)]++] = static_cast<unsigned>(p);
   particles_.permute(order);
 }
 
@@ -173,7 +179,7 @@ void Simulation::step(double dt) {
     for (int a = 0; a < 3; ++a) {
       Field& ua = u_[a];
       for_each(ua.ghosted(), [&](int i, int j, int k) {
-        if (weights_[a](i, j, k) <= 0) return;
+        if (weights_(a, i, j, k) <= 0) return;
         Index3 lo{i, j, k};
         lo[a] -= 1;
         const bool l = phi_.ghosted().contains(lo[0], lo[1], lo[2]) && phi_(lo[0], lo[1], lo[2]) < 0;

@@ -101,7 +101,9 @@ double fraction_inside(double bl, double br, double tr, double tl) {
 }
 
 FaceWeights compute_face_weights(const SolidGeometry& solids, const Decomposition& dec) {
-  FaceWeights w;
+  FaceWeights result(dec.geometry().cells);
+  if (!solids.has_solids()) return result;
+  std::array<BasicField<float>, 3> w;
   const double dx = dec.geometry().dx;
   const Index3& n = dec.geometry().cells;
   for (int a = 0; a < 3; ++a) {
@@ -114,7 +116,6 @@ FaceWeights compute_face_weights(const SolidGeometry& solids, const Decompositio
         w[a](i, j, k) = 0.0f;
         return;
       }
-      if (!solids.has_solids()) return;
       // Corners of the face, counter-clockwise in the (b, c) plane.
       auto corner = [&](int db, int dc) {
         Vec3 x{idx[0] * dx, idx[1] * dx, idx[2] * dx};
@@ -126,7 +127,8 @@ FaceWeights compute_face_weights(const SolidGeometry& solids, const Decompositio
       w[a](i, j, k) = static_cast<float>(std::clamp(1.0 - solid, 0.0, 1.0));
     });
   }
-  return w;
+  result.store(std::move(w));
+  return result;
 }
 
 }  // namespace ghostflip

@@ -33,8 +33,27 @@ class SolidGeometry {
 
 /// Open fraction of each MAC face (1 = fully fluid, 0 = closed), for the
 /// variational pressure boundary. Domain boundary faces are closed walls.
-/// Computed on the whole ghosted box, so no halo exchange is needed.
-using FaceWeights = std::array<BasicField<float>, 3>;
+/// Stored (on the whole ghosted box, so no halo exchange is needed) only when
+/// the scene has solids; without them the weight is 0 on the walls and 1
+/// elsewhere and costs no memory.
+class FaceWeights {
+ public:
+  FaceWeights() = default;
+  explicit FaceWeights(const Index3& cells) : cells_(cells) {}
+  float operator()(int a, int i, int j, int k) const {
+    if (stored_) return w_[a](i, j, k);
+    const int idx = a == 0 ? i : (a == 1 ? j : k);
+    return idx == 0 || idx == cells_[a] ? 0.0f : 1.0f;
+  }
+  bool stored() const { return stored_; }
+  BasicField<float>& field(int a) { return w_[a]; }
+  void store(std::array<BasicField<float>, 3> w) { w_ = std::move(w); stored_ = true; }
+
+ private:
+  Index3 cells_{0, 0, 0};
+  bool stored_ = false;
+  std::array<BasicField<float>, 3> w_;
+};
 FaceWeights compute_face_weights(const SolidGeometry& solids, const Decomposition& dec);
 
 /// Fraction of a unit square inside (phi < 0), from the signed distance at its
