@@ -97,6 +97,11 @@ class Decomposition {
   long long exscan(long long v) const;
   /// Element-wise global sum of a small array.
   void sum(double* v, int n) const;
+  /// Element-wise global sum of integers.
+  void sum(long long* v, int n) const;
+  /// Every rank's bytes, concatenated in rank order, on every rank. Collective;
+  /// for small lists that a stage must process identically everywhere.
+  std::vector<char> allgather(const std::vector<char>& mine) const;
   void barrier() const;
 
  private:

@@ -38,6 +38,18 @@ long long Decomposition::exscan(long long v) const {
   if (rank_ == 0) r = 0;  // MPI_Exscan leaves rank 0's result undefined
   return r;
 }
+void Decomposition::sum(long long* v, int n) const {
+  MPI_Allreduce(MPI_IN_PLACE, v, n, MPI_LONG_LONG, MPI_SUM, comm_);
+}
+std::vector<char> Decomposition::allgather(const std::vector<char>& mine) const {
+  int n = static_cast<int>(mine.size());
+  std::vector<int> counts(size_), displs(size_ + 1, 0);
+  MPI_Allgather(&n, 1, MPI_INT, counts.data(), 1, MPI_INT, comm_);
+  for (int r = 0; r < size_; ++r) displs[r + 1] = displs[r] + counts[r];
+  std::vector<char> all(static_cast<size_t>(displs[size_]));
+  MPI_Allgatherv(mine.data(), n, MPI_BYTE, all.data(), counts.data(), displs.data(), MPI_BYTE, comm_);
+  return all;
+}
 void Decomposition::barrier() const { MPI_Barrier(comm_); }
 
 }  // namespace ghostflip

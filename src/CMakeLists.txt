@@ -6,6 +6,7 @@ add_library(ghostflip_core
   grid/liquid.cpp
   transfer/transfer.cpp
   pressure/pressure.cpp
+  sheets/sheets.cpp
   sim/simulation.cpp
   io/frame_writer.cpp)
 target_include_directories(ghostflip_core PUBLIC ${PROJECT_SOURCE_DIR} ${HDF5_INCLUDE_DIRS})

@@ -93,18 +93,24 @@ int run(const Args& args, int rank) {
     std::printf("  output: %s\n", scene.output_folder.c_str());
     std::fflush(stdout);
   }
-  std::unique_ptr<FrameWriter> writer = std::make_unique<FrameWriter>(scene, dec);
+  std::unique_ptr<FrameWriter> writer = std::make_unique<FrameWriter>(scene, dec, sim.stage_stat_names());
 
   const int frames = std::max(1, static_cast<int>(std::ceil(scene.end_time * scene.fps - 1e-9)));
   const auto t_start = std::chrono::steady_clock::now();
-  auto row = [&](int frame, double t, long long substeps, double its, double wall, const StepStats& s) {
+  auto row = [&](int frame, double t, long long substeps, double its, double wall, const StepStats& s,
+                 const std::vector<double>& extra) {
     char b[512];
     std::snprintf(b, sizeof b, "%d,%.9g,%lld,%lld,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.4g,%.4g", frame, t, substeps,
                   s.particles, s.total_mass, s.kinetic_energy, s.com.x, s.com.y, s.com.z, s.max_speed, its, wall);
-    return std::string(b);
+    std::string r = b;
+    for (double v : extra) {
+      std::snprintf(b, sizeof b, ",%.17g", v);
+      r += b;
+    }
+    return r;
   };
   if (scene.write_frames) writer->write(sim, 0, 0.0);
-  writer->append_stats(row(0, 0.0, 0, 0, 0, st));
+  writer->append_stats(row(0, 0.0, 0, 0, 0, st, sim.take_stage_stats()));
 
   double t = 0;
   for (int frame = 1; frame <= frames; ++frame) {
@@ -127,7 +133,8 @@ int run(const Args& args, int rank) {
     const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - f_start).count();
     const double mean_its = substeps ? double(its) / substeps : 0.0;
     if (scene.write_frames) writer->write(sim, frame, t);
-    writer->append_stats(row(frame, t, substeps, mean_its, wall, st));
+    const std::vector<double> extra = sim.take_stage_stats();
+    writer->append_stats(row(frame, t, substeps, mean_its, wall, st, extra));
     if (rank == 0) {
       const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
       const double eta = elapsed / frame * (frames - frame);
@@ -135,6 +142,10 @@ int run(const Args& args, int rank) {
                   "max_speed=%.4g  its/solve=%.1f  wall=%.2fs  ETA %s\n",
                   frame, frames, t, substeps, st.particles, st.total_mass, st.kinetic_energy, st.com.x, st.com.y,
                   st.com.z, st.max_speed, mean_its, wall, format_seconds(eta).c_str());
+      if (!extra.empty()) {
+        std::printf("           sheets: thin=%.0f inserted=%.0f removed=%.0f%s\n", extra[0], extra[1], extra[2],
+                    extra[3] > 0 ? "  (particle budget sheets.max_particles reached: insertion limited)" : "");
+      }
       std::fflush(stdout);
     }
     if (scene.max_steps > 0 && sim.steps() >= scene.max_steps) break;

@@ -18,6 +18,10 @@ const Events& Events::get() {
     PetscLogEventRegister("gfPressureSolve", cid, &ev.pressure_solve);
     PetscLogEventRegister("gfG2P", cid, &ev.g2p);
     PetscLogEventRegister("gfOutput", cid, &ev.output);
+    PetscLogEventRegister("gfSheetCovariance", cid, &ev.sheet_covariance);
+    PetscLogEventRegister("gfSheetCandidates", cid, &ev.sheet_candidates);
+    PetscLogEventRegister("gfSheetInsertion", cid, &ev.sheet_insertion);
+    PetscLogEventRegister("gfSheetRemoval", cid, &ev.sheet_removal);
     return ev;
   }();
   return e;

@@ -98,7 +98,7 @@ const char* FrameWriter::stats_header() {
          "wall_seconds";
 }
 
-FrameWriter::FrameWriter(const Scene& scene, const Decomposition& dec)
+FrameWriter::FrameWriter(const Scene& scene, const Decomposition& dec, const std::vector<std::string>& extra_columns)
     : scene_(scene), dec_(dec), folder_(scene.output_folder) {
   int ok = 1;
   std::string err;
@@ -111,7 +111,10 @@ FrameWriter::FrameWriter(const Scene& scene, const Decomposition& dec)
                           n.ends_with(".xmf") || n == "stats.csv" || n == "stats.csv.tmp";
         if (ours) fs::remove(e.path());
       }
-      std::ofstream(folder_ + "/stats.csv") << stats_header() << "\n";
+      std::ofstream csv(folder_ + "/stats.csv");
+      csv << stats_header();
+      for (const auto& c : extra_columns) csv << "," << c;
+      csv << "\n";
     } catch (const std::exception& e) {
       ok = 0;
       err = e.what();
@@ -196,6 +199,8 @@ void FrameWriter::write(const Simulation& sim, int frame, double t) {
   MPI_Bcast(&ok, 1, MPI_INT, 0, dec_.comm());
   if (!ok) throw std::runtime_error("cannot rename " + tmp_path);
   frames_.push_back({frame, t, total, name, grid});
+  attributes_.clear();
+  for (size_t a = 0; a < p.attribute_count(); ++a) attributes_.push_back(p.attribute_name(a));
   if (dec_.rank() == 0) write_xdmf();
 }
 
@@ -233,6 +238,9 @@ void FrameWriter::write_xdmf() const {
           << "</Attribute>\n"
           << "    <Attribute Name=\"rank\" AttributeType=\"Scalar\" Center=\"Node\">" << item("rank", "Int", 4, 1)
           << "</Attribute>\n";
+        for (const auto& a : attributes_)
+          x << "    <Attribute Name=\"" << a << "\" AttributeType=\"Scalar\" Center=\"Node\">"
+            << item(a.c_str(), "Float", 8, 1) << "</Attribute>\n";
       } else {
         x << "    <Topology TopologyType=\"3DCoRectMesh\" Dimensions=\"" << n[2] + 1 << " " << n[1] + 1 << " "
           << n[0] + 1 << "\"/>\n"

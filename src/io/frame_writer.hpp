@@ -22,7 +22,8 @@ class FrameWriter {
  public:
   /// Collective. Prepares the output folder: creates it, removes the files of
   /// an earlier run of this writer there (frame_*.h5, *.xmf, stats.csv).
-  FrameWriter(const Scene& scene, const Decomposition& dec);
+  /// extra_columns: stats.csv columns of the stages, after the core ones.
+  FrameWriter(const Scene& scene, const Decomposition& dec, const std::vector<std::string>& extra_columns = {});
 
   /// Writes frame `frame` at time t. Collective.
   void write(const Simulation& sim, int frame, double t);
@@ -39,6 +40,7 @@ class FrameWriter {
   const Decomposition& dec_;
   std::string folder_;
   std::vector<FrameRecord> frames_;
+  std::vector<std::string> attributes_;  ///< stage attributes of the particles
 };
 
 }  // namespace ghostflip

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <memory>
+#include <string>
 
 #include "src/core/events.hpp"
 #include "src/core/petsc_check.hpp"
@@ -16,7 +17,51 @@ PressureSolver::PressureSolver(const Decomposition& dec, double theta_min) : dec
   PetscBool set = PETSC_FALSE;
   GF_PETSC(PetscOptionsHasName(nullptr, "pressure_", "-sub_pc_type", &set));
   if (!set) GF_PETSC(PetscOptionsSetValue(nullptr, "-pressure_sub_pc_type", "icc"));
+  char type[64] = "";
+  GF_PETSC(PetscOptionsGetString(nullptr, "pressure_", "-pc_type", type, sizeof type, &set));
+  if (set && std::string(type) == PCMG) setup_geometric_mg();
   create_ksp();
+}
+
+void PressureSolver::setup_geometric_mg() {
+  // Geometric multigrid on the DMDA hierarchy (PCMG with Galerkin coarse
+  // operators, in the spirit of McAdams et al. 2010): PCMG needs the
+  // operator in the DMDA's layout, so in this mode every owned cell is a row
+  // (cells off the liquid get identity rows) and a width-1 cell DMDA with the
+  // solver's ownership ranges provides DMCoarsen and the interpolation.
+  // Cell-centred grids coarsen by 2 with piecewise-constant (Q0) transfer.
+  full_box_ = true;
+  DM cell = dec_.dm(Stagger::Cell);
+  PetscInt m, nn, p;
+  GF_PETSC(DMDAGetInfo(cell, nullptr, nullptr, nullptr, nullptr, &m, &nn, &p, nullptr, nullptr, nullptr, nullptr,
+                       nullptr, nullptr));
+  const PetscInt* r[3];
+  GF_PETSC(DMDAGetOwnershipRanges(cell, &r[0], &r[1], &r[2]));
+  const Index3& n = dec_.geometry().cells;
+  GF_PETSC(DMDACreate3d(dec_.comm(), DM_BOUNDARY_NONE, DM_BOUNDARY_NONE, DM_BOUNDARY_NONE, DMDA_STENCIL_STAR, n[0],
+                        n[1], n[2], m, nn, p, 1, 1, r[0], r[1], r[2], &mg_dm_));
+  GF_PETSC(DMSetUp(mg_dm_));
+  GF_PETSC(DMDASetInterpolationType(mg_dm_, DMDA_Q0));
+  // Levels: halve while every extent (global and per rank) stays even and
+  // the coarse blocks keep at least 2 cells per rank and axis.
+  int levels = 1;
+  std::array<std::vector<int>, 3> ext;
+  const PetscInt procs[3] = {m, nn, p};
+  for (int a = 0; a < 3; ++a) ext[a].assign(r[a], r[a] + procs[a]);
+  for (;;) {
+    bool ok = levels < 8;
+    for (int a = 0; a < 3 && ok; ++a)
+      for (int e : ext[a]) ok = ok && e % 2 == 0 && e / 2 >= 2;
+    if (!ok) break;
+    for (auto& v : ext)
+      for (int& e : v) e /= 2;
+    ++levels;
+  }
+  PetscBool set = PETSC_FALSE;
+  GF_PETSC(PetscOptionsHasName(nullptr, "pressure_", "-pc_mg_levels", &set));
+  if (!set) GF_PETSC(PetscOptionsSetValue(nullptr, "-pressure_pc_mg_levels", std::to_string(levels).c_str()));
+  GF_PETSC(PetscOptionsHasName(nullptr, "pressure_", "-pc_mg_galerkin", &set));
+  if (!set) GF_PETSC(PetscOptionsSetValue(nullptr, "-pressure_pc_mg_galerkin", "both"));
 }
 
 void PressureSolver::create_ksp() {
@@ -31,11 +76,16 @@ void PressureSolver::create_ksp() {
   GF_PETSC(KSPSetTolerances(ksp_, 1e-6, 1e-30, PETSC_DEFAULT, 1000));
   GF_PETSC(KSPSetInitialGuessNonzero(ksp_, PETSC_TRUE));
   GF_PETSC(KSPSetNormType(ksp_, KSP_NORM_UNPRECONDITIONED));
+  if (mg_dm_) {
+    GF_PETSC(KSPSetDM(ksp_, mg_dm_));
+    GF_PETSC(KSPSetDMActive(ksp_, PETSC_FALSE));  // the operator is ours; the DM gives the hierarchy
+  }
   GF_PETSC(KSPSetFromOptions(ksp_));
 }
 
 PressureSolver::~PressureSolver() {
   if (ksp_) KSPDestroy(&ksp_);
+  if (mg_dm_) DMDestroy(&mg_dm_);
 }
 
 namespace {
@@ -66,18 +116,23 @@ ProjectionStats PressureSolver::project(MacField& u, const Field& phi, const Fac
     }
     return false;
   };
+  // index: the matrix row of a cell (-1: none). Liquid-only numbering by
+  // default; every owned cell in DMDA order for geometric multigrid.
   Field index = dec_.make_field(Stagger::Cell, -1.0);
-  long long local = 0;
-  for_each(own, [&](int i, int j, int k) { if (is_unknown(i, j, k)) index(i, j, k) = 0, ++local; });
-  const long long first = dec_.exscan(local);
-  st.unknowns = dec_.sum(local);
+  long long liquid = 0;
+  for_each(own, [&](int i, int j, int k) { liquid += is_unknown(i, j, k); });
+  st.unknowns = dec_.sum(liquid);
   if (st.unknowns == 0) {  // no liquid cell: nothing to project
     q.fill(0);
     return st;
   }
+  const long long local = full_box_ ? own.volume() : liquid;
+  const long long rows = dec_.sum(local);
   {
-    long long next = first;
-    for_each(own, [&](int i, int j, int k) { if (index(i, j, k) >= 0) index(i, j, k) = static_cast<double>(next++); });
+    long long next = dec_.exscan(local);
+    for_each(own, [&](int i, int j, int k) {
+      if (full_box_ || is_unknown(i, j, k)) index(i, j, k) = static_cast<double>(next++);
+    });
   }
   dec_.fill_halo(index);
 
@@ -105,9 +160,13 @@ ProjectionStats PressureSolver::project(MacField& u, const Field& phi, const Fac
     long long r = 0;
     for_each(own, [&](int i, int j, int k) {
       if (index(i, j, k) < 0) return;
+      if (!is_unknown(i, j, k)) {  // identity row (geometric multigrid layout)
+        ++r;
+        return;
+      }
       for_faces(i, j, k, [&](int a, const Index3& f, const Index3& nb, double) {
         if (w(a, f[0], f[1], f[2]) <= 0 || !in_domain(nb)) return;
-        if (index(nb[0], nb[1], nb[2]) >= 0) {
+        if (is_unknown(nb[0], nb[1], nb[2])) {
           if (own.contains(nb[0], nb[1], nb[2])) ++d_nnz[r]; else ++o_nnz[r];
         } else {
           ++surface_faces;
@@ -120,7 +179,7 @@ ProjectionStats PressureSolver::project(MacField& u, const Field& phi, const Fac
 
   Mat A;
   Vec b, x;
-  GF_PETSC(MatCreateAIJ(dec_.comm(), local, local, st.unknowns, st.unknowns, 0, d_nnz.data(), 0, o_nnz.data(), &A));
+  GF_PETSC(MatCreateAIJ(dec_.comm(), local, local, rows, rows, 0, d_nnz.data(), 0, o_nnz.data(), &A));
   GF_PETSC(MatSetOption(A, MAT_SPD, PETSC_TRUE));
   GF_PETSC(MatCreateVecs(A, &x, &b));
   {
@@ -134,6 +193,14 @@ ProjectionStats PressureSolver::project(MacField& u, const Field& phi, const Fac
     for_each(own, [&](int i, int j, int k) {
       if (index(i, j, k) < 0) return;
       const PetscInt row = static_cast<PetscInt>(index(i, j, k));
+      if (!is_unknown(i, j, k)) {
+        const PetscScalar one = 1.0;
+        GF_PETSC(MatSetValues(A, 1, &row, 1, &row, &one, INSERT_VALUES));
+        bb[r] = 0;
+        xx[r] = 0;
+        ++r;
+        return;
+      }
       int nc = 1;
       double diag = 0, div = 0;
       for_faces(i, j, k, [&](int a, const Index3& f, const Index3& nb, double sign) {
@@ -141,10 +208,9 @@ ProjectionStats PressureSolver::project(MacField& u, const Field& phi, const Fac
         if (wf <= 0) return;
         div += sign * wf * u[a](f[0], f[1], f[2]);
         if (!in_domain(nb)) return;
-        const double col = index(nb[0], nb[1], nb[2]);
-        if (col >= 0) {
+        if (is_unknown(nb[0], nb[1], nb[2])) {
           diag += wf;
-          cols[nc] = static_cast<PetscInt>(col);
+          cols[nc] = static_cast<PetscInt>(index(nb[0], nb[1], nb[2]));
           vals[nc++] = -wf;
         } else {
           diag += wf / theta(phi(nb[0], nb[1], nb[2]), dx, theta_min_);
@@ -163,8 +229,23 @@ ProjectionStats PressureSolver::project(MacField& u, const Field& phi, const Fac
   GF_PETSC(MatAssemblyBegin(A, MAT_FINAL_ASSEMBLY));
   GF_PETSC(MatAssemblyEnd(A, MAT_FINAL_ASSEMBLY));
   if (st.singular) {
+    // Constant pressure over the liquid: the constant vector, or in the
+    // multigrid layout the indicator of the liquid rows.
     MatNullSpace ns;
-    GF_PETSC(MatNullSpaceCreate(dec_.comm(), PETSC_TRUE, 0, nullptr, &ns));
+    if (full_box_) {
+      Vec z;
+      GF_PETSC(VecDuplicate(x, &z));
+      PetscScalar* zz;
+      GF_PETSC(VecGetArray(z, &zz));
+      long long r = 0;
+      for_each(own, [&](int i, int j, int k) { zz[r++] = is_unknown(i, j, k) ? 1.0 : 0.0; });
+      GF_PETSC(VecRestoreArray(z, &zz));
+      GF_PETSC(VecNormalize(z, nullptr));
+      GF_PETSC(MatNullSpaceCreate(dec_.comm(), PETSC_FALSE, 1, &z, &ns));
+      GF_PETSC(VecDestroy(&z));
+    } else {
+      GF_PETSC(MatNullSpaceCreate(dec_.comm(), PETSC_TRUE, 0, nullptr, &ns));
+    }
     GF_PETSC(MatSetNullSpace(A, ns));
     GF_PETSC(MatNullSpaceRemove(ns, b));
     GF_PETSC(MatNullSpaceDestroy(&ns));
@@ -201,7 +282,9 @@ ProjectionStats PressureSolver::project(MacField& u, const Field& phi, const Fac
     GF_PETSC(VecGetArrayRead(x, &xx));
     long long r = 0;
     for_each(own, [&](int i, int j, int k) {
-      if (index(i, j, k) >= 0) q(i, j, k) = xx[r++];
+      if (index(i, j, k) < 0) return;
+      const double v = xx[r++];
+      if (is_unknown(i, j, k)) q(i, j, k) = v;
     });
     GF_PETSC(VecRestoreArrayRead(x, &xx));
   }

@@ -54,9 +54,12 @@ class PressureSolver {
 
  private:
   void create_ksp();
+  void setup_geometric_mg();
   const Decomposition& dec_;
   double theta_min_;
   KSP ksp_ = nullptr;
+  bool full_box_ = false;  ///< every owned cell is a row (geometric multigrid)
+  DM mg_dm_ = nullptr;     ///< width-1 cell DMDA giving PCMG its hierarchy
   long long solves_ = 0;
 };
 

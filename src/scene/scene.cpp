@@ -1,6 +1,7 @@
 #include "src/scene/scene.hpp"
 
 #include <cmath>
+#include <algorithm>
 #include <fstream>
 #include <set>
 #include <sstream>
@@ -325,6 +326,29 @@ Scene load_scene(const std::string& file, const std::vector<std::string>& overri
       s.solid_spheres.push_back(ss);
     }
   }
+  // effects = [...] and [sheets]
+  if (const toml::node* e = r.find(root, "", "effects")) {
+    const toml::array* a = e->as_array();
+    if (!a) r.fail("effects", "an array of effect names (\"thin_sheets\")", e);
+    for (const auto& el : *a) {
+      const auto v = el.value<std::string>();
+      if (!v || *v != "thin_sheets") r.fail("effects", "effect names among \"thin_sheets\"", &el);
+      s.effects.push_back(*v);
+    }
+  }
+  s.thin_sheets = std::find(s.effects.begin(), s.effects.end(), "thin_sheets") != s.effects.end();
+  if (const toml::table* t = r.table(root, "", "sheets")) {
+    if (!s.thin_sheets) r.fail("sheets", "only with effects = [\"thin_sheets\", ...]");
+    SheetParams& q = s.sheets;
+    q.alpha1 = r.number(*t, "sheets", "alpha1", q.alpha1, 0, 10, true);
+    q.alpha2 = r.number(*t, "sheets", "alpha2", q.alpha2, 0, 1, true);
+    q.alpha4 = r.number(*t, "sheets", "alpha4", q.alpha4, 0, q.alpha1, true);
+    q.alpha3 = r.number(*t, "sheets", "alpha3", q.alpha3, 0, q.alpha4, true);
+    q.alpha6 = r.number(*t, "sheets", "alpha6", q.alpha6, 0, 100, true);
+    q.alpha7 = r.number(*t, "sheets", "alpha7", q.alpha7, 0, q.alpha3, true);
+    q.removal_both = r.string(*t, "sheets", "removal", "either", {"either", "both"}) == "both";
+    q.max_particles = r.integer(*t, "sheets", "max_particles", 0, 0, (1LL << 40));
+  }
   // [output]
   s.output_folder = "out/" + s.name;
   if (const toml::table* t = r.table(root, "", "output")) {
@@ -375,6 +399,15 @@ std::string scene_keys_help() {
   [[fluid.sphere]] center, radius, velocity   a ball of liquid
   [[solid.box]]    min, max              a static solid box
   [[solid.sphere]] center, radius        a static solid sphere
+  effects                stages to run: "thin_sheets" (default none)
+  [sheets]  alpha1       W_smooth radius of covariance and density, units of d0 (default 4.0)
+            alpha2       thin when sigma3 <= alpha2 sigma1 (default 0.2)
+            alpha3       minimum pair distance / empty radius of a candidate, units of d0 (default 0.8)
+            alpha4       maximum pair distance, units of d0, <= alpha1 (default 3.5)
+            alpha6       removal density threshold, times rho0 (default 0.2)
+            alpha7       removal distance, units of d0, < alpha3 (default 0.2)
+            removal      "either" (Eq. 13 or Eq. 14) or "both" (default either)
+            max_particles  particle budget, 0 = none (default 0)
   [output]  folder       output folder (default out/<name>)
             frames       write HDF5 + XDMF frames (default true)
             grid         grid fields per frame: any of "pressure", "divergence", "liquid"

@@ -21,6 +21,18 @@ struct FluidSphere { Vec3 center; double radius = 0; Vec3 velocity; };
 struct SolidBox { Vec3 lo, hi; };
 struct SolidSphere { Vec3 center; double radius = 0; };
 
+/// Parameters of the thin-sheet stage (paper Table 1; lengths in units of d0).
+struct SheetParams {
+  double alpha1 = 4.0;  ///< W_smooth radius of covariance and density (Eq. 1-3, 11)
+  double alpha2 = 0.2;  ///< thin when sigma3 <= alpha2 * sigma1
+  double alpha3 = 0.8;  ///< minimum pair distance, empty radius around a candidate (Eq. 5, 6)
+  double alpha4 = 3.5;  ///< maximum pair distance (Eq. 5)
+  double alpha6 = 0.2;  ///< removal density threshold, times rho0 (Eq. 13)
+  double alpha7 = 0.2;  ///< removal distance (Eq. 14)
+  bool removal_both = false;  ///< remove only when Eq. 13 and Eq. 14 hold (default: either)
+  long long max_particles = 0;  ///< particle budget, 0 = none
+};
+
 /// P2G kernel: trilinear hat, or the paper's W_sharp (Eq. 12).
 enum class Kernel { Trilinear, Sharp };
 
@@ -48,6 +60,9 @@ struct Scene {
   bool write_frames = true;     ///< HDF5 + XDMF per frame
   bool grid_pressure = false, grid_divergence = false, grid_liquid = false;
   long long max_steps = 0;      ///< stop after this many substeps (0: no limit)
+  std::vector<std::string> effects;  ///< stages the scene asks for
+  bool thin_sheets = false;     ///< effect "thin_sheets" (paper section 3.1)
+  SheetParams sheets;
 
   /// Initial particle spacing d0 = dx / particles_per_axis.
   double d0() const { return grid.dx / particles_per_axis; }

@@ -56,7 +56,28 @@ Simulation::Simulation(const Scene& scene, const Decomposition& dec)
   kernel_.clamp = scene.sharp_clamp;
   extrapolation_layers_ = std::min(dec.halo(), static_cast<int>(std::ceil(scene.cfl)) + 2);
   seed();
+  if (scene.thin_sheets) {
+    sheets_ = std::make_unique<SheetStage>(scene, dec, particles_);
+    sheets_->set_valid_position([this](const Vec3& x) { return solids_.distance(x) > 1e-3 * scene_.grid.dx; });
+  }
   update_liquid();  // frame 0 shows the liquid cells too
+}
+
+std::vector<std::string> Simulation::stage_stat_names() const {
+  if (!sheets_) return {};
+  return {"thin", "inserted", "removed", "budget_reached"};
+}
+
+std::vector<double> Simulation::take_stage_stats() {
+  if (!sheets_) return {};
+  long long thin = 0;
+  const long slot = particles_.find_attribute("thin");
+  for (double t : particles_.attribute(slot)) thin += t != 0;
+  std::vector<double> v{static_cast<double>(dec_.sum(thin)), static_cast<double>(frame_inserted_),
+                        static_cast<double>(frame_removed_), frame_budget_ ? 1.0 : 0.0};
+  frame_inserted_ = frame_removed_ = 0;
+  frame_budget_ = false;
+  return v;
 }
 
 void Simulation::update_liquid() {
@@ -146,6 +167,12 @@ void Simulation::advect(double dt) {
 void Simulation::step(double dt) {
   const Events& ev = Events::get();
   const double dx = scene_.grid.dx;
+  if (sheets_) {  // paper section 3, steps 1-4: thin particles, candidates, insertion, removal
+    const SheetReport r = sheets_->run(particles_);
+    frame_inserted_ += r.inserted;
+    frame_removed_ += r.removed;
+    frame_budget_ = frame_budget_ || r.budget_reached;
+  }
   update_liquid();
   {
     Phase ph(ev.p2g);

@@ -8,6 +8,7 @@
 #include "src/grid/mac.hpp"
 #include "src/pressure/pressure.hpp"
 #include "src/scene/scene.hpp"
+#include "src/sheets/sheets.hpp"
 #include "src/solids/solids.hpp"
 #include "src/transfer/transfer.hpp"
 
@@ -55,6 +56,12 @@ class Simulation {
   void pressure_field(Field& p) const;
   void divergence_field(Field& div) const;
   double time() const { return time_; }
+  /// The thin-sheet stage, or null when the scene does not name thin_sheets.
+  const SheetStage* sheets() const { return sheets_.get(); }
+  /// Extra stats.csv columns of the stages that run (names, then values since
+  /// the last call to take_stage_stats). Collective for the values.
+  std::vector<std::string> stage_stat_names() const;
+  std::vector<double> take_stage_stats();
   long long steps() const { return steps_; }
 
  private:
@@ -77,6 +84,9 @@ class Simulation {
   double time_ = 0, last_dt_ = 0;
   long long steps_ = 0;
   int extrapolation_layers_ = 3;
+  std::unique_ptr<SheetStage> sheets_;
+  long long frame_inserted_ = 0, frame_removed_ = 0;
+  bool frame_budget_ = false;
 };
 
 }  // namespace ghostflip

@@ -5,6 +5,7 @@
 
 #include <cmath>
 #include <random>
+#include <string>
 
 #include "src/pressure/pressure.hpp"
 #include "tests/common/test_scene.hpp"
@@ -23,7 +24,23 @@ max = [1.0, 1.0, 1.0]
 )";
 }  // namespace
 
-TEST(Pressure, UniformInflowInClosedBoxProjectsToZero) {
+// Each case runs with the default (liquid-only matrix) and with geometric
+// multigrid (every owned cell a row, identity rows off the liquid, the null
+// space as the liquid indicator), which must give the same projection.
+class Pressure : public ::testing::TestWithParam<const char*> {
+ protected:
+  void SetUp() override {
+    if (std::string(GetParam()) != "default") PetscOptionsSetValue(nullptr, "-pressure_pc_type", GetParam());
+  }
+  void TearDown() override {
+    PetscOptionsClearValue(nullptr, "-pressure_pc_type");
+    PetscOptionsClearValue(nullptr, "-pressure_pc_mg_levels");
+    PetscOptionsClearValue(nullptr, "-pressure_pc_mg_galerkin");
+  }
+};
+INSTANTIATE_TEST_SUITE_P(Preconditioners, Pressure, ::testing::Values("default", "mg"));
+
+TEST_P(Pressure, UniformInflowInClosedBoxProjectsToZero) {
   PetscOptionsSetValue(nullptr, "-pressure_ksp_rtol", "1e-12");
   const Scene s = test::scene_from_text(kBox);
   Decomposition dec(PETSC_COMM_WORLD, s.grid, 2);
@@ -55,7 +72,7 @@ TEST(Pressure, UniformInflowInClosedBoxProjectsToZero) {
   PetscOptionsClearValue(nullptr, "-pressure_ksp_rtol");
 }
 
-TEST(Pressure, FreeSurfaceDivergenceAtSolverTolerance) {
+TEST_P(Pressure, FreeSurfaceDivergenceAtSolverTolerance) {
   const double rtol = 1e-10;
   PetscOptionsSetValue(nullptr, "-pressure_ksp_rtol", "1e-10");
   const Scene s = test::scene_from_text(kBox, {"solid.sphere=[{center=[0.5,0.3,0.5],radius=0.18}]"});

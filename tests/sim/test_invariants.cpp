@@ -29,7 +29,7 @@ center = [0.8, 0.6, 0.5]
 radius = 0.12
 )";
 
-void run_and_check(const Scene& s, int steps) {
+void run_and_check(const Scene& s, int steps, double mass_rtol = 8 * 2.2e-16) {
   Decomposition dec(PETSC_COMM_WORLD, s.grid, required_halo(s));
   Simulation sim(s, dec);
   const StepStats s0 = sim.stats();
@@ -38,10 +38,10 @@ void run_and_check(const Scene& s, int steps) {
   for (int n = 0; n < steps; ++n) {
     sim.step(sim.stable_dt());
     const StepStats st = sim.stats();
-    ASSERT_EQ(st.particles, s0.particles) << "step " << n;
+    if (!s.thin_sheets) ASSERT_EQ(st.particles, s0.particles) << "step " << n;
     // Masses never change; the sum differs only by summation order (Kahan
     // locally, one add per rank): a few ulps of the total.
-    ASSERT_NEAR(st.total_mass, s0.total_mass, 8 * 2.2e-16 * s0.total_mass) << "step " << n;
+    ASSERT_NEAR(st.total_mass, s0.total_mass, mass_rtol * s0.total_mass) << "step " << n;
     long long bad = 0, foreign = 0, nonfinite = 0;
     const Particles& p = sim.particles();
     for (size_t q = 0; q < p.size(); ++q) {
@@ -66,4 +66,12 @@ TEST(Invariants, DamBreakWithSolidsTrilinear) {
 TEST(Invariants, DamBreakWithSolidsSharpKernel) {
   const Scene s = test::scene_from_text(kDamBreakWithSolids, {"flip.kernel=sharp"});
   run_and_check(s, 30);
+}
+
+TEST(Invariants, DamBreakWithThinSheets) {
+  // Insertions move mass by products of 1/3 and 2/3 and removals give it back:
+  // the total changes by round-off only, a few ulps per moved mass per step
+  // (1e-13 relative bounds 60 steps of that).
+  const Scene s = test::scene_from_text(kDamBreakWithSolids, {"effects=[\"thin_sheets\"]"});
+  run_and_check(s, 60, 1e-13);
 }

@@ -1,0 +1,306 @@
+#include "src/sheets/sheets.hpp"
+
+#include <Eigen/Eigenvalues>
+
+#include <algorithm>
+#include <cstring>
+#include <numeric>
+#include <set>
+#include <tuple>
+#include <unordered_map>
+#include <unordered_set>
+
+#include "src/core/events.hpp"
+#include "src/particles/neighbour_grid.hpp"
+
+namespace ghostflip {
+namespace {
+
+/// Positions of the owned particles followed by the halo copies.
+std::vector<const Vec3*> all_points(const Particles& p, const Particles& halo) {
+  std::vector<const Vec3*> pts;
+  pts.reserve(p.size() + halo.size());
+  for (const Vec3& x : p.position) pts.push_back(&x);
+  for (const Vec3& x : halo.position) pts.push_back(&x);
+  return pts;
+}
+
+/// A candidate midpoint (Eq. 5-7) with what the selection and insertion need.
+struct Candidate {
+  Vec3 m, pa, pb, ua, ub;
+  double rho = 0, ma = 0, mb = 0;
+  std::int64_t ia = 0, ib = 0;
+};
+
+template <class T>
+void append(std::vector<char>& buf, const T& v) {
+  const size_t o = buf.size();
+  buf.resize(o + sizeof(T));
+  std::memcpy(buf.data() + o, &v, sizeof(T));
+}
+template <class T>
+std::vector<T> unpack(const std::vector<char>& buf) {
+  std::vector<T> out(buf.size() / sizeof(T));
+  if (!out.empty()) std::memcpy(out.data(), buf.data(), out.size() * sizeof(T));
+  return out;
+}
+
+}  // namespace
+
+SheetStage::SheetStage(const Scene& scene, const Decomposition& dec, Particles& p)
+    : scene_(scene), dec_(dec), prm_(scene.sheets), d0_(scene.d0()) {
+  a_thin_ = p.add_attribute("thin");
+  a_ratio_ = p.add_attribute("sigma_ratio");
+  a_inserted_ = p.add_attribute("inserted");
+  a_src_a_ = p.add_attribute("source_a");
+  a_src_b_ = p.add_attribute("source_b");
+  a_share_ = p.add_attribute("share_a");
+  std::fill(p.attribute(a_src_a_).begin(), p.attribute(a_src_a_).end(), -1.0);
+  std::fill(p.attribute(a_src_b_).begin(), p.attribute(a_src_b_).end(), -1.0);
+  // rho0: Eq. 11 at a particle of the seeded lattice (spacing d0, mass m0).
+  const double h = prm_.alpha1 * d0_, m0 = scene.density * d0_ * d0_ * d0_;
+  const int R = static_cast<int>(std::ceil(prm_.alpha1));
+  for (int c = -R; c <= R; ++c)
+    for (int b = -R; b <= R; ++b)
+      for (int a = -R; a <= R; ++a) rho0_ += m0 * w_smooth(d0_ * d0_ * (a * a + b * b + c * c), h);
+  long long maxid = -1;
+  for (auto id : p.id) maxid = std::max<long long>(maxid, id);
+  next_id_ = dec.max(maxid) + 1;
+}
+
+void SheetStage::anisotropy(Particles& p, const Particles& halo) {
+  // Eq. 1-4: weighted mean and covariance of the neighbours under W_smooth of
+  // radius alpha1 d0, then its eigenvalues sigma1 >= sigma2 >= sigma3; the
+  // covariance is taken about the weighted mean (Eq. 2). Eq. 11: density.
+  const double h = prm_.alpha1 * d0_;
+  const auto pts = all_points(p, halo);
+  NeighbourGrid grid(pts, h);
+  density_.assign(p.size(), 0.0);
+  auto& thin = p.attribute(a_thin_);
+  auto& ratio = p.attribute(a_ratio_);
+  for (size_t i = 0; i < p.size(); ++i) {
+    const Vec3 xi = p.position[i];
+    double ws = 0, rho = 0;
+    Eigen::Vector3d s1 = Eigen::Vector3d::Zero();
+    Eigen::Matrix3d s2 = Eigen::Matrix3d::Zero();
+    grid.query(xi, h, [&](unsigned j, double d2) {
+      const double w = w_smooth(d2, h);
+      const double mj = j < p.size() ? p.mass[j] : halo.mass[j - p.size()];
+      rho += mj * w;
+      if (w <= 0) return;
+      const Vec3 d = *pts[j] - xi;
+      const Eigen::Vector3d e(d.x, d.y, d.z);
+      ws += w;
+      s1 += w * e;
+      s2 += w * e * e.transpose();
+    });
+    density_[i] = rho;
+    double r = 1.0;
+    if (ws > 0) {
+      const Eigen::Vector3d mean = s1 / ws;
+      const Eigen::Matrix3d C = s2 / ws - mean * mean.transpose();
+      Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(C, Eigen::EigenvaluesOnly);
+      const double s_max = es.eigenvalues()(2), s_min = std::max(0.0, es.eigenvalues()(0));
+      r = s_max > 0 ? s_min / s_max : 1.0;  // a lone particle is not a sheet
+    }
+    ratio[i] = r;
+    thin[i] = r <= prm_.alpha2 ? 1.0 : 0.0;
+  }
+}
+
+long long SheetStage::remove(Particles& p, const Particles& halo) {
+  // Eq. 13: rho > alpha6 rho0 and no longer thin; Eq. 14: closer than
+  // alpha7 d0 to another particle (of two close inserted particles only the
+  // newer one goes, so one stays).
+  const auto pts = all_points(p, halo);
+  NeighbourGrid grid(pts, std::max(prm_.alpha7 * d0_, 1e-12));
+  const auto& inserted = p.attribute(a_inserted_);
+  const long hins = halo.find_attribute("inserted");
+  struct Removal { std::int64_t id, a, b; double m, share; };
+  std::vector<char> mine;
+  for (size_t i = 0; i < p.size(); ++i) {
+    if (inserted[i] == 0) continue;
+    const bool eq13 = density_[i] > prm_.alpha6 * rho0_ && p.attribute(a_ratio_)[i] >= prm_.alpha2;
+    bool eq14 = false;
+    grid.query(p.position[i], prm_.alpha7 * d0_, [&](unsigned j, double d2) {
+      if (j == i || d2 >= std::pow(prm_.alpha7 * d0_, 2)) return;
+      const bool j_ins = j < p.size() ? inserted[j] != 0 : (hins >= 0 && halo.attribute(hins)[j - p.size()] != 0);
+      const std::int64_t idj = j < p.size() ? p.id[j] : halo.id[j - p.size()];
+      if (!j_ins || idj < p.id[i]) eq14 = true;
+    });
+    if (prm_.removal_both ? (eq13 && eq14) : (eq13 || eq14))
+      append(mine, Removal{p.id[i], static_cast<std::int64_t>(p.attribute(a_src_a_)[i]),
+                           static_cast<std::int64_t>(p.attribute(a_src_b_)[i]), p.mass[i], p.attribute(a_share_)[i]});
+  }
+  auto all = unpack<Removal>(dec_.allgather(mine));
+  if (all.empty()) return 0;
+  std::sort(all.begin(), all.end(), [](const Removal& x, const Removal& y) { return x.id < y.id; });
+  // Which sources still exist (anywhere) and are not being removed now.
+  std::unordered_map<std::int64_t, size_t> local;
+  for (size_t i = 0; i < p.size(); ++i) local.emplace(p.id[i], i);
+  std::unordered_set<std::int64_t> removing;
+  for (const auto& r : all) removing.insert(r.id);
+  std::vector<long long> found(2 * all.size(), 0);
+  for (size_t k = 0; k < all.size(); ++k) {
+    found[2 * k] = all[k].a >= 0 && local.count(all[k].a) && !removing.count(all[k].a);
+    found[2 * k + 1] = all[k].b >= 0 && local.count(all[k].b) && !removing.count(all[k].b);
+  }
+  dec_.sum(found.data(), static_cast<int>(found.size()));
+  std::vector<char> keep(p.size(), 1);
+  long long removed = 0;
+  for (size_t k = 0; k < all.size(); ++k) {
+    const auto& r = all[k];
+    const bool a_ok = found[2 * k] > 0, b_ok = found[2 * k + 1] > 0;
+    if (!a_ok && !b_ok) continue;  // nowhere to return the mass: keep the particle
+    const double to_a = a_ok && b_ok ? r.m * r.share : (a_ok ? r.m : 0.0);
+    const double to_b = a_ok && b_ok ? r.m - to_a : (b_ok ? r.m : 0.0);
+    if (a_ok && local.count(r.a)) p.mass[local[r.a]] += to_a;
+    if (b_ok && local.count(r.b)) p.mass[local[r.b]] += to_b;
+    if (local.count(r.id)) keep[local[r.id]] = 0;
+    ++removed;
+  }
+  p.compact(keep);
+  return removed;
+}
+
+long long SheetStage::insert(Particles& p, SheetReport& rep) {
+  const Events& ev = Events::get();
+  const double h1 = prm_.alpha1 * d0_, h3 = prm_.alpha3 * d0_, h4 = prm_.alpha4 * d0_;
+  std::vector<Candidate> all;
+  {
+    Phase ph(ev.sheet_candidates);
+    const Particles halo = dec_.gather_halo_particles(p, h1);
+    const auto pts = all_points(p, halo);
+    NeighbourGrid grid(pts, h4);
+    const long ht = halo.find_attribute("thin");
+    auto thin = [&](unsigned j) { return j < p.size() ? p.attribute(a_thin_)[j] != 0 : halo.attribute(ht)[j - p.size()] != 0; };
+    auto id = [&](unsigned j) { return j < p.size() ? p.id[j] : halo.id[j - p.size()]; };
+    auto vel = [&](unsigned j) { return j < p.size() ? p.velocity[j] : halo.velocity[j - p.size()]; };
+    auto mass = [&](unsigned j) { return j < p.size() ? p.mass[j] : halo.mass[j - p.size()]; };
+    std::vector<char> mine;
+    for (unsigned i = 0; i < pts.size(); ++i) {
+      if (!thin(i)) continue;
+      grid.query(*pts[i], h4, [&](unsigned j, double d2) {
+        if (!thin(j) || id(j) <= id(i) || d2 < h3 * h3) return;  // Eq. 5, each pair once
+        const Vec3 m = 0.5 * (*pts[i] + *pts[j]);
+        if (dec_.owner_of_cell(dec_.cell_of(m)) != dec_.rank()) return;  // the midpoint's owner handles it
+        if (dot(*pts[i] - *pts[j], vel(i) - vel(j)) <= 0) return;          // Eq. 7: moving apart
+        if (valid_position_ && !valid_position_(m)) return;
+        bool empty = true;                                                 // Eq. 6
+        grid.query(m, h3, [&](unsigned, double e2) { empty = empty && e2 >= h3 * h3; });
+        if (!empty) return;
+        Candidate c{m, *pts[i], *pts[j], vel(i), vel(j), 0, mass(i), mass(j), id(i), id(j)};
+        // Eq. 11 at the midpoint, summed in id order so the value does not
+        // depend on the decomposition.
+        std::vector<std::pair<std::int64_t, double>> terms;
+        grid.query(m, h1, [&](unsigned k, double e2) { terms.emplace_back(id(k), mass(k) * w_smooth(e2, h1)); });
+        std::sort(terms.begin(), terms.end());
+        for (const auto& t : terms) c.rho += t.second;
+        append(mine, c);
+      });
+    }
+    all = unpack<Candidate>(dec_.allgather(mine));
+  }
+  rep.candidates = static_cast<long long>(all.size());
+  last_.clear();
+  if (all.empty()) return 0;
+
+  Phase ph(ev.sheet_insertion);
+  // A deterministic order (Eq. 8 takes the lowest density first); identical
+  // midpoints from different pairs are kept once.
+  std::sort(all.begin(), all.end(), [](const Candidate& x, const Candidate& y) {
+    return std::tie(x.rho, x.m.x, x.m.y, x.m.z, x.ia, x.ib) < std::tie(y.rho, y.m.x, y.m.y, y.m.z, y.ia, y.ib);
+  });
+  {
+    std::set<std::tuple<double, double, double>> seen;
+    std::vector<Candidate> unique;
+    for (const auto& c : all)
+      if (seen.insert({c.m.x, c.m.y, c.m.z}).second) unique.push_back(c);
+    all.swap(unique);
+  }
+  std::vector<const Vec3*> cpos;
+  for (const auto& c : all) cpos.push_back(&c.m);
+  NeighbourGrid cgrid(cpos, h4);
+  std::vector<char> alive(all.size(), 1);
+  std::vector<size_t> chosen;
+  const long long count = dec_.sum(static_cast<long long>(p.size()));
+  size_t lowest = 0;
+  while (true) {
+    while (lowest < all.size() && !alive[lowest]) ++lowest;
+    if (lowest >= all.size()) break;
+    size_t cur = lowest;  // Eq. 8: restart from the lowest density
+    for (;;) {
+      if (prm_.max_particles > 0 && count + static_cast<long long>(chosen.size()) + 1 > prm_.max_particles) {
+        rep.budget_reached = true;
+        break;
+      }
+      chosen.push_back(cur);
+      alive[cur] = 0;
+      cgrid.query(all[cur].m, h3, [&](unsigned k, double) { alive[k] = 0; });  // drop those within alpha3 d0
+      // Eq. 9: continue with the nearest candidate beyond alpha3 d0 (within alpha4 d0).
+      size_t next = all.size();
+      double best = 1e300;
+      cgrid.query(all[cur].m, h4, [&](unsigned k, double d2) {
+        if (alive[k] && (d2 < best || (d2 == best && k < next))) { best = d2; next = k; }
+      });
+      if (next == all.size()) break;
+      cur = next;
+    }
+    if (rep.budget_reached) break;
+  }
+  // Mass, mode split: sequentially over the chosen list, identical on every rank.
+  std::unordered_map<std::int64_t, double> M;
+  for (size_t k : chosen) {
+    M.emplace(all[k].ia, all[k].ma);
+    M.emplace(all[k].ib, all[k].mb);
+  }
+  std::unordered_map<std::int64_t, size_t> local;
+  for (size_t i = 0; i < p.size(); ++i) local.emplace(p.id[i], i);
+  for (size_t n = 0; n < chosen.size(); ++n) {
+    const Candidate& c = all[chosen[n]];
+    const double ma = M[c.ia], mb = M[c.ib];
+    const double m_new = (ma + mb) / 3;
+    M[c.ia] = ma * 2 / 3;
+    M[c.ib] = mb * 2 / 3;
+    const std::int64_t nid = next_id_ + static_cast<std::int64_t>(n);
+    last_.push_back({nid, c.ia, c.ib, c.m, c.pa, c.pb, c.ua, c.ub, c.rho});
+    if (dec_.owner_of_cell(dec_.cell_of(c.m)) != dec_.rank()) continue;
+    p.push_back(c.m, 0.5 * (c.ua + c.ub), m_new, nid);
+    const size_t i = p.size() - 1;
+    p.attribute(a_inserted_)[i] = 1;
+    p.attribute(a_thin_)[i] = 1;
+    p.attribute(a_src_a_)[i] = static_cast<double>(c.ia);
+    p.attribute(a_src_b_)[i] = static_cast<double>(c.ib);
+    p.attribute(a_share_)[i] = ma / (ma + mb);
+  }
+  for (const auto& [sid, m] : M)
+    if (auto it = local.find(sid); it != local.end()) p.mass[it->second] = m;
+  next_id_ += static_cast<std::int64_t>(chosen.size());
+  return static_cast<long long>(chosen.size());
+}
+
+SheetReport SheetStage::run(Particles& p) {
+  const Events& ev = Events::get();
+  SheetReport rep;
+  {
+    Phase ph(ev.sheet_covariance);
+    const Particles halo = dec_.gather_halo_particles(p, prm_.alpha1 * d0_);
+    anisotropy(p, halo);
+    Phase ph2(ev.sheet_removal);
+    // The halo carries the neighbours' attributes of the last step (inserted).
+    rep.removed = remove(p, halo);
+  }
+  if (rep.removed > 0) {
+    // Removal changed the particle set: flags of the survivors stay valid,
+    // the density array is realigned by recomputing it.
+    const Particles halo = dec_.gather_halo_particles(p, prm_.alpha1 * d0_);
+    anisotropy(p, halo);
+  }
+  long long thin = 0;
+  for (double t : p.attribute(a_thin_)) thin += t != 0;
+  rep.thin = dec_.sum(thin);
+  rep.inserted = insert(p, rep);
+  return rep;
+}
+
+}  // namespace ghostflip

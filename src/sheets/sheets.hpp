@@ -1,0 +1,74 @@
+#pragma once
+// Thin-sheet preservation (paper section 3.1, after Ando & Tsuruno): find thin
+// particles by the anisotropy of their neighbourhood (Eq. 1-4), collect
+// candidate midpoints of thin pairs that move apart over holes (Eq. 5-7),
+// insert a minimal set of them greedily (Eq. 8-9), and remove inserted
+// particles that are no longer needed (Eq. 13-14), giving their mass back.
+#include <cstdint>
+#include <functional>
+#include <vector>
+
+#include "decomposition/decomposition.hpp"
+#include "src/scene/scene.hpp"
+
+namespace ghostflip {
+
+/// W_smooth(r, h) = 1 - |r|^2/h^2 for |r| <= h (Eq. 3), from |r|^2.
+inline double w_smooth(double r2, double h) {
+  const double h2 = h * h;
+  return r2 <= h2 ? 1.0 - r2 / h2 : 0.0;
+}
+
+/// One inserted particle and the pair it came from (kept for tests and output).
+struct Insertion {
+  std::int64_t id = 0, source_a = 0, source_b = 0;
+  Vec3 position, pa, pb, ua, ub;
+  double density = 0;
+};
+
+struct SheetReport {
+  long long thin = 0, inserted = 0, removed = 0, candidates = 0;
+  bool budget_reached = false;
+};
+
+/// The stage. Adds the particle attributes thin, sigma_ratio (sigma3/sigma1),
+/// inserted, source_a, source_b (ids, -1 for seeded particles) and share_a
+/// (the fraction of an inserted particle's mass that came from source_a).
+/// Mass mode `split` (the paper's "existing method"): the new particle takes
+/// (m_a + m_b)/3 and a, b keep 2/3 of theirs.
+class SheetStage {
+ public:
+  /// Collective (ids and rho0 are global).
+  SheetStage(const Scene& scene, const Decomposition& dec, Particles& p);
+
+  /// One pass: anisotropy and density, removal, candidates, insertion.
+  /// Collective. The inserted set and masses do not depend on the number of
+  /// ranks: candidates are gathered and selected identically on every rank.
+  SheetReport run(Particles& p);
+
+  /// Rest density rho0 (Eq. 11 in the seeded lattice).
+  double rho0() const { return rho0_; }
+  /// Insertions of the last run (all ranks' ones, on every rank).
+  const std::vector<Insertion>& last_insertions() const { return last_; }
+  /// Eq. 11 density of each owned particle, from the last run.
+  const std::vector<double>& density() const { return density_; }
+  /// Where a new particle may go (the simulation excludes solids).
+  void set_valid_position(std::function<bool(const Vec3&)> f) { valid_position_ = std::move(f); }
+
+ private:
+  void anisotropy(Particles& p, const Particles& halo);
+  long long remove(Particles& p, const Particles& halo);
+  long long insert(Particles& p, SheetReport& rep);
+
+  const Scene& scene_;
+  const Decomposition& dec_;
+  SheetParams prm_;
+  double d0_, rho0_ = 0;
+  std::int64_t next_id_ = 0;
+  size_t a_thin_, a_ratio_, a_inserted_, a_src_a_, a_src_b_, a_share_;
+  std::vector<double> density_;
+  std::vector<Insertion> last_;
+  std::function<bool(const Vec3&)> valid_position_;
+};
+
+}  // namespace ghostflip

@@ -1,0 +1,325 @@
+// The thin-sheet stage (paper section 3.1): detection (Eq. 1-4), insertion
+// into a stretched sheet (Eq. 5-9), removal (Eq. 13-14), mass conservation and
+// independence of the inserted set from the number of ranks.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdlib>
+#include <cstring>
+#include <memory>
+#include <numeric>
+#include <tuple>
+
+#include "src/sheets/sheets.hpp"
+#include "tests/common/test_scene.hpp"
+
+using namespace ghostflip;
+
+namespace {
+// 32^3 cells of 1/32 m: d0 = 1/64 m; alpha1 d0 = 4 d0 = 2 cells.
+Scene sheet_scene(const std::vector<std::string>& o = {}) {
+  return test::scene_from_text(R"(
+name = "sheets"
+effects = ["thin_sheets"]
+[domain]
+size = [1.0, 1.0, 1.0]
+cells = [32, 32, 32]
+[[fluid.block]]
+min = [0.0, 0.0, 0.0]
+max = [0.1, 0.1, 0.1]
+)", o);
+}
+
+/// Adds the lattice points x0 + d0*(i, j, k) owned by this rank.
+void add_lattice(Particles& p, const Decomposition& dec, const Vec3& x0, const Index3& n, const Vec3& spacing,
+                 double mass, std::int64_t id0) {
+  for (int k = 0; k < n[2]; ++k)
+    for (int j = 0; j < n[1]; ++j)
+      for (int i = 0; i < n[0]; ++i) {
+        const Vec3 x{x0.x + i * spacing.x, x0.y + j * spacing.y, x0.z + k * spacing.z};
+        if (dec.owner_of_cell(dec.cell_of(x)) != dec.rank()) continue;
+        p.push_back(x, {}, mass, id0 + i + n[0] * (j + static_cast<std::int64_t>(n[1]) * k));
+      }
+}
+
+struct AllParticles {
+  std::vector<Vec3> x;
+  std::vector<double> m;
+};
+AllParticles gather(const Particles& p, const Decomposition& dec) {
+  std::vector<char> mine(p.size() * 4 * sizeof(double));
+  for (size_t i = 0; i < p.size(); ++i) {
+    double r[4] = {p.position[i].x, p.position[i].y, p.position[i].z, p.mass[i]};
+    std::memcpy(mine.data() + i * sizeof r, r, sizeof r);
+  }
+  const std::vector<char> all = dec.allgather(mine);
+  AllParticles out;
+  for (size_t o = 0; o < all.size(); o += 4 * sizeof(double)) {
+    double r[4];
+    std::memcpy(r, all.data() + o, sizeof r);
+    out.x.push_back({r[0], r[1], r[2]});
+    out.m.push_back(r[3]);
+  }
+  return out;
+}
+
+double attr(const Particles& p, const char* name, size_t i) { return p.attribute(p.find_attribute(name))[i]; }
+}  // namespace
+
+TEST(Sheets, BlockAtRestHasNoThinInterior) {
+  const Scene s = sheet_scene();
+  Decomposition dec(PETSC_COMM_WORLD, s.grid, 3);
+  const double d0 = s.d0();
+  Particles p;
+  const Vec3 lo{0.3, 0.3, 0.3};
+  const int n = 20;
+  add_lattice(p, dec, lo, {n, n, n}, {d0, d0, d0}, s.density * d0 * d0 * d0, 0);
+  SheetStage st(s, dec, p);
+  const SheetReport r = st.run(p);
+  long long interior_thin = 0, interior = 0;
+  for (size_t i = 0; i < p.size(); ++i) {
+    double edge = 1e9;
+    for (int a = 0; a < 3; ++a) edge = std::min({edge, p.position[i][a] - lo[a], lo[a] + (n - 1) * d0 - p.position[i][a]});
+    if (edge < s.sheets.alpha1 * d0 - 1e-12) continue;
+    ++interior;
+    interior_thin += attr(p, "thin", i) != 0;
+  }
+  EXPECT_GT(dec.sum(interior), 0);
+  EXPECT_EQ(dec.sum(interior_thin), 0);
+  EXPECT_EQ(r.inserted, 0);  // at rest nothing moves apart (Eq. 7)
+  // rho0 is the density of the interior of the seeded lattice.
+  double rho_mid = 0;
+  for (size_t i = 0; i < p.size(); ++i)
+    if (norm(p.position[i] - (lo + Vec3{10 * d0, 10 * d0, 10 * d0})) < 1e-12) rho_mid = st.density()[i];
+  rho_mid = dec.max(rho_mid);
+  EXPECT_NEAR(rho_mid, st.rho0(), 1e-12 * st.rho0());
+}
+
+TEST(Sheets, SingleLayerSheetIsThin) {
+  const Scene s = sheet_scene();
+  Decomposition dec(PETSC_COMM_WORLD, s.grid, 3);
+  const double d0 = s.d0();
+  Particles p;
+  add_lattice(p, dec, {0.3, 0.3, 0.5 + 0.25 * d0}, {24, 24, 1}, {d0, d0, d0}, 1.0, 0);
+  SheetStage st(s, dec, p);
+  st.run(p);
+  long long thin = 0;
+  for (size_t i = 0; i < p.size(); ++i) thin += attr(p, "thin", i) != 0;
+  EXPECT_EQ(dec.sum(thin), 24 * 24);
+}
+
+TEST(Sheets, StretchedBlockThinOnlyOnTheRim) {
+  // A block whose rim has been stretched into a sheet (5 layers within 5 d0
+  // of the centre, one layer out to 16 d0, as a column spreading on the
+  // floor, paper Figure 3): the rim is thin, the thick middle is not.
+  const Scene s = sheet_scene();
+  Decomposition dec(PETSC_COMM_WORLD, s.grid, 3);
+  const double d0 = s.d0();
+  const Vec3 c{0.5, 0.5, 0.5};
+  Particles lattice, p;
+  add_lattice(lattice, dec, c - Vec3{16 * d0, 2 * d0, 16 * d0}, {33, 5, 33}, {d0, d0, d0}, 1.0, 0);
+  auto cheb = [&](const Vec3& x) { return std::max(std::abs(x.x - c.x), std::abs(x.z - c.z)) / d0; };
+  for (size_t i = 0; i < lattice.size(); ++i) {
+    const Vec3& x = lattice.position[i];
+    if (std::abs(x.y - c.y) < 1e-9 || cheb(x) <= 5 + 1e-9) p.push_back(x, {}, 1.0, lattice.id[i]);
+  }
+  SheetStage st(s, dec, p);
+  st.run(p);
+  long long thin = 0, thin_middle = 0, rim = 0, rim_thin = 0;
+  for (size_t i = 0; i < p.size(); ++i) {
+    const bool t = attr(p, "thin", i) != 0;
+    const double r = cheb(p.position[i]);
+    thin += t;
+    thin_middle += t && r < 3 - 1e-9;
+    if (r > 5 + s.sheets.alpha1 + 1e-9) {  // farther than the kernel reaches from the block
+      ++rim;
+      rim_thin += t;
+    }
+  }
+  thin = dec.sum(thin);
+  thin_middle = dec.sum(thin_middle);
+  rim = dec.sum(rim);
+  rim_thin = dec.sum(rim_thin);
+  const long long total = dec.sum(static_cast<long long>(p.size()));
+  int rank = 0;
+  MPI_Comm_rank(PETSC_COMM_WORLD, &rank);
+  if (rank == 0) std::printf("figure: %lld of %lld particles thin, %lld of %lld rim particles\n", thin, total, rim_thin, rim);
+  EXPECT_GT(rim, 0);
+  EXPECT_EQ(rim_thin, rim);
+  EXPECT_EQ(thin_middle, 0);
+}
+
+namespace {
+/// A disc sheet in z = 0.5 stretched by the radial field u = rate (x - c);
+/// returns the largest empty disc diameter (units of d0) in its inner part,
+/// and checks Eq. 5-7 for every insertion and mass conservation on the way.
+struct StretchResult {
+  double empty_diameter = 0;
+  long long count = 0;
+  std::vector<Vec3> positions;
+};
+StretchResult stretch(const Scene& s, MPI_Comm comm, bool with_stage, int steps) {
+  Decomposition dec(comm, s.grid, 3);
+  const double d0 = s.d0();
+  const Vec3 c{0.5, 0.5, 0.5 + 0.25 * d0};
+  Particles p;
+  const int n = 13;
+  Particles lattice;
+  add_lattice(lattice, dec, c - Vec3{6 * d0, 6 * d0, 0}, {n, n, 1}, {d0, d0, d0}, 1.0, 0);
+  for (size_t i = 0; i < lattice.size(); ++i)
+    if (norm(lattice.position[i] - c) <= 6 * d0 + 1e-9) p.push_back(lattice.position[i], {}, 1.0, lattice.id[i]);
+  std::unique_ptr<SheetStage> st;
+  if (with_stage) st = std::make_unique<SheetStage>(s, dec, p);
+  const double rate = 1.0, dt = 0.02;
+  double R = 6 * d0;
+  const double m_total = dec.sum(std::accumulate(p.mass.begin(), p.mass.end(), 0.0));
+  for (int step = 0; step < steps; ++step) {
+    for (size_t i = 0; i < p.size(); ++i) {
+      p.velocity[i] = rate * (p.position[i] - c);
+      p.velocity[i].z = 0;
+    }
+    if (st) {
+      const AllParticles before = gather(p, dec);
+      st->run(p);
+      for (const Insertion& ins : st->last_insertions()) {
+        const double d = norm(ins.pa - ins.pb);
+        EXPECT_GE(d, s.sheets.alpha3 * d0 * (1 - 1e-12));          // Eq. 5
+        EXPECT_LE(d, s.sheets.alpha4 * d0 * (1 + 1e-12));
+        EXPECT_GT(dot(ins.pa - ins.pb, ins.ua - ins.ub), 0.0);       // Eq. 7
+        for (const Vec3& x : before.x) EXPECT_GE(norm(x - ins.position), s.sheets.alpha3 * d0 * (1 - 1e-12));  // Eq. 6
+      }
+      const double m = dec.sum(std::accumulate(p.mass.begin(), p.mass.end(), 0.0));
+      // Each insertion moves mass by /3 and *2/3 products: round-off only.
+      EXPECT_NEAR(m, m_total, 1e-13 * m_total) << "step " << step;
+    }
+    for (size_t i = 0; i < p.size(); ++i) p.position[i] += dt * p.velocity[i];
+    dec.migrate(p);
+    R *= 1 + rate * dt;
+  }
+  StretchResult out;
+  const AllParticles all = gather(p, dec);
+  out.count = static_cast<long long>(all.x.size());
+  out.positions = all.x;
+  std::sort(out.positions.begin(), out.positions.end(),
+            [](const Vec3& a, const Vec3& b) { return std::tie(a.x, a.y, a.z) < std::tie(b.x, b.y, b.z); });
+  // Largest empty disc: the farthest a sample of the inner disc is from every particle.
+  double worst = 0;
+  const int ns = 60;
+  for (int a = 0; a <= ns; ++a)
+    for (int b = 0; b <= ns; ++b) {
+      const Vec3 q = c + Vec3{(2.0 * a / ns - 1) * 0.7 * R, (2.0 * b / ns - 1) * 0.7 * R, 0};
+      if (norm(q - c) > 0.7 * R) continue;
+      double best = 1e300;
+      for (const Vec3& x : all.x) best = std::min(best, norm(x - q));
+      worst = std::max(worst, best);
+    }
+  out.empty_diameter = 2 * worst / d0;
+  return out;
+}
+}  // namespace
+
+TEST(Sheets, StretchedSheetKeepsHolesSmall) {
+  const Scene s = sheet_scene();
+  // 70 steps of 2% stretch: the spacing grows from 1 to 4 d0.
+  const StretchResult without = stretch(s, PETSC_COMM_WORLD, false, 70);
+  const StretchResult with = stretch(s, PETSC_COMM_WORLD, true, 70);
+  int rank = 0;
+  MPI_Comm_rank(PETSC_COMM_WORLD, &rank);
+  if (rank == 0)
+    std::printf("figure: largest empty disc %.2f d0 without the stage, %.2f d0 with it (alpha4 = %.1f); %lld -> %lld particles\n",
+                without.empty_diameter, with.empty_diameter, s.sheets.alpha4, without.count, with.count);
+  EXPECT_GT(without.empty_diameter, s.sheets.alpha4);
+  EXPECT_LT(with.empty_diameter, s.sheets.alpha4);
+  EXPECT_GT(with.count, without.count);
+}
+
+TEST(Sheets, InsertedSetIndependentOfRanks) {
+  const Scene s = sheet_scene();
+  const StretchResult par = stretch(s, PETSC_COMM_WORLD, true, 50);
+  const StretchResult ser = stretch(s, PETSC_COMM_SELF, true, 50);  // every rank alone, the serial reference
+  ASSERT_EQ(par.count, ser.count);
+  double dmax = 0;
+  for (size_t i = 0; i < par.positions.size(); ++i) dmax = std::max(dmax, norm(par.positions[i] - ser.positions[i]));
+  EXPECT_LT(dmax, 1e-12);  // same arithmetic on the same pairs: round-off of the positions only
+}
+
+namespace {
+struct RemovalCase {
+  Particles p;
+  std::int64_t a = 0, b = 0, x = 0;
+};
+/// Adds one inserted particle at `pos` with sources a, b (share 1/4 from a).
+void add_inserted(Particles& p, const Decomposition& dec, const Vec3& pos, std::int64_t id, std::int64_t a,
+                  std::int64_t b, double m) {
+  if (dec.owner_of_cell(dec.cell_of(pos)) != dec.rank()) return;
+  p.push_back(pos, {}, m, id);
+  const size_t i = p.size() - 1;
+  p.attribute(p.find_attribute("inserted"))[i] = 1;
+  p.attribute(p.find_attribute("source_a"))[i] = static_cast<double>(a);
+  p.attribute(p.find_attribute("source_b"))[i] = static_cast<double>(b);
+  p.attribute(p.find_attribute("share_a"))[i] = 0.25;
+}
+double mass_of(const Particles& p, const Decomposition& dec, std::int64_t id) {
+  double m = 0;
+  for (size_t i = 0; i < p.size(); ++i)
+    if (p.id[i] == id) m += p.mass[i];
+  return dec.sum(m);
+}
+long long count_of(const Particles& p, const Decomposition& dec, std::int64_t id) {
+  long long c = 0;
+  for (size_t i = 0; i < p.size(); ++i) c += p.id[i] == id;
+  return dec.sum(c);
+}
+}  // namespace
+
+TEST(Sheets, RemovalEq13DenseAndNotThin) {
+  for (const char* rule : {"either", "both"}) {
+    const Scene s = sheet_scene({std::string("sheets.removal=\"") + rule + "\""});
+    Decomposition dec(PETSC_COMM_WORLD, s.grid, 3);
+    const double d0 = s.d0();
+    Particles p;
+    add_lattice(p, dec, {0.4, 0.4, 0.4}, {12, 12, 12}, {d0, d0, d0}, 1.0, 0);
+    SheetStage st(s, dec, p);
+    // Inside the block at a lattice cell centre: 0.87 d0 from its neighbours (> alpha7 d0).
+    const std::int64_t a = 6 + 12 * (6 + 12 * 6), b = a + 1, x = 100000;
+    add_inserted(p, dec, Vec3{0.4, 0.4, 0.4} + Vec3{6.5 * d0, 6.5 * d0, 6.5 * d0}, x, a, b, 0.3);
+    const double total = dec.sum(std::accumulate(p.mass.begin(), p.mass.end(), 0.0));
+    const SheetReport r = st.run(p);
+    const double total_after = dec.sum(std::accumulate(p.mass.begin(), p.mass.end(), 0.0));
+    EXPECT_NEAR(total_after, total, 1e-14 * total);
+    if (std::string(rule) == "either") {
+      EXPECT_EQ(r.removed, 1);
+      EXPECT_EQ(count_of(p, dec, x), 0);
+      EXPECT_DOUBLE_EQ(mass_of(p, dec, a), 1.0 + 0.25 * 0.3);  // the share from a goes back to a
+      EXPECT_DOUBLE_EQ(mass_of(p, dec, b), 1.0 + 0.75 * 0.3);
+    } else {
+      EXPECT_EQ(r.removed, 0);  // Eq. 14 does not hold
+      EXPECT_EQ(count_of(p, dec, x), 1);
+    }
+  }
+}
+
+TEST(Sheets, RemovalEq14TooClose) {
+  for (const char* rule : {"either", "both"}) {
+    const Scene s = sheet_scene({std::string("sheets.removal=\"") + rule + "\""});
+    Decomposition dec(PETSC_COMM_WORLD, s.grid, 3);
+    const double d0 = s.d0();
+    Particles p;
+    const Vec3 lo{0.3, 0.3, 0.5 + 0.25 * d0};
+    add_lattice(p, dec, lo, {20, 20, 1}, {d0, d0, d0}, 1.0, 0);  // a sheet: thin, light (Eq. 13 false)
+    SheetStage st(s, dec, p);
+    const std::int64_t a = 10 + 20 * 10, b = a + 20, x = 100000;
+    add_inserted(p, dec, lo + Vec3{10 * d0 + 0.1 * d0, 10 * d0, 0}, x, a, b, 0.6);
+    const SheetReport r = st.run(p);
+    if (std::string(rule) == "either") {
+      EXPECT_EQ(r.removed, 1);
+      EXPECT_EQ(count_of(p, dec, x), 0);
+      EXPECT_DOUBLE_EQ(mass_of(p, dec, a), 1.0 + 0.25 * 0.6);
+      EXPECT_DOUBLE_EQ(mass_of(p, dec, b), 1.0 + 0.75 * 0.6);
+    } else {
+      EXPECT_EQ(r.removed, 0);
+      EXPECT_EQ(count_of(p, dec, x), 1);
+    }
+  }
+}
