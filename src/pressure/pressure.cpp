@@ -256,7 +256,7 @@ ProjectionStats PressureSolver::project(MacField& u, const Field& phi, const Fac
   //    change from step to step, and neither a KSP nor the multigrid levels
   //    inside its PC can change sizes (KSPReset does not clear GAMG's levels
   //    in PETSc 3.18): a new KSP, configured from the options again.
-  if (solves_++ > 0) create_ksp();
+  if (!ksp_) create_ksp();  // destroyed after each solve (below) to free its factor until the next
   auto solve = std::make_unique<Phase>(Events::get().pressure_solve);
   GF_PETSC(KSPSetOperators(ksp_, A, A));
   GF_PETSC(KSPSolve(ksp_, b, x));
@@ -267,6 +267,7 @@ ProjectionStats PressureSolver::project(MacField& u, const Field& phi, const Fac
   GF_PETSC(KSPGetResidualNorm(ksp_, &st.residual));
   st.iterations = static_cast<int>(its);
   if (reason < 0) {
+    KSPDestroy(&ksp_);
     MatDestroy(&A);
     VecDestroy(&b);
     VecDestroy(&x);
@@ -291,6 +292,10 @@ ProjectionStats PressureSolver::project(MacField& u, const Field& phi, const Fac
   MatDestroy(&A);
   VecDestroy(&b);
   VecDestroy(&x);
+  // The KSP holds the matrix and its preconditioner (for ICC a factored copy):
+  // free them now rather than through the rest of the step, which would add
+  // them to the step's memory peak.
+  GF_PETSC(KSPDestroy(&ksp_));
   dec_.fill_halo(q);
 
   // 5. u -= grad q on every open face next to a liquid cell; a face between

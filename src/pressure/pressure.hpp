@@ -50,8 +50,6 @@ class PressureSolver {
   /// Discrete divergence (1/s) of u in each owned liquid cell, 0 elsewhere.
   void divergence(const MacField& u, const Field& phi, const FaceWeights& weights, Field& div) const;
 
-  KSP ksp() const { return ksp_; }
-
  private:
   void create_ksp();
   void setup_geometric_mg();
@@ -60,7 +58,6 @@ class PressureSolver {
   KSP ksp_ = nullptr;
   bool full_box_ = false;  ///< every owned cell is a row (geometric multigrid)
   DM mg_dm_ = nullptr;     ///< width-1 cell DMDA giving PCMG its hierarchy
-  long long solves_ = 0;
 };
 
 }  // namespace ghostflip

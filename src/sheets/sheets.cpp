@@ -74,31 +74,73 @@ void SheetStage::anisotropy(Particles& p, const Particles& halo) {
   // covariance is taken about the weighted mean (Eq. 2). Eq. 11: density.
   const double h = prm_.alpha1 * d0_;
   const auto pts = all_points(p, halo);
-  NeighbourGrid grid(pts, h);
+  NeighbourGrid grid(pts, 0.5 * h);  // half-radius buckets: fewer points tested per query
+  std::vector<double> mass(p.mass);
+  mass.insert(mass.end(), halo.mass.begin(), halo.mass.end());
   density_.assign(p.size(), 0.0);
   auto& thin = p.attribute(a_thin_);
   auto& ratio = p.attribute(a_ratio_);
+  const auto& inserted = p.attribute(a_inserted_);
+  // Interior shortcut: a particle whose kernel ball lies in cells that all
+  // hold particles is inside the bulk, where the neighbourhood is full and
+  // isotropic: not thin (ratio 1). Its density is only needed for removal
+  // (Eq. 13), so it is computed for inserted particles only. This skips the
+  // O(alpha1^3) neighbour sum for the bulk, which is most of the liquid.
+  const double dx = scene_.grid.dx;
+  const int R = static_cast<int>(std::ceil(h / dx));
+  Box3i box;
+  {
+    const Box3i own = dec_.owned(Stagger::Cell);
+    box = own;
+    for (int a = 0; a < 3; ++a) { box.lo[a] -= R + 1; box.hi[a] += R + 1; }
+  }
+  const long long bx = box.extent(0), bxy = bx * box.extent(1);
+  std::vector<unsigned char> occupied(static_cast<size_t>(box.volume()), 0);
+  auto cell_index = [&](const Vec3& x, int di, int dj, int dk) -> long long {
+    const int c[3] = {static_cast<int>(std::floor(x.x / dx)) + di, static_cast<int>(std::floor(x.y / dx)) + dj,
+                      static_cast<int>(std::floor(x.z / dx)) + dk};
+    for (int a = 0; a < 3; ++a)
+      if (c[a] < box.lo[a] || c[a] >= box.hi[a]) return -1;
+    return (c[0] - box.lo[0]) + bx * (c[1] - box.lo[1]) + bxy * (c[2] - box.lo[2]);
+  };
+  for (const Vec3* x : pts)
+    if (const long long c = cell_index(*x, 0, 0, 0); c >= 0) occupied[c] = 1;
+  auto interior = [&](const Vec3& x) {
+    for (int dk = -R; dk <= R; ++dk)
+      for (int dj = -R; dj <= R; ++dj)
+        for (int di = -R; di <= R; ++di) {
+          const long long c = cell_index(x, di, dj, dk);
+          if (c < 0 || !occupied[c]) return false;
+        }
+    return true;
+  };
   for (size_t i = 0; i < p.size(); ++i) {
     const Vec3 xi = p.position[i];
+    if (inserted[i] == 0 && interior(xi)) {
+      ratio[i] = 1.0;
+      thin[i] = 0.0;
+      density_[i] = rho0_;
+      continue;
+    }
     double ws = 0, rho = 0;
-    Eigen::Vector3d s1 = Eigen::Vector3d::Zero();
-    Eigen::Matrix3d s2 = Eigen::Matrix3d::Zero();
+    double m1[3] = {0, 0, 0}, m2[6] = {0, 0, 0, 0, 0, 0};  // first moments; xx yy zz xy xz yz
+    const double inv_h2 = 1.0 / (h * h);
     grid.query(xi, h, [&](unsigned j, double d2) {
-      const double w = w_smooth(d2, h);
-      const double mj = j < p.size() ? p.mass[j] : halo.mass[j - p.size()];
-      rho += mj * w;
-      if (w <= 0) return;
+      const double w = 1.0 - d2 * inv_h2;  // W_smooth (Eq. 3); the query returns |r| <= h only
+      rho += mass[j] * w;
       const Vec3 d = *pts[j] - xi;
-      const Eigen::Vector3d e(d.x, d.y, d.z);
       ws += w;
-      s1 += w * e;
-      s2 += w * e * e.transpose();
+      m1[0] += w * d.x; m1[1] += w * d.y; m1[2] += w * d.z;
+      m2[0] += w * d.x * d.x; m2[1] += w * d.y * d.y; m2[2] += w * d.z * d.z;
+      m2[3] += w * d.x * d.y; m2[4] += w * d.x * d.z; m2[5] += w * d.y * d.z;
     });
     density_[i] = rho;
     double r = 1.0;
     if (ws > 0) {
-      const Eigen::Vector3d mean = s1 / ws;
-      const Eigen::Matrix3d C = s2 / ws - mean * mean.transpose();
+      const Eigen::Vector3d mean(m1[0] / ws, m1[1] / ws, m1[2] / ws);
+      Eigen::Matrix3d C;
+      C << m2[0], m2[3], m2[4], m2[3], m2[1], m2[5], m2[4], m2[5], m2[2];
+      C = C / ws - mean * mean.transpose();
       Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(C, Eigen::EigenvaluesOnly);
       const double s_max = es.eigenvalues()(2), s_min = std::max(0.0, es.eigenvalues()(0));
       r = s_max > 0 ? s_min / s_max : 1.0;  // a lone particle is not a sheet
@@ -112,9 +154,10 @@ long long SheetStage::remove(Particles& p, const Particles& halo) {
   // Eq. 13: rho > alpha6 rho0 and no longer thin; Eq. 14: closer than
   // alpha7 d0 to another particle (of two close inserted particles only the
   // newer one goes, so one stays).
-  const auto pts = all_points(p, halo);
-  NeighbourGrid grid(pts, std::max(prm_.alpha7 * d0_, 1e-12));
   const auto& inserted = p.attribute(a_inserted_);
+  const bool any_inserted = std::any_of(inserted.begin(), inserted.end(), [](double v) { return v != 0; });
+  const auto pts = any_inserted ? all_points(p, halo) : std::vector<const Vec3*>{};
+  NeighbourGrid grid(pts, d0_);
   const long hins = halo.find_attribute("inserted");
   struct Removal { std::int64_t id, a, b; double m, share; };
   std::vector<char> mine;
@@ -160,6 +203,10 @@ long long SheetStage::remove(Particles& p, const Particles& halo) {
     ++removed;
   }
   p.compact(keep);
+  size_t w = 0;  // the density of the survivors stays aligned with them
+  for (size_t r = 0; r < keep.size(); ++r)
+    if (keep[r]) density_[w++] = density_[r];
+  density_.resize(w);
   return removed;
 }
 
@@ -171,7 +218,11 @@ long long SheetStage::insert(Particles& p, SheetReport& rep) {
     Phase ph(ev.sheet_candidates);
     const Particles halo = dec_.gather_halo_particles(p, h1);
     const auto pts = all_points(p, halo);
-    NeighbourGrid grid(pts, h4);
+    std::vector<std::int64_t> ids(p.id);
+    ids.insert(ids.end(), halo.id.begin(), halo.id.end());
+    // Keys = ids: neighbours come in an order independent of the ranks, so the
+    // candidate density below is the same sum on any decomposition.
+    NeighbourGrid grid(pts, 0.5 * h4, &ids);
     const long ht = halo.find_attribute("thin");
     auto thin = [&](unsigned j) { return j < p.size() ? p.attribute(a_thin_)[j] != 0 : halo.attribute(ht)[j - p.size()] != 0; };
     auto id = [&](unsigned j) { return j < p.size() ? p.id[j] : halo.id[j - p.size()]; };
@@ -190,12 +241,8 @@ long long SheetStage::insert(Particles& p, SheetReport& rep) {
         grid.query(m, h3, [&](unsigned, double e2) { empty = empty && e2 >= h3 * h3; });
         if (!empty) return;
         Candidate c{m, *pts[i], *pts[j], vel(i), vel(j), 0, mass(i), mass(j), id(i), id(j)};
-        // Eq. 11 at the midpoint, summed in id order so the value does not
-        // depend on the decomposition.
-        std::vector<std::pair<std::int64_t, double>> terms;
-        grid.query(m, h1, [&](unsigned k, double e2) { terms.emplace_back(id(k), mass(k) * w_smooth(e2, h1)); });
-        std::sort(terms.begin(), terms.end());
-        for (const auto& t : terms) c.rho += t.second;
+        // Eq. 11 at the midpoint (the grid's visiting order is rank independent).
+        grid.query(m, h1, [&](unsigned k, double e2) { c.rho += mass(k) * w_smooth(e2, h1); });
         append(mine, c);
       });
     }
@@ -290,12 +337,8 @@ SheetReport SheetStage::run(Particles& p) {
     // The halo carries the neighbours' attributes of the last step (inserted).
     rep.removed = remove(p, halo);
   }
-  if (rep.removed > 0) {
-    // Removal changed the particle set: flags of the survivors stay valid,
-    // the density array is realigned by recomputing it.
-    const Particles halo = dec_.gather_halo_particles(p, prm_.alpha1 * d0_);
-    anisotropy(p, halo);
-  }
+  // The survivors keep the flags computed with the removed particles still
+  // present: the removed ones were redundant (Eq. 13-14) by definition.
   long long thin = 0;
   for (double t : p.attribute(a_thin_)) thin += t != 0;
   rep.thin = dec_.sum(thin);
