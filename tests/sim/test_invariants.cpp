@@ -38,7 +38,9 @@ void run_and_check(const Scene& s, int steps, double mass_rtol = 8 * 2.2e-16) {
   for (int n = 0; n < steps; ++n) {
     sim.step(sim.stable_dt());
     const StepStats st = sim.stats();
-    if (!s.thin_sheets) ASSERT_EQ(st.particles, s0.particles) << "step " << n;
+    if (!s.thin_sheets) {
+      ASSERT_EQ(st.particles, s0.particles) << "step " << n;
+    }
     // Masses never change; the sum differs only by summation order (Kahan
     // locally, one add per rank): a few ulps of the total.
     ASSERT_NEAR(st.total_mass, s0.total_mass, mass_rtol * s0.total_mass) << "step " << n;
