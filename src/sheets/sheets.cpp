@@ -229,13 +229,20 @@ long long SheetStage::insert(Particles& p, SheetReport& rep) {
     auto vel = [&](unsigned j) { return j < p.size() ? p.velocity[j] : halo.velocity[j - p.size()]; };
     auto mass = [&](unsigned j) { return j < p.size() ? p.mass[j] : halo.mass[j - p.size()]; };
     std::vector<char> mine;
+    // A pair whose midpoint this rank owns has both particles within
+    // alpha4 d0 / 2 of the owned region: other halo particles cannot start one.
+    auto [rlo, rhi] = dec_.owned_region(dec_.rank());
+    for (int a = 0; a < 3; ++a) { rlo[a] -= 0.5 * h4; rhi[a] += 0.5 * h4; }
     for (unsigned i = 0; i < pts.size(); ++i) {
       if (!thin(i)) continue;
-      grid.query(*pts[i], h4, [&](unsigned j, double d2) {
+      const Vec3& xi = *pts[i];
+      if (i >= p.size() && (xi.x < rlo.x || xi.y < rlo.y || xi.z < rlo.z || xi.x > rhi.x || xi.y > rhi.y || xi.z > rhi.z))
+        continue;
+      grid.query(xi, h4, [&](unsigned j, double d2) {
         if (!thin(j) || id(j) <= id(i) || d2 < h3 * h3) return;  // Eq. 5, each pair once
+        if (dot(*pts[i] - *pts[j], vel(i) - vel(j)) <= 0) return;  // Eq. 7: moving apart
         const Vec3 m = 0.5 * (*pts[i] + *pts[j]);
         if (dec_.owner_of_cell(dec_.cell_of(m)) != dec_.rank()) return;  // the midpoint's owner handles it
-        if (dot(*pts[i] - *pts[j], vel(i) - vel(j)) <= 0) return;          // Eq. 7: moving apart
         if (valid_position_ && !valid_position_(m)) return;
         bool empty = true;                                                 // Eq. 6
         grid.query(m, h3, [&](unsigned, double e2) { empty = empty && e2 >= h3 * h3; });
