@@ -39,4 +39,7 @@ case("invalid_toml", scene_file("invalid", "name = \"x\"\n[domain\n"), [], ["inv
 case("missing_domain", scene_file("nodomain", "name = \"x\"\n[[fluid.block]]\nmin=[0,0,0]\nmax=[1,1,1]\n"), [], ["key 'domain'"])
 # A fluid block entirely inside a solid box gives no particle and no liquid cell.
 case("zero_liquid", base, ["solid.box=[{min=[0.0,0.0,0.0],max=[0.5,0.75,1.0]}]"], ["key 'fluid'", "zero liquid cells"])
+case("unknown_effect", base, ['effects=["foam"]'], ["key 'effects'", "\"thin_sheets\""])
+case("sheets_without_effect", base, ["sheets.alpha2=0.3"], ["key 'sheets'", "thin_sheets"])
+case("sheet_alpha_range", base, ['effects=["thin_sheets"]', "sheets.alpha7=0.9"], ["key 'sheets.alpha7'"])
 c.finish()
