@@ -99,6 +99,9 @@ class Decomposition {
   void sum(double* v, int n) const;
   /// Element-wise global sum of integers.
   void sum(long long* v, int n) const;
+  /// Rank 0's value on every rank (for a decision only rank 0 can make, such
+  /// as whether its file operation succeeded). Collective.
+  int broadcast(int v) const;
   /// Every rank's bytes, concatenated in rank order, on every rank. Collective;
   /// for small lists that a stage must process identically everywhere.
   std::vector<char> allgather(const std::vector<char>& mine) const;

@@ -50,6 +50,10 @@ std::vector<char> Decomposition::allgather(const std::vector<char>& mine) const 
   MPI_Allgatherv(mine.data(), n, MPI_BYTE, all.data(), counts.data(), displs.data(), MPI_BYTE, comm_);
   return all;
 }
+int Decomposition::broadcast(int v) const {
+  MPI_Bcast(&v, 1, MPI_INT, 0, comm_);
+  return v;
+}
 void Decomposition::barrier() const { MPI_Barrier(comm_); }
 
 }  // namespace ghostflip

@@ -34,6 +34,7 @@ const char* kUsage =
     "  --help, -h       this text;  --help-scene  every scene key\n"
     "  PETSc options    e.g. -pressure_ksp_type cg -pressure_pc_type gamg|hypre|mg|bjacobi|jacobi\n"
     "                   -pressure_ksp_rtol 1e-6 -pressure_ksp_monitor -log_view -options_left\n"
+    "                   -pressure_theta_min 0.01 (smallest ghost-fluid surface fraction)\n"
     "\n"
     "Exit status: 0 done, 2 bad scene or arguments (nothing written), 3 pressure solve\n"
     "diverged (frames written so far are intact), 1 any other error.\n";
@@ -155,24 +156,28 @@ int run(const Args& args, int rank) {
 
 }  // namespace
 
+/// Before MPI is initialised (help, argument errors): whether this process is
+/// the first rank under mpirun (Open MPI's variable), so one copy is printed.
+static bool first_process() {
+  const char* r = std::getenv("OMPI_COMM_WORLD_RANK");
+  return !r || std::strcmp(r, "0") == 0;
+}
+
 int main(int argc, char** argv) {
   Args args = split_args(argc, argv);
   if (args.help || args.help_scene || args.scene.empty()) {
-    // No MPI needed to print help; every rank would print, so only the first does.
-    const char* r = std::getenv("OMPI_COMM_WORLD_RANK");
-    if (!r || std::strcmp(r, "0") == 0) {
+    if (first_process()) {
       if (args.help_scene) std::cout << scene_keys_help();
       else std::cout << kUsage;
     }
     if (args.scene.empty() && !args.help && !args.help_scene) {
-      if (!r || std::strcmp(r, "0") == 0) std::cerr << "ghostflip: error: no scene file given\n";
+      if (first_process()) std::cerr << "ghostflip: error: no scene file given\n";
       return 2;
     }
     return 0;
   }
   if (!args.error.empty()) {
-    const char* r = std::getenv("OMPI_COMM_WORLD_RANK");
-    if (!r || std::strcmp(r, "0") == 0) std::cerr << "ghostflip: error: " << args.error << "\n";
+    if (first_process()) std::cerr << "ghostflip: error: " << args.error << "\n";
     return 2;
   }
   int pargc = static_cast<int>(args.petsc.size()) - 1;

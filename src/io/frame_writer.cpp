@@ -120,8 +120,7 @@ FrameWriter::FrameWriter(const Scene& scene, const Decomposition& dec, const std
       err = e.what();
     }
   }
-  MPI_Bcast(&ok, 1, MPI_INT, 0, dec.comm());
-  if (!ok) throw std::runtime_error("cannot prepare the output folder " + folder_ + ": " + err);
+  if (!dec.broadcast(ok)) throw std::runtime_error("cannot prepare the output folder " + folder_ + ": " + err);
 }
 
 void FrameWriter::append_stats(const std::string& row) {
@@ -196,8 +195,7 @@ void FrameWriter::write(const Simulation& sim, int frame, double t) {
     fs::rename(tmp_path, final_path, ec);
     ok = !ec;
   }
-  MPI_Bcast(&ok, 1, MPI_INT, 0, dec_.comm());
-  if (!ok) throw std::runtime_error("cannot rename " + tmp_path);
+  if (!dec_.broadcast(ok)) throw std::runtime_error("cannot rename " + tmp_path);
   frames_.push_back({frame, t, total, name, grid});
   attributes_.clear();
   for (size_t a = 0; a < p.attribute_count(); ++a) attributes_.push_back(p.attribute_name(a));

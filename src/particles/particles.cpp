@@ -74,14 +74,6 @@ void Particles::permute(const std::vector<unsigned>& order) {
     id[to] = id[from];
     for (auto& e : extra_) e.second[to] = e.second[from];
   };
-  auto restore = [&](size_t to) {
-    const char* in = saved.data();
-    std::memcpy(&position[to], in, sizeof(Vec3)); in += sizeof(Vec3);
-    std::memcpy(&velocity[to], in, sizeof(Vec3)); in += sizeof(Vec3);
-    std::memcpy(&mass[to], in, sizeof(double)); in += sizeof(double);
-    std::memcpy(&id[to], in, sizeof(std::int64_t)); in += sizeof(std::int64_t);
-    for (auto& e : extra_) { std::memcpy(&e.second[to], in, sizeof(double)); in += sizeof(double); }
-  };
   for (size_t start = 0; start < n; ++start) {
     if (done[start] || order[start] == start) { done[start] = true; continue; }
     pack(start, saved.data());
@@ -89,7 +81,7 @@ void Particles::permute(const std::vector<unsigned>& order) {
     for (;;) {
       const size_t from = order[to];
       done[to] = true;
-      if (from == start) { restore(to); break; }
+      if (from == start) { unpack(to, saved.data()); break; }
       move(to, from);
       to = from;
     }
@@ -104,23 +96,17 @@ void Particles::pack(size_t i, char* out) const {
   for (const auto& e : extra_) { std::memcpy(out, &e.second[i], sizeof(double)); out += sizeof(double); }
 }
 
+void Particles::unpack(size_t i, const char* in) {
+  std::memcpy(&position[i], in, sizeof(Vec3)); in += sizeof(Vec3);
+  std::memcpy(&velocity[i], in, sizeof(Vec3)); in += sizeof(Vec3);
+  std::memcpy(&mass[i], in, sizeof(double)); in += sizeof(double);
+  std::memcpy(&id[i], in, sizeof(std::int64_t)); in += sizeof(std::int64_t);
+  for (auto& e : extra_) { std::memcpy(&e.second[i], in, sizeof(double)); in += sizeof(double); }
+}
+
 void Particles::unpack_append(const char* in) {
-  Vec3 x, v;
-  double m;
-  std::int64_t pid;
-  std::memcpy(&x, in, sizeof(Vec3)); in += sizeof(Vec3);
-  std::memcpy(&v, in, sizeof(Vec3)); in += sizeof(Vec3);
-  std::memcpy(&m, in, sizeof(double)); in += sizeof(double);
-  std::memcpy(&pid, in, sizeof(std::int64_t)); in += sizeof(std::int64_t);
-  position.push_back(x);
-  velocity.push_back(v);
-  mass.push_back(m);
-  id.push_back(pid);
-  for (auto& e : extra_) {
-    double a;
-    std::memcpy(&a, in, sizeof(double)); in += sizeof(double);
-    e.second.push_back(a);
-  }
+  resize(size() + 1);
+  unpack(size() - 1, in);
 }
 
 }  // namespace ghostflip

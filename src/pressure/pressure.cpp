@@ -10,11 +10,15 @@
 
 namespace ghostflip {
 
-PressureSolver::PressureSolver(const Decomposition& dec, double theta_min) : dec_(dec), theta_min_(theta_min) {
+PressureSolver::PressureSolver(const Decomposition& dec) : dec_(dec) {
+  // -pressure_theta_min: smallest ghost-fluid fraction (see theta() below).
+  PetscBool set = PETSC_FALSE;
+  GF_PETSC(PetscOptionsGetReal(nullptr, "pressure_", "-theta_min", &theta_min_, &set));
+  if (set && !(theta_min_ > 0 && theta_min_ <= 1))
+    throw SceneError("option -pressure_theta_min: expected a number in (0, 1], got " + std::to_string(theta_min_));
   // Default: block Jacobi over ranks with ICC(0) in each block, the fastest
   // per solve in scripts/bench (docs/performance.md). Set through the options
   // database so that -pressure_sub_pc_type and friends still override it.
-  PetscBool set = PETSC_FALSE;
   GF_PETSC(PetscOptionsHasName(nullptr, "pressure_", "-sub_pc_type", &set));
   if (!set) GF_PETSC(PetscOptionsSetValue(nullptr, "-pressure_sub_pc_type", "icc"));
   char type[64] = "";
@@ -106,16 +110,29 @@ ProjectionStats PressureSolver::project(MacField& u, const Field& phi, const Fac
   auto build = std::make_unique<Phase>(Events::get().pressure_build);
 
   // 1. Number the owned liquid cells that have an open face (a cell sealed in
-  //    a solid has no equation); share the numbers with the neighbours.
-  auto is_unknown = [&](int i, int j, int k) {
-    if (phi(i, j, k) >= 0) return false;
+  //    a solid has no equation); share the numbers with the neighbours. The
+  //    test is made once per cell, over the owned cells and the ring of ghost
+  //    cells the stencil reaches.
+  BasicField<char> unknown = dec_.make_field<char>(Stagger::Cell, 0);
+  {
+    Box3i ring = own;
     for (int a = 0; a < 3; ++a) {
-      Index3 hi{i, j, k};
-      hi[a] += 1;
-      if (w(a, i, j, k) > 0 || w(a, hi[0], hi[1], hi[2]) > 0) return true;
+      ring.lo[a] = std::max(ring.lo[a] - 1, 0);
+      ring.hi[a] = std::min(ring.hi[a] + 1, n[a]);
     }
-    return false;
-  };
+    for_each(ring, [&](int i, int j, int k) {
+      if (phi(i, j, k) >= 0) return;
+      for (int a = 0; a < 3; ++a) {
+        Index3 hi{i, j, k};
+        hi[a] += 1;
+        if (w(a, i, j, k) > 0 || w(a, hi[0], hi[1], hi[2]) > 0) {
+          unknown(i, j, k) = 1;
+          return;
+        }
+      }
+    });
+  }
+  auto is_unknown = [&](int i, int j, int k) { return unknown(i, j, k) != 0; };
   // index: the matrix row of a cell (-1: none). Liquid-only numbering by
   // default; every owned cell in DMDA order for geometric multigrid.
   Field index = dec_.make_field(Stagger::Cell, -1.0);

@@ -33,7 +33,8 @@ class PressureSolver {
  public:
   /// Collective. Creates the KSP (CG by default) with prefix "pressure_"; the
   /// command line options are applied by KSPSetFromOptions.
-  explicit PressureSolver(const Decomposition& dec, double theta_min = 1e-2);
+  /// -pressure_theta_min (default 0.01) clamps the ghost-fluid fraction.
+  explicit PressureSolver(const Decomposition& dec);
   ~PressureSolver();
   PressureSolver(const PressureSolver&) = delete;
   PressureSolver& operator=(const PressureSolver&) = delete;
@@ -54,7 +55,7 @@ class PressureSolver {
   void create_ksp();
   void setup_geometric_mg();
   const Decomposition& dec_;
-  double theta_min_;
+  PetscReal theta_min_ = 1e-2;
   KSP ksp_ = nullptr;
   bool full_box_ = false;  ///< every owned cell is a row (geometric multigrid)
   DM mg_dm_ = nullptr;     ///< width-1 cell DMDA giving PCMG its hierarchy

@@ -10,7 +10,8 @@
 
 namespace ghostflip {
 
-/// A bad scene file or override: names the file, the key and what is expected.
+/// Bad input - a scene file, an override or a ghostflip option: names the
+/// file (or option), the key and what is expected. The run exits with status 2.
 class SceneError : public std::runtime_error {
  public:
   using std::runtime_error::runtime_error;

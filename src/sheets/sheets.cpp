@@ -16,14 +16,28 @@
 namespace ghostflip {
 namespace {
 
-/// Positions of the owned particles followed by the halo copies.
-std::vector<const Vec3*> all_points(const Particles& p, const Particles& halo) {
-  std::vector<const Vec3*> pts;
-  pts.reserve(p.size() + halo.size());
-  for (const Vec3& x : p.position) pts.push_back(&x);
-  for (const Vec3& x : halo.position) pts.push_back(&x);
-  return pts;
-}
+/// The owned particles followed by their halo copies, under one index j.
+/// A halo carries the owner's attributes in the same slots
+/// (Decomposition::gather_halo_particles adds them in order), so a slot of
+/// the owned particles reads the halo copies too.
+struct Points {
+  const Particles& own;
+  const Particles& halo;
+  std::vector<const Vec3*> pos;
+  Points(const Particles& o, const Particles& h) : own(o), halo(h) {
+    pos.reserve(o.size() + h.size());
+    for (const Vec3& x : o.position) pos.push_back(&x);
+    for (const Vec3& x : h.position) pos.push_back(&x);
+  }
+  size_t size() const { return pos.size(); }
+  const Vec3& x(size_t j) const { return *pos[j]; }
+  const Vec3& v(size_t j) const { return j < own.size() ? own.velocity[j] : halo.velocity[j - own.size()]; }
+  double m(size_t j) const { return j < own.size() ? own.mass[j] : halo.mass[j - own.size()]; }
+  std::int64_t id(size_t j) const { return j < own.size() ? own.id[j] : halo.id[j - own.size()]; }
+  double attr(size_t slot, size_t j) const {
+    return j < own.size() ? own.attribute(slot)[j] : halo.attribute(slot)[j - own.size()];
+  }
+};
 
 /// A candidate midpoint (Eq. 5-7) with what the selection and insertion need.
 struct Candidate {
@@ -73,10 +87,8 @@ void SheetStage::anisotropy(Particles& p, const Particles& halo) {
   // radius alpha1 d0, then its eigenvalues sigma1 >= sigma2 >= sigma3; the
   // covariance is taken about the weighted mean (Eq. 2). Eq. 11: density.
   const double h = prm_.alpha1 * d0_;
-  const auto pts = all_points(p, halo);
-  NeighbourGrid grid(pts, 0.5 * h);  // half-radius buckets: fewer points tested per query
-  std::vector<double> mass(p.mass);
-  mass.insert(mass.end(), halo.mass.begin(), halo.mass.end());
+  const Points pts(p, halo);
+  NeighbourGrid grid(pts.pos, 0.5 * h);  // half-radius buckets: fewer points tested per query
   density_.assign(p.size(), 0.0);
   auto& thin = p.attribute(a_thin_);
   auto& ratio = p.attribute(a_ratio_);
@@ -103,7 +115,7 @@ void SheetStage::anisotropy(Particles& p, const Particles& halo) {
       if (c[a] < box.lo[a] || c[a] >= box.hi[a]) return -1;
     return (c[0] - box.lo[0]) + bx * (c[1] - box.lo[1]) + bxy * (c[2] - box.lo[2]);
   };
-  for (const Vec3* x : pts)
+  for (const Vec3* x : pts.pos)
     if (const long long c = cell_index(*x, 0, 0, 0); c >= 0) occupied[c] = 1;
   auto interior = [&](const Vec3& x) {
     for (int dk = -R; dk <= R; ++dk)
@@ -127,8 +139,8 @@ void SheetStage::anisotropy(Particles& p, const Particles& halo) {
     const double inv_h2 = 1.0 / (h * h);
     grid.query(xi, h, [&](unsigned j, double d2) {
       const double w = 1.0 - d2 * inv_h2;  // W_smooth (Eq. 3); the query returns |r| <= h only
-      rho += mass[j] * w;
-      const Vec3 d = *pts[j] - xi;
+      rho += pts.m(j) * w;
+      const Vec3 d = pts.x(j) - xi;
       ws += w;
       m1[0] += w * d.x; m1[1] += w * d.y; m1[2] += w * d.z;
       m2[0] += w * d.x * d.x; m2[1] += w * d.y * d.y; m2[2] += w * d.z * d.z;
@@ -156,20 +168,18 @@ long long SheetStage::remove(Particles& p, const Particles& halo) {
   // newer one goes, so one stays).
   const auto& inserted = p.attribute(a_inserted_);
   const bool any_inserted = std::any_of(inserted.begin(), inserted.end(), [](double v) { return v != 0; });
-  const auto pts = any_inserted ? all_points(p, halo) : std::vector<const Vec3*>{};
-  NeighbourGrid grid(pts, d0_);
-  const long hins = halo.find_attribute("inserted");
+  const Points pts(p, halo);
+  NeighbourGrid grid(any_inserted ? pts.pos : std::vector<const Vec3*>{}, d0_);
+  const double h7 = prm_.alpha7 * d0_;
   struct Removal { std::int64_t id, a, b; double m, share; };
   std::vector<char> mine;
   for (size_t i = 0; i < p.size(); ++i) {
     if (inserted[i] == 0) continue;
     const bool eq13 = density_[i] > prm_.alpha6 * rho0_ && p.attribute(a_ratio_)[i] >= prm_.alpha2;
     bool eq14 = false;
-    grid.query(p.position[i], prm_.alpha7 * d0_, [&](unsigned j, double d2) {
-      if (j == i || d2 >= std::pow(prm_.alpha7 * d0_, 2)) return;
-      const bool j_ins = j < p.size() ? inserted[j] != 0 : (hins >= 0 && halo.attribute(hins)[j - p.size()] != 0);
-      const std::int64_t idj = j < p.size() ? p.id[j] : halo.id[j - p.size()];
-      if (!j_ins || idj < p.id[i]) eq14 = true;
+    grid.query(p.position[i], h7, [&](unsigned j, double d2) {
+      if (j == i || d2 >= h7 * h7) return;  // Eq. 14 is strict
+      if (pts.attr(a_inserted_, j) == 0 || pts.id(j) < p.id[i]) eq14 = true;
     });
     if (prm_.removal_both ? (eq13 && eq14) : (eq13 || eq14))
       append(mine, Removal{p.id[i], static_cast<std::int64_t>(p.attribute(a_src_a_)[i]),
@@ -217,17 +227,13 @@ long long SheetStage::insert(Particles& p, SheetReport& rep) {
   {
     Phase ph(ev.sheet_candidates);
     const Particles halo = dec_.gather_halo_particles(p, h1);
-    const auto pts = all_points(p, halo);
-    std::vector<std::int64_t> ids(p.id);
-    ids.insert(ids.end(), halo.id.begin(), halo.id.end());
+    const Points pts(p, halo);
+    std::vector<std::int64_t> ids(pts.size());
+    for (size_t j = 0; j < pts.size(); ++j) ids[j] = pts.id(j);
     // Keys = ids: neighbours come in an order independent of the ranks, so the
     // candidate density below is the same sum on any decomposition.
-    NeighbourGrid grid(pts, 0.5 * h4, &ids);
-    const long ht = halo.find_attribute("thin");
-    auto thin = [&](unsigned j) { return j < p.size() ? p.attribute(a_thin_)[j] != 0 : halo.attribute(ht)[j - p.size()] != 0; };
-    auto id = [&](unsigned j) { return j < p.size() ? p.id[j] : halo.id[j - p.size()]; };
-    auto vel = [&](unsigned j) { return j < p.size() ? p.velocity[j] : halo.velocity[j - p.size()]; };
-    auto mass = [&](unsigned j) { return j < p.size() ? p.mass[j] : halo.mass[j - p.size()]; };
+    NeighbourGrid grid(pts.pos, 0.5 * h4, &ids);
+    auto thin = [&](unsigned j) { return pts.attr(a_thin_, j) != 0; };
     std::vector<char> mine;
     // A pair whose midpoint this rank owns has both particles within
     // alpha4 d0 / 2 of the owned region: other halo particles cannot start one.
@@ -235,27 +241,26 @@ long long SheetStage::insert(Particles& p, SheetReport& rep) {
     for (int a = 0; a < 3; ++a) { rlo[a] -= 0.5 * h4; rhi[a] += 0.5 * h4; }
     for (unsigned i = 0; i < pts.size(); ++i) {
       if (!thin(i)) continue;
-      const Vec3& xi = *pts[i];
+      const Vec3& xi = pts.x(i);
       if (i >= p.size() && (xi.x < rlo.x || xi.y < rlo.y || xi.z < rlo.z || xi.x > rhi.x || xi.y > rhi.y || xi.z > rhi.z))
         continue;
       grid.query(xi, h4, [&](unsigned j, double d2) {
-        if (!thin(j) || id(j) <= id(i) || d2 < h3 * h3) return;  // Eq. 5, each pair once
-        if (dot(*pts[i] - *pts[j], vel(i) - vel(j)) <= 0) return;  // Eq. 7: moving apart
-        const Vec3 m = 0.5 * (*pts[i] + *pts[j]);
+        if (!thin(j) || ids[j] <= ids[i] || d2 < h3 * h3) return;  // Eq. 5, each pair once
+        if (dot(pts.x(i) - pts.x(j), pts.v(i) - pts.v(j)) <= 0) return;  // Eq. 7: moving apart
+        const Vec3 m = 0.5 * (pts.x(i) + pts.x(j));
         if (dec_.owner_of_cell(dec_.cell_of(m)) != dec_.rank()) return;  // the midpoint's owner handles it
         if (valid_position_ && !valid_position_(m)) return;
         bool empty = true;                                                 // Eq. 6
         grid.query(m, h3, [&](unsigned, double e2) { empty = empty && e2 >= h3 * h3; });
         if (!empty) return;
-        Candidate c{m, *pts[i], *pts[j], vel(i), vel(j), 0, mass(i), mass(j), id(i), id(j)};
+        Candidate c{m, pts.x(i), pts.x(j), pts.v(i), pts.v(j), 0, pts.m(i), pts.m(j), ids[i], ids[j]};
         // Eq. 11 at the midpoint (the grid's visiting order is rank independent).
-        grid.query(m, h1, [&](unsigned k, double e2) { c.rho += mass(k) * w_smooth(e2, h1); });
+        grid.query(m, h1, [&](unsigned k, double e2) { c.rho += pts.m(k) * w_smooth(e2, h1); });
         append(mine, c);
       });
     }
     all = unpack<Candidate>(dec_.allgather(mine));
   }
-  rep.candidates = static_cast<long long>(all.size());
   last_.clear();
   if (all.empty()) return 0;
 
@@ -346,9 +351,6 @@ SheetReport SheetStage::run(Particles& p) {
   }
   // The survivors keep the flags computed with the removed particles still
   // present: the removed ones were redundant (Eq. 13-14) by definition.
-  long long thin = 0;
-  for (double t : p.attribute(a_thin_)) thin += t != 0;
-  rep.thin = dec_.sum(thin);
   rep.inserted = insert(p, rep);
   return rep;
 }

@@ -27,7 +27,7 @@ struct Insertion {
 };
 
 struct SheetReport {
-  long long thin = 0, inserted = 0, removed = 0, candidates = 0;
+  long long inserted = 0, removed = 0;  ///< global counts of this pass
   bool budget_reached = false;
 };
 

@@ -56,8 +56,6 @@ class Simulation {
   void pressure_field(Field& p) const;
   void divergence_field(Field& div) const;
   double time() const { return time_; }
-  /// The thin-sheet stage, or null when the scene does not name thin_sheets.
-  const SheetStage* sheets() const { return sheets_.get(); }
   /// Extra stats.csv columns of the stages that run (names, then values since
   /// the last call to take_stage_stats). Collective for the values.
   std::vector<std::string> stage_stat_names() const;

@@ -45,8 +45,6 @@ class FaceWeights {
     const int idx = a == 0 ? i : (a == 1 ? j : k);
     return idx == 0 || idx == cells_[a] ? 0.0f : 1.0f;
   }
-  bool stored() const { return stored_; }
-  BasicField<float>& field(int a) { return w_[a]; }
   void store(std::array<BasicField<float>, 3> w) { w_ = std::move(w); stored_ = true; }
 
  private:

@@ -13,15 +13,7 @@
 using namespace ghostflip;
 
 namespace {
-const char* kBox = R"(
-name = "box"
-[domain]
-size = [1.0, 1.0, 1.0]
-cells = [12, 12, 12]
-[[fluid.block]]
-min = [0.0, 0.0, 0.0]
-max = [1.0, 1.0, 1.0]
-)";
+const std::string kBox = test::box_scene_text("box", 12, "[1.0, 1.0, 1.0]");  // 12^3 cells, all liquid
 }  // namespace
 
 // Each case runs with the default (liquid-only matrix) and with geometric

@@ -10,9 +10,9 @@ os.makedirs(work, exist_ok=True)
 base = os.path.join(args.scenes, "dam_break.toml")
 c = gftest.Checks()
 
-def case(name, scene, overrides, expect_in):
+def case(name, scene, overrides, expect_in, petsc=()):
     out = gftest.fresh_dir(os.path.join(work, name))
-    r = gftest.run(args, 1, scene, list(overrides) + [f"output.folder={out}"], check=False)
+    r = gftest.run(args, 1, scene, list(overrides) + [f"output.folder={out}"], petsc, check=False)
     msg = r.stderr
     c.check(r.returncode == 2, f"{name}: exit status 2 (got {r.returncode})")
     for e in expect_in:
@@ -42,4 +42,5 @@ case("zero_liquid", base, ["solid.box=[{min=[0.0,0.0,0.0],max=[0.5,0.75,1.0]}]"]
 case("unknown_effect", base, ['effects=["foam"]'], ["key 'effects'", "\"thin_sheets\""])
 case("sheets_without_effect", base, ["sheets.alpha2=0.3"], ["key 'sheets'", "thin_sheets"])
 case("sheet_alpha_range", base, ['effects=["thin_sheets"]', "sheets.alpha7=0.9"], ["key 'sheets.alpha7'"])
+case("bad_option_value", base, [], ["option -pressure_theta_min", "(0, 1]"], ["-pressure_theta_min", "2"])
 c.finish()

@@ -20,7 +20,10 @@ for pc in ("bjacobi", "jacobi", "gamg", "hypre", "mg"):
         rows = gftest.read_stats(out)
         ke[pc] = (float(rows[-1]["kinetic_energy"]), sum(int(x["substeps"]) for x in rows))
 ref, steps = ke.get("bjacobi", (None, 0))
+c.check(ref is not None, "bjacobi (the reference) ran")
 for pc, (k, s) in ke.items():
+    if pc == "bjacobi":
+        continue
     tol = 2 * s * 1e-9
     c.check(ref is not None and abs(k - ref) <= tol * ref, f"{pc}: KE {k:.12g} vs bjacobi {ref:.12g} (rel tol {tol:.1e})")
 c.finish()

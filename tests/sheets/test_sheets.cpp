@@ -19,16 +19,7 @@ using namespace ghostflip;
 namespace {
 // 32^3 cells of 1/32 m: d0 = 1/64 m; alpha1 d0 = 4 d0 = 2 cells.
 Scene sheet_scene(const std::vector<std::string>& o = {}) {
-  return test::scene_from_text(R"(
-name = "sheets"
-effects = ["thin_sheets"]
-[domain]
-size = [1.0, 1.0, 1.0]
-cells = [32, 32, 32]
-[[fluid.block]]
-min = [0.0, 0.0, 0.0]
-max = [0.1, 0.1, 0.1]
-)", o);
+  return test::scene_from_text(test::box_scene_text("sheets", 32, "[0.1, 0.1, 0.1]", "effects = [\"thin_sheets\"]"), o);
 }
 
 /// Adds the lattice points x0 + d0*(i, j, k) owned by this rank.
@@ -273,36 +264,48 @@ long long count_of(const Particles& p, const Decomposition& dec, std::int64_t id
 }
 }  // namespace
 
+/// Runs the stage once on a configuration with one inserted particle x (mass
+/// m, sources a, b with share 1/4 from a) that only the rule under test
+/// removes: under "either" it must go and a, b get back m/4 and 3m/4; under
+/// "both" (the other rule does not hold) it must stay. Mass is kept to
+/// round-off of one addition per source.
+void expect_removal(const std::string& rule, SheetStage& st, Particles& p, const Decomposition& dec, std::int64_t x,
+                    std::int64_t a, std::int64_t b, double m) {
+  const double total = dec.sum(std::accumulate(p.mass.begin(), p.mass.end(), 0.0));
+  const double ma = mass_of(p, dec, a), mb = mass_of(p, dec, b);
+  const SheetReport r = st.run(p);
+  const double total_after = dec.sum(std::accumulate(p.mass.begin(), p.mass.end(), 0.0));
+  EXPECT_NEAR(total_after, total, 1e-14 * total);
+  if (rule == "either") {
+    EXPECT_EQ(r.removed, 1);
+    EXPECT_EQ(count_of(p, dec, x), 0);
+    EXPECT_DOUBLE_EQ(mass_of(p, dec, a), ma + 0.25 * m);  // the share from a goes back to a
+    EXPECT_DOUBLE_EQ(mass_of(p, dec, b), mb + 0.75 * m);
+  } else {
+    EXPECT_EQ(r.removed, 0);
+    EXPECT_EQ(count_of(p, dec, x), 1);
+  }
+}
+
 TEST(Sheets, RemovalEq13DenseAndNotThin) {
-  for (const char* rule : {"either", "both"}) {
-    const Scene s = sheet_scene({std::string("sheets.removal=\"") + rule + "\""});
+  for (const std::string rule : {"either", "both"}) {
+    const Scene s = sheet_scene({"sheets.removal=\"" + rule + "\""});
     Decomposition dec(PETSC_COMM_WORLD, s.grid, 3);
     const double d0 = s.d0();
     Particles p;
     add_lattice(p, dec, {0.4, 0.4, 0.4}, {12, 12, 12}, {d0, d0, d0}, 1.0, 0);
     SheetStage st(s, dec, p);
-    // Inside the block at a lattice cell centre: 0.87 d0 from its neighbours (> alpha7 d0).
+    // Inside the block at a lattice cell centre: 0.87 d0 from its neighbours
+    // (> alpha7 d0, so Eq. 14 does not hold).
     const std::int64_t a = 6 + 12 * (6 + 12 * 6), b = a + 1, x = 100000;
     add_inserted(p, dec, Vec3{0.4, 0.4, 0.4} + Vec3{6.5 * d0, 6.5 * d0, 6.5 * d0}, x, a, b, 0.3);
-    const double total = dec.sum(std::accumulate(p.mass.begin(), p.mass.end(), 0.0));
-    const SheetReport r = st.run(p);
-    const double total_after = dec.sum(std::accumulate(p.mass.begin(), p.mass.end(), 0.0));
-    EXPECT_NEAR(total_after, total, 1e-14 * total);
-    if (std::string(rule) == "either") {
-      EXPECT_EQ(r.removed, 1);
-      EXPECT_EQ(count_of(p, dec, x), 0);
-      EXPECT_DOUBLE_EQ(mass_of(p, dec, a), 1.0 + 0.25 * 0.3);  // the share from a goes back to a
-      EXPECT_DOUBLE_EQ(mass_of(p, dec, b), 1.0 + 0.75 * 0.3);
-    } else {
-      EXPECT_EQ(r.removed, 0);  // Eq. 14 does not hold
-      EXPECT_EQ(count_of(p, dec, x), 1);
-    }
+    expect_removal(rule, st, p, dec, x, a, b, 0.3);
   }
 }
 
 TEST(Sheets, RemovalEq14TooClose) {
-  for (const char* rule : {"either", "both"}) {
-    const Scene s = sheet_scene({std::string("sheets.removal=\"") + rule + "\""});
+  for (const std::string rule : {"either", "both"}) {
+    const Scene s = sheet_scene({"sheets.removal=\"" + rule + "\""});
     Decomposition dec(PETSC_COMM_WORLD, s.grid, 3);
     const double d0 = s.d0();
     Particles p;
@@ -310,16 +313,7 @@ TEST(Sheets, RemovalEq14TooClose) {
     add_lattice(p, dec, lo, {20, 20, 1}, {d0, d0, d0}, 1.0, 0);  // a sheet: thin, light (Eq. 13 false)
     SheetStage st(s, dec, p);
     const std::int64_t a = 10 + 20 * 10, b = a + 20, x = 100000;
-    add_inserted(p, dec, lo + Vec3{10 * d0 + 0.1 * d0, 10 * d0, 0}, x, a, b, 0.6);
-    const SheetReport r = st.run(p);
-    if (std::string(rule) == "either") {
-      EXPECT_EQ(r.removed, 1);
-      EXPECT_EQ(count_of(p, dec, x), 0);
-      EXPECT_DOUBLE_EQ(mass_of(p, dec, a), 1.0 + 0.25 * 0.6);
-      EXPECT_DOUBLE_EQ(mass_of(p, dec, b), 1.0 + 0.75 * 0.6);
-    } else {
-      EXPECT_EQ(r.removed, 0);
-      EXPECT_EQ(count_of(p, dec, x), 1);
-    }
+    add_inserted(p, dec, lo + Vec3{10 * d0 + 0.1 * d0, 10 * d0, 0}, x, a, b, 0.6);  // 0.1 d0 from a
+    expect_removal(rule, st, p, dec, x, a, b, 0.6);
   }
 }

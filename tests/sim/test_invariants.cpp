@@ -11,23 +11,16 @@
 using namespace ghostflip;
 
 namespace {
-const char* kDamBreakWithSolids = R"(
-name = "invariants"
-[domain]
-size = [1.0, 1.0, 1.0]
-cells = [16, 16, 16]
+const std::string kDamBreakWithSolids = test::box_scene_text("invariants", 16, "[0.3, 0.7, 1.0]", "", R"(
 [time]
 max_dt = 0.01
-[[fluid.block]]
-min = [0.0, 0.0, 0.0]
-max = [0.3, 0.7, 1.0]
 [[solid.box]]
 min = [0.55, 0.0, 0.3]
 max = [0.7, 0.25, 0.7]
 [[solid.sphere]]
 center = [0.8, 0.6, 0.5]
 radius = 0.12
-)";
+)");
 
 void run_and_check(const Scene& s, int steps, double mass_rtol = 8 * 2.2e-16) {
   Decomposition dec(PETSC_COMM_WORLD, s.grid, required_halo(s));

@@ -56,13 +56,19 @@ double max_error(const Decomposition& dec, Particles& p, const P2GKernel& k, Vec
 Vec3 uniform(const Vec3&) { return {0.7, -1.3, 0.4}; }
 }  // namespace
 
-// Round-off of a weighted average of O(1) values: a few ulps of 1.
-constexpr double kRoundoff = 1e-13;
+// Round-off: a face value is a ratio of sums of at most 64 deposits, then
+// interpolated from 8 faces, of velocities up to 3 m/s: at most
+// (64 + 8) * 2.2e-16 * 3 = 5e-14 (measured: about 1e-15).
+constexpr double kRoundoff = 5e-14;
 
 TEST(Transfer, UniformVelocityTrilinearExact) {
   Decomposition dec(PETSC_COMM_WORLD, geometry(), 3);
   Particles p = seed(dec, 0.3);
-  EXPECT_LT(max_error(dec, p, P2GKernel{}, uniform, 0), kRoundoff);
+  const double err = max_error(dec, p, P2GKernel{}, uniform, 0);
+  int rank = 0;
+  MPI_Comm_rank(PETSC_COMM_WORLD, &rank);
+  if (rank == 0) std::printf("figure: uniform P2G/G2P error %.2e\n", err);
+  EXPECT_LT(err, kRoundoff);
 }
 
 TEST(Transfer, UniformVelocitySharpExact) {
@@ -78,7 +84,11 @@ TEST(Transfer, AffineVelocityTrilinearInterior) {
   // Two cells from the walls every face a particle samples has its full,
   // symmetric set of contributing particles, so the weighted mean position
   // is the face position and the affine value is reproduced.
-  EXPECT_LT(max_error(dec, p, P2GKernel{}, affine, 2), kRoundoff * 10);
+  const double err = max_error(dec, p, P2GKernel{}, affine, 2);
+  int rank = 0;
+  MPI_Comm_rank(PETSC_COMM_WORLD, &rank);
+  if (rank == 0) std::printf("figure: affine P2G/G2P error %.2e\n", err);
+  EXPECT_LT(err, kRoundoff);
 }
 
 TEST(Transfer, SharpKernelClamp) {
