@@ -88,15 +88,6 @@ Decomposition::~Decomposition() {
     if (d) DMDestroy(&d);
 }
 
-Index3 Decomposition::cell_of(const Vec3& x) const {
-  Index3 c;
-  for (int a = 0; a < 3; ++a) {
-    int i = static_cast<int>(std::floor(x[a] / geometry_.dx));
-    c[a] = std::clamp(i, 0, geometry_.cells[a] - 1);
-  }
-  return c;
-}
-
 int Decomposition::owner_of_cell(const Index3& c) const {
   Index3 pc;
   for (int a = 0; a < 3; ++a) {

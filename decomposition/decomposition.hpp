@@ -1,4 +1,5 @@
 #pragma once
+#include <algorithm>
 // Everything that knows about ranks: the grid layout over processes (a PETSc
 // DMDA per MAC stagger), halo exchange of grid fields, particle migration,
 // halo particles and global reductions. Physics modules in src/ call these and
@@ -60,8 +61,13 @@ class Decomposition {
     return BasicField<T>(s, ghosted(s), owned(s), value);
   }
 
-  /// Cell containing x (clamped into the domain).
-  Index3 cell_of(const Vec3& x) const;
+  /// Cell containing x (clamped into the domain). Inline: it runs per
+  /// particle and per candidate pair.
+  Index3 cell_of(const Vec3& x) const {
+    Index3 c;
+    for (int a = 0; a < 3; ++a) c[a] = std::clamp(floor_int(x[a] / geometry_.dx), 0, geometry_.cells[a] - 1);
+    return c;
+  }
   /// Rank owning a cell.
   int owner_of_cell(const Index3& c) const;
   /// Physical box [lo, hi) of a rank's owned cells.

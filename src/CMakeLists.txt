@@ -14,6 +14,8 @@ target_compile_definitions(ghostflip_core PUBLIC ${HDF5_DEFINITIONS})
 target_link_libraries(ghostflip_core
   PUBLIC ghostflip_decomposition PkgConfig::PETSC PkgConfig::TOMLPP Eigen3::Eigen MPI::MPI_CXX ${HDF5_C_LIBRARIES}
   PRIVATE ghostflip_warnings)
+# `#pragma omp simd` only (vectorised reductions without -ffast-math); no OpenMP runtime.
+target_compile_options(ghostflip_core PRIVATE -fopenmp-simd)
 
 # decomposition/ uses the particle and field containers.
 target_sources(ghostflip_decomposition PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/particles/particles.cpp)

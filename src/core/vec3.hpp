@@ -6,6 +6,14 @@
 
 namespace ghostflip {
 
+/// floor(x) as an int, for |x| < 2^31: a cast and a compare, where std::floor
+/// is a library call on baseline x86-64 (no SSE4.1 rounding instruction).
+/// Cell and bucket lookups do this per particle in every pass.
+inline int floor_int(double x) {
+  const int i = static_cast<int>(x);
+  return i - (x < static_cast<double>(i));
+}
+
 /// A 3-vector of doubles (positions, velocities, gravity).
 struct Vec3 {
   double x = 0, y = 0, z = 0;

@@ -19,7 +19,7 @@ void liquid_distance(const Particles& own, const Particles& halo, double radius,
   auto bucket_of = [&](const Vec3& x) -> long long {
     int c[3];
     for (int a = 0; a < 3; ++a) {
-      c[a] = static_cast<int>(std::floor(x[a] / dx));
+      c[a] = floor_int(x[a] / dx);
       if (c[a] < box.lo[a] || c[a] >= box.hi[a]) return -1;
     }
     return (c[0] - box.lo[0]) + static_cast<long long>(nx) * ((c[1] - box.lo[1]) + static_cast<long long>(ny) * (c[2] - box.lo[2]));

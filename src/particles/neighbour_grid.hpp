@@ -13,8 +13,8 @@ namespace ghostflip {
 /// origin (so bucket boundaries are the same on every rank), with the points
 /// of a bucket in the order of their keys (ids): a query visits points in an
 /// order that does not depend on the decomposition, so sums over neighbours
-/// are reproducible. Positions are copied in bucket order, so a query walks
-/// contiguous memory. query(x, r, f) calls f(index, squared distance) for
+/// are reproducible. Positions are copied in bucket order (one array per axis), so a
+/// query walks contiguous memory. query(x, r, f) calls f(index, squared distance) for
 /// every point within r of x. Not collective.
 class NeighbourGrid {
  public:
@@ -23,11 +23,11 @@ class NeighbourGrid {
     if (points.empty()) return;
     int lo[3], hi[3];
     for (int a = 0; a < 3; ++a) {
-      lo[a] = hi[a] = static_cast<int>(std::floor((*points[0])[a] / h_));
+      lo[a] = hi[a] = floor_int((*points[0])[a] / h_);
     }
     for (const Vec3* p : points)
       for (int a = 0; a < 3; ++a) {
-        const int c = static_cast<int>(std::floor((*p)[a] / h_));
+        const int c = floor_int((*p)[a] / h_);
         lo[a] = std::min(lo[a], c);
         hi[a] = std::max(hi[a], c);
       }
@@ -51,17 +51,18 @@ class NeighbourGrid {
       for (size_t c = 0; c + 1 < start_.size(); ++c)
         std::sort(order_.begin() + start_[c], order_.begin() + start_[c + 1],
                   [&](unsigned x, unsigned y) { return (*keys)[x] < (*keys)[y]; });
-    sorted_.resize(points.size());
-    for (size_t s = 0; s < order_.size(); ++s) sorted_[s] = *points[order_[s]];
+    for (int a = 0; a < 3; ++a) sorted_[a].resize(points.size());
+    for (size_t s = 0; s < order_.size(); ++s)
+      for (int a = 0; a < 3; ++a) sorted_[a][s] = (*points[order_[s]])[a];
   }
 
   template <class F>
   void query(const Vec3& x, double r, F&& f) const {
-    if (sorted_.empty()) return;
+    if (order_.empty()) return;
     int lo[3], hi[3];
     for (int a = 0; a < 3; ++a) {
-      lo[a] = std::max(0, static_cast<int>(std::floor((x[a] - r) / h_)) - lo_[a]);
-      hi[a] = std::min(n_[a] - 1, static_cast<int>(std::floor((x[a] + r) / h_)) - lo_[a]);
+      lo[a] = std::max(0, floor_int((x[a] - r) / h_) - lo_[a]);
+      hi[a] = std::min(n_[a] - 1, floor_int((x[a] + r) / h_) - lo_[a]);
     }
     const double r2 = r * r;
     for (int k = lo[2]; k <= hi[2]; ++k)
@@ -69,24 +70,91 @@ class NeighbourGrid {
         const size_t row = static_cast<size_t>(n_[0]) * (j + static_cast<size_t>(n_[1]) * k);
         const unsigned s0 = start_[row + lo[0]], s1 = start_[row + hi[0] + 1];  // a run of buckets along x
         for (unsigned s = s0; s < s1; ++s) {
-          const double dx = sorted_[s].x - x.x, dy = sorted_[s].y - x.y, dz = sorted_[s].z - x.z;
+          const double dx = sorted_[0][s] - x.x, dy = sorted_[1][s] - x.y, dz = sorted_[2][s] - x.z;
           const double d2 = dx * dx + dy * dy + dz * dz;
           if (d2 <= r2) f(order_[s], d2);
         }
       }
   }
 
+  // Bucket-level access, for kernels that serve all points of a bucket from
+  // one gathered neighbourhood (contiguous, branch-free inner loops).
+  size_t buckets() const { return start_.empty() ? 0 : start_.size() - 1; }
+  /// Slots [begin(c), end(c)) of bucket c; slot s holds point index(s) at sorted(s).
+  unsigned begin(size_t c) const { return start_[c]; }
+  unsigned end(size_t c) const { return start_[c + 1]; }
+  unsigned index(unsigned s) const { return order_[s]; }
+  Vec3 sorted(unsigned s) const { return {sorted_[0][s], sorted_[1][s], sorted_[2][s]}; }
+  /// Coordinate a (0, 1, 2) of all points in slot order (contiguous).
+  const double* coordinate(int a) const { return sorted_[a].data(); }
+  /// Calls f(s0, s1) for runs of slots covering every point within r of any
+  /// point of bucket c: the buckets whose cube comes within r of c's cube.
+  template <class F>
+  void near_bucket(size_t c, double r, F&& f) const {
+    const int a = static_cast<int>(c % n_[0]), b = static_cast<int>((c / n_[0]) % n_[1]),
+              k = static_cast<int>(c / (static_cast<size_t>(n_[0]) * n_[1]));
+    const int R = static_cast<int>(std::ceil(r / h_));
+    auto gap = [&](int d) { return std::max(0, std::abs(d) - 1) * h_; };  // cube-to-cube distance along an axis
+    for (int dk = -R; dk <= R; ++dk) {
+      if (k + dk < 0 || k + dk >= n_[2]) continue;
+      for (int dj = -R; dj <= R; ++dj) {
+        if (b + dj < 0 || b + dj >= n_[1]) continue;
+        const double rest = r * r - gap(dj) * gap(dj) - gap(dk) * gap(dk);
+        if (rest < 0) continue;
+        const int di = std::min(R, static_cast<int>(std::sqrt(rest) / h_) + 1);
+        const int lo = std::max(0, a - di), hi = std::min(n_[0] - 1, a + di);
+        const size_t row = static_cast<size_t>(n_[0]) * ((b + dj) + static_cast<size_t>(n_[1]) * (k + dk));
+        if (start_[row + lo] < start_[row + hi + 1]) f(start_[row + lo], start_[row + hi + 1]);
+      }
+    }
+  }
+  /// True when some point for which counts(index) holds lies strictly closer
+  /// than r to x. The bucket holding x is searched first, where such a point
+  /// most likely is, and the search stops at the first.
+  template <class P>
+  bool any_closer(const Vec3& x, double r, P&& counts) const {
+    if (order_.empty()) return false;
+    const double r2 = r * r;
+    auto scan = [&](unsigned s0, unsigned s1) {
+      for (unsigned s = s0; s < s1; ++s) {
+        const double dx = sorted_[0][s] - x.x, dy = sorted_[1][s] - x.y, dz = sorted_[2][s] - x.z;
+        if (dx * dx + dy * dy + dz * dz < r2 && counts(order_[s])) return true;
+      }
+      return false;
+    };
+    int lo[3], hi[3], c[3];
+    bool inside = true;
+    for (int a = 0; a < 3; ++a) {
+      c[a] = floor_int(x[a] / h_) - lo_[a];
+      inside = inside && c[a] >= 0 && c[a] < n_[a];
+      lo[a] = std::max(0, floor_int((x[a] - r) / h_) - lo_[a]);
+      hi[a] = std::min(n_[a] - 1, floor_int((x[a] + r) / h_) - lo_[a]);
+    }
+    size_t home = SIZE_MAX;
+    if (inside) {
+      home = c[0] + static_cast<size_t>(n_[0]) * (c[1] + static_cast<size_t>(n_[1]) * c[2]);
+      if (scan(start_[home], start_[home + 1])) return true;
+    }
+    for (int k = lo[2]; k <= hi[2]; ++k)
+      for (int j = lo[1]; j <= hi[1]; ++j) {
+        const size_t row = static_cast<size_t>(n_[0]) * (j + static_cast<size_t>(n_[1]) * k);
+        for (int i = lo[0]; i <= hi[0]; ++i)
+          if (row + i != home && scan(start_[row + i], start_[row + i + 1])) return true;
+      }
+    return false;
+  }
+
  private:
   size_t bucket(const Vec3& p) const {
     int c[3];
     for (int a = 0; a < 3; ++a)
-      c[a] = std::min(n_[a] - 1, std::max(0, static_cast<int>(std::floor(p[a] / h_)) - lo_[a]));
+      c[a] = std::min(n_[a] - 1, std::max(0, floor_int(p[a] / h_) - lo_[a]));
     return c[0] + static_cast<size_t>(n_[0]) * (c[1] + static_cast<size_t>(n_[1]) * c[2]);
   }
   double h_;
   int lo_[3] = {0, 0, 0}, n_[3] = {0, 0, 0};
   std::vector<unsigned> start_, order_;
-  std::vector<Vec3> sorted_;
+  std::vector<double> sorted_[3];  // positions in slot order, one array per axis
 };
 
 }  // namespace ghostflip

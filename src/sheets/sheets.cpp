@@ -3,9 +3,13 @@
 #include <Eigen/Eigenvalues>
 
 #include <algorithm>
+#include <cmath>
+#include <memory>
+#include <cstdint>
 #include <cstring>
 #include <numeric>
 #include <set>
+#include <stdexcept>
 #include <tuple>
 #include <unordered_map>
 #include <unordered_set>
@@ -59,6 +63,29 @@ std::vector<T> unpack(const std::vector<char>& buf) {
   return out;
 }
 
+/// Membership of particle ids in a small set, by a bitmap over the set's id
+/// range: the passes below test every particle against the few ids that a
+/// removal or insertion names, and a hash lookup per particle would cost more
+/// than the rest of those passes.
+class IdSet {
+ public:
+  template <class It>
+  IdSet(It first, It last) {
+    for (It it = first; it != last; ++it)
+      if (*it >= 0) { lo_ = std::min(lo_, *it); hi_ = std::max(hi_, *it); }
+    if (lo_ <= hi_) {
+      bits_.assign(static_cast<size_t>(hi_ - lo_ + 1), false);
+      for (It it = first; it != last; ++it)
+        if (*it >= 0) bits_[static_cast<size_t>(*it - lo_)] = true;
+    }
+  }
+  bool contains(std::int64_t id) const { return id >= lo_ && id <= hi_ && bits_[static_cast<size_t>(id - lo_)]; }
+
+ private:
+  std::int64_t lo_ = INT64_MAX, hi_ = -1;
+  std::vector<bool> bits_;
+};
+
 }  // namespace
 
 SheetStage::SheetStage(const Scene& scene, const Decomposition& dec, Particles& p)
@@ -82,13 +109,85 @@ SheetStage::SheetStage(const Scene& scene, const Decomposition& dec, Particles& 
   next_id_ = dec.max(maxid) + 1;
 }
 
-void SheetStage::anisotropy(Particles& p, const Particles& halo) {
+namespace {
+
+/// Eq. 1-3 and Eq. 11 sums of one particle: sum w, sum m w, and the first and
+/// second moments of w (p_j - p_i), over n neighbours (per-axis positions X,
+/// Y, Z, masses M). W_smooth = max(0, 1 - r^2/h^2) gives the points beyond h
+/// weight zero, so the loop has no branch and vectorises (the reductions may
+/// be reordered: round-off only). An x86-64-v3 (AVX2 + FMA) clone of each
+/// entry point below is chosen at run time where the CPU has it.
+struct Moments {
+  double ws = 0, rho = 0, m1[3] = {0, 0, 0}, m2[6] = {0, 0, 0, 0, 0, 0};  // m2: xx yy zz xy xz yz
+};
+template <class T>
+__attribute__((always_inline)) inline void accumulate_in(Moments& r, const T* X, const T* Y, const T* Z, const T* M,
+                                                         size_t n, T xi, T yi, T zi, T inv_h2) {
+  T ws = 0, rho = 0, sx = 0, sy = 0, sz = 0, sxx = 0, syy = 0, szz = 0, sxy = 0, sxz = 0, syz = 0;
+#pragma omp simd reduction(+ : ws, rho, sx, sy, sz, sxx, syy, szz, sxy, sxz, syz)
+  for (size_t k = 0; k < n; ++k) {
+    const T dx = X[k] - xi, dy = Y[k] - yi, dz = Z[k] - zi;
+    const T w = std::max(T(0), T(1) - (dx * dx + dy * dy + dz * dz) * inv_h2);  // W_smooth (Eq. 3)
+    ws += w;
+    rho += M[k] * w;
+    sx += w * dx; sy += w * dy; sz += w * dz;
+    sxx += w * dx * dx; syy += w * dy * dy; szz += w * dz * dz;
+    sxy += w * dx * dy; sxz += w * dx * dz; syz += w * dy * dz;
+  }
+  r.ws += ws;
+  r.rho += rho;
+  r.m1[0] += sx; r.m1[1] += sy; r.m1[2] += sz;
+  r.m2[0] += sxx; r.m2[1] += syy; r.m2[2] += szz; r.m2[3] += sxy; r.m2[4] += sxz; r.m2[5] += syz;
+}
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+#define GF_CLONES __attribute__((target_clones("arch=x86-64-v3", "default")))
+#else
+#define GF_CLONES
+#endif
+GF_CLONES void accumulate(Moments& r, const double* X, const double* Y, const double* Z, const double* M, size_t n,
+                          const Vec3& xi, double inv_h2) {
+  accumulate_in<double>(r, X, Y, Z, M, n, xi.x, xi.y, xi.z, inv_h2);
+}
+/// The same in single precision, twice the lanes, on coordinates relative to
+/// a nearby origin (see SheetStage::anisotropy for when it decides).
+GF_CLONES void accumulate(Moments& r, const float* X, const float* Y, const float* Z, const float* M, size_t n,
+                          float xi, float yi, float zi, float inv_h2) {
+  accumulate_in<float>(r, X, Y, Z, M, n, xi, yi, zi, inv_h2);
+}
+
+/// sigma3/sigma1 of the weighted covariance about the weighted mean (Eq. 2, 4).
+double stretch_ratio(const Moments& s) {
+  if (s.ws <= 0) return 1.0;
+  const Eigen::Vector3d mean(s.m1[0] / s.ws, s.m1[1] / s.ws, s.m1[2] / s.ws);
+  Eigen::Matrix3d C;
+  C << s.m2[0], s.m2[3], s.m2[4], s.m2[3], s.m2[1], s.m2[5], s.m2[4], s.m2[5], s.m2[2];
+  C = C / s.ws - mean * mean.transpose();
+  // Closed form for 3x3 (Eigen's computeDirect): several times cheaper than
+  // the iterative solver; its error, relative to sigma1, is far below what
+  // the alpha2 threshold resolves.
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es;
+  es.computeDirect(C, Eigen::EigenvaluesOnly);
+  const double s_max = es.eigenvalues()(2), s_min = std::max(0.0, es.eigenvalues()(0));
+  return s_max > 0 ? s_min / s_max : 1.0;  // a lone particle is not a sheet
+}
+
+}  // namespace
+
+/// The particles a run sees (owned, then halo copies, under one index) and a
+/// grid of half-kernel buckets over them, built once per run.
+struct SheetStage::Neighbours {
+  Points pts;
+  NeighbourGrid grid;
+  Neighbours(const Particles& own, const Particles& halo, double h) : pts(own, halo), grid(pts.pos, 0.5 * h) {}
+};
+
+void SheetStage::anisotropy(Particles& p, const Neighbours& nb) {
   // Eq. 1-4: weighted mean and covariance of the neighbours under W_smooth of
   // radius alpha1 d0, then its eigenvalues sigma1 >= sigma2 >= sigma3; the
   // covariance is taken about the weighted mean (Eq. 2). Eq. 11: density.
   const double h = prm_.alpha1 * d0_;
-  const Points pts(p, halo);
-  NeighbourGrid grid(pts.pos, 0.5 * h);  // half-radius buckets: fewer points tested per query
+  const Points& pts = nb.pts;
+  const NeighbourGrid& grid = nb.grid;
   density_.assign(p.size(), 0.0);
   auto& thin = p.attribute(a_thin_);
   auto& ratio = p.attribute(a_ratio_);
@@ -98,78 +197,152 @@ void SheetStage::anisotropy(Particles& p, const Particles& halo) {
   // isotropic: not thin (ratio 1). Its density is only needed for removal
   // (Eq. 13), so it is computed for inserted particles only. This skips the
   // O(alpha1^3) neighbour sum for the bulk, which is most of the liquid.
+  // "Interior" is a property of the cell: the occupancy eroded by a cube of
+  // R cells, done axis by axis.
   const double dx = scene_.grid.dx;
   const int R = static_cast<int>(std::ceil(h / dx));
-  Box3i box;
-  {
-    const Box3i own = dec_.owned(Stagger::Cell);
-    box = own;
-    for (int a = 0; a < 3; ++a) { box.lo[a] -= R + 1; box.hi[a] += R + 1; }
-  }
-  const long long bx = box.extent(0), bxy = bx * box.extent(1);
-  std::vector<unsigned char> occupied(static_cast<size_t>(box.volume()), 0);
-  auto cell_index = [&](const Vec3& x, int di, int dj, int dk) -> long long {
-    const int c[3] = {static_cast<int>(std::floor(x.x / dx)) + di, static_cast<int>(std::floor(x.y / dx)) + dj,
-                      static_cast<int>(std::floor(x.z / dx)) + dk};
-    for (int a = 0; a < 3; ++a)
-      if (c[a] < box.lo[a] || c[a] >= box.hi[a]) return -1;
-    return (c[0] - box.lo[0]) + bx * (c[1] - box.lo[1]) + bxy * (c[2] - box.lo[2]);
+  Box3i box = dec_.owned(Stagger::Cell);
+  for (int a = 0; a < 3; ++a) { box.lo[a] -= R; box.hi[a] += R; }
+  const long long ext[3] = {box.extent(0), box.extent(1), box.extent(2)};
+  const long long stride[3] = {1, ext[0], ext[0] * ext[1]};
+  auto cell_index = [&](const Vec3& x) -> long long {
+    long long c = 0;
+    for (int a = 0; a < 3; ++a) {
+      const int ca = floor_int(x[a] / dx);
+      if (ca < box.lo[a] || ca >= box.hi[a]) return -1;
+      c += (ca - box.lo[a]) * stride[a];
+    }
+    return c;
   };
+  std::vector<unsigned char> interior(static_cast<size_t>(box.volume()), 0);
   for (const Vec3* x : pts.pos)
-    if (const long long c = cell_index(*x, 0, 0, 0); c >= 0) occupied[c] = 1;
-  auto interior = [&](const Vec3& x) {
-    for (int dk = -R; dk <= R; ++dk)
-      for (int dj = -R; dj <= R; ++dj)
-        for (int di = -R; di <= R; ++di) {
-          const long long c = cell_index(x, di, dj, dk);
-          if (c < 0 || !occupied[c]) return false;
+    if (const long long c = cell_index(*x); c >= 0) interior[c] = 1;
+  {
+    std::vector<unsigned char> tmp(interior.size());
+    for (int a = 0; a < 3; ++a) {
+      // Along axis a: a cell stays when the 2R+1 cells centred on it are all set.
+      const int b = (a + 1) % 3, e = (a + 2) % 3;
+      for (long long q = 0; q < ext[e]; ++q)
+        for (long long r = 0; r < ext[b]; ++r) {
+          const long long base = q * stride[e] + r * stride[b];
+          for (long long t = 0; t < ext[a]; ++t) {
+            unsigned char v = t >= R && t + R < ext[a];
+            for (int d = -R; d <= R && v; ++d) v = interior[base + (t + d) * stride[a]];
+            tmp[base + t * stride[a]] = v;
+          }
         }
-    return true;
-  };
+      interior.swap(tmp);
+    }
+  }
+  std::vector<char> need(p.size(), 0);
   for (size_t i = 0; i < p.size(); ++i) {
-    const Vec3 xi = p.position[i];
-    if (inserted[i] == 0 && interior(xi)) {
+    const long long c = cell_index(p.position[i]);
+    if (inserted[i] == 0 && c >= 0 && interior[c]) {
       ratio[i] = 1.0;
       thin[i] = 0.0;
       density_[i] = rho0_;
-      continue;
+    } else {
+      need[i] = 1;
     }
-    double ws = 0, rho = 0;
-    double m1[3] = {0, 0, 0}, m2[6] = {0, 0, 0, 0, 0, 0};  // first moments; xx yy zz xy xz yz
-    const double inv_h2 = 1.0 / (h * h);
-    grid.query(xi, h, [&](unsigned j, double d2) {
-      const double w = 1.0 - d2 * inv_h2;  // W_smooth (Eq. 3); the query returns |r| <= h only
-      rho += pts.m(j) * w;
-      const Vec3 d = pts.x(j) - xi;
-      ws += w;
-      m1[0] += w * d.x; m1[1] += w * d.y; m1[2] += w * d.z;
-      m2[0] += w * d.x * d.x; m2[1] += w * d.y * d.y; m2[2] += w * d.z * d.z;
-      m2[3] += w * d.x * d.y; m2[4] += w * d.x * d.z; m2[5] += w * d.y * d.z;
-    });
-    density_[i] = rho;
-    double r = 1.0;
-    if (ws > 0) {
-      const Eigen::Vector3d mean(m1[0] / ws, m1[1] / ws, m1[2] / ws);
-      Eigen::Matrix3d C;
-      C << m2[0], m2[3], m2[4], m2[3], m2[1], m2[5], m2[4], m2[5], m2[2];
-      C = C / ws - mean * mean.transpose();
-      Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(C, Eigen::EigenvaluesOnly);
-      const double s_max = es.eigenvalues()(2), s_min = std::max(0.0, es.eigenvalues()(0));
-      r = s_max > 0 ? s_min / s_max : 1.0;  // a lone particle is not a sheet
+  }
+  // The others, bucket by bucket (half-radius buckets): the neighbours of
+  // a bucket are gathered once and serve every particle in it, in single
+  // precision (twice the SIMD lanes). Single precision decides only where it
+  // cannot change the answer: with sums of n <~ 10^3 terms the moments carry
+  // a relative error below n 2^-24 ~ 6e-5, the coordinates one below
+  // 2^-23 E/h (E/h <= 512, below), and the ratio, after the mean is removed
+  // (sigma1 >= trace/3, E|d|^2 <= 3 trace for a neighbourhood whose ratio is
+  // near alpha2), an error below 10 x their sum ~ 1e-3 (measured: 3e-6, test
+  // FlagsMatchDirectEvaluation). A particle whose single-precision ratio
+  // lies within 2e-3 of alpha2 is
+  // recomputed in double, and so are inserted particles, whose density
+  // decides their removal (Eq. 13). The thin flags are therefore those of the
+  // double computation; the density of other particles, which nothing reads,
+  // and the ratio carry ~1e-4 relative error.
+  const double inv_h2 = 1.0 / (h * h);
+  const float inv_h2f = static_cast<float>(inv_h2);
+  std::vector<double> mass(pts.size());
+  for (unsigned s = 0; s < pts.size(); ++s) mass[s] = pts.m(grid.index(s));
+  const double *X = grid.coordinate(0), *Y = grid.coordinate(1), *Z = grid.coordinate(2);
+  // Single-precision copies, relative to one origin o, made once: a bucket's
+  // neighbours are then gathered by plain copies. A coordinate carries an
+  // error of at most 2^-24 E (E = the extent of this rank's points), i.e.
+  // 2^-23 E/h relative to the kernel radius in a difference; the margin
+  // argument above holds while E/h <= 512 (error < 6e-5 h), else every
+  // particle takes the double path.
+  const size_t np = pts.size();
+  std::vector<float> fx(np), fy(np), fz(np), fm(np);
+  Vec3 o, top;
+  if (np > 0) o = top = grid.sorted(0);
+  for (size_t s = 0; s < np; ++s)
+    for (int a = 0; a < 3; ++a) {
+      o[a] = std::min(o[a], grid.coordinate(a)[s]);
+      top[a] = std::max(top[a], grid.coordinate(a)[s]);
     }
-    ratio[i] = r;
-    thin[i] = r <= prm_.alpha2 ? 1.0 : 0.0;
+  const bool single = std::max({top.x - o.x, top.y - o.y, top.z - o.z}) <= 512 * h;
+  for (size_t s = 0; s < np; ++s) {
+    fx[s] = static_cast<float>(X[s] - o.x);
+    fy[s] = static_cast<float>(Y[s] - o.y);
+    fz[s] = static_cast<float>(Z[s] - o.z);
+    fm[s] = static_cast<float>(mass[s]);
+  }
+  std::vector<float> gx, gy, gz, gm;
+  std::vector<std::pair<unsigned, unsigned>> runs;
+  auto exact = [&](unsigned s) {  // double precision, straight from the grid's arrays
+    Moments mo;
+    const Vec3 xi = grid.sorted(s);
+    for (const auto& [s0, s1] : runs) accumulate(mo, X + s0, Y + s0, Z + s0, mass.data() + s0, s1 - s0, xi, inv_h2);
+    return mo;
+  };
+  constexpr double margin = 2e-3;
+  for (size_t c = 0; c < grid.buckets(); ++c) {
+    bool any = false;
+    for (unsigned s = grid.begin(c); s < grid.end(c) && !any; ++s)
+      any = grid.index(s) < p.size() && need[grid.index(s)];
+    if (!any) continue;
+    runs.clear();
+    grid.near_bucket(c, h, [&](unsigned s0, unsigned s1) { runs.emplace_back(s0, s1); });
+    size_t n = 0;
+    if (single) {
+      for (const auto& [s0, s1] : runs) n += s1 - s0;
+      gx.resize(n); gy.resize(n); gz.resize(n); gm.resize(n);
+      n = 0;
+      for (const auto& [s0, s1] : runs) {
+        std::copy(fx.begin() + s0, fx.begin() + s1, gx.begin() + n);
+        std::copy(fy.begin() + s0, fy.begin() + s1, gy.begin() + n);
+        std::copy(fz.begin() + s0, fz.begin() + s1, gz.begin() + n);
+        std::copy(fm.begin() + s0, fm.begin() + s1, gm.begin() + n);
+        n += s1 - s0;
+      }
+    }
+    for (unsigned s = grid.begin(c); s < grid.end(c); ++s) {
+      const size_t i = grid.index(s);
+      if (i >= p.size() || !need[i]) continue;
+      Moments mo;
+      double r = 0;
+      const bool fast = single && inserted[i] == 0;
+      if (fast) {
+        accumulate(mo, gx.data(), gy.data(), gz.data(), gm.data(), n, fx[s], fy[s], fz[s], inv_h2f);
+        r = stretch_ratio(mo);
+      }
+      if (!fast || std::abs(r - prm_.alpha2) < margin) {
+        mo = exact(s);
+        r = stretch_ratio(mo);
+      }
+      density_[i] = mo.rho;
+      ratio[i] = r;
+      thin[i] = ratio[i] <= prm_.alpha2 ? 1.0 : 0.0;
+    }
   }
 }
 
-long long SheetStage::remove(Particles& p, const Particles& halo) {
+long long SheetStage::remove(Particles& p, const Neighbours& nb, std::vector<char>& dead) {
   // Eq. 13: rho > alpha6 rho0 and no longer thin; Eq. 14: closer than
   // alpha7 d0 to another particle (of two close inserted particles only the
   // newer one goes, so one stays).
   const auto& inserted = p.attribute(a_inserted_);
-  const bool any_inserted = std::any_of(inserted.begin(), inserted.end(), [](double v) { return v != 0; });
-  const Points pts(p, halo);
-  NeighbourGrid grid(any_inserted ? pts.pos : std::vector<const Vec3*>{}, d0_);
+  const Points& pts = nb.pts;
+  dead.assign(pts.size(), 0);
   const double h7 = prm_.alpha7 * d0_;
   struct Removal { std::int64_t id, a, b; double m, share; };
   std::vector<char> mine;
@@ -177,7 +350,7 @@ long long SheetStage::remove(Particles& p, const Particles& halo) {
     if (inserted[i] == 0) continue;
     const bool eq13 = density_[i] > prm_.alpha6 * rho0_ && p.attribute(a_ratio_)[i] >= prm_.alpha2;
     bool eq14 = false;
-    grid.query(p.position[i], h7, [&](unsigned j, double d2) {
+    nb.grid.query(p.position[i], h7, [&](unsigned j, double d2) {
       if (j == i || d2 >= h7 * h7) return;  // Eq. 14 is strict
       if (pts.attr(a_inserted_, j) == 0 || pts.id(j) < p.id[i]) eq14 = true;
     });
@@ -188,18 +361,28 @@ long long SheetStage::remove(Particles& p, const Particles& halo) {
   auto all = unpack<Removal>(dec_.allgather(mine));
   if (all.empty()) return 0;
   std::sort(all.begin(), all.end(), [](const Removal& x, const Removal& y) { return x.id < y.id; });
-  // Which sources still exist (anywhere) and are not being removed now.
+  // Which sources still exist (anywhere) and are not being removed now. Only
+  // the ids named by a removal are looked up.
+  std::unordered_set<std::int64_t> removing, wanted;
+  for (const auto& r : all) {
+    removing.insert(r.id);
+    wanted.insert(r.id);
+    wanted.insert(r.a);
+    wanted.insert(r.b);
+  }
   std::unordered_map<std::int64_t, size_t> local;
-  for (size_t i = 0; i < p.size(); ++i) local.emplace(p.id[i], i);
-  std::unordered_set<std::int64_t> removing;
-  for (const auto& r : all) removing.insert(r.id);
+  {
+    const IdSet w(wanted.begin(), wanted.end());
+    for (size_t i = 0; i < p.size(); ++i)
+      if (w.contains(p.id[i])) local.emplace(p.id[i], i);
+  }
   std::vector<long long> found(2 * all.size(), 0);
   for (size_t k = 0; k < all.size(); ++k) {
     found[2 * k] = all[k].a >= 0 && local.count(all[k].a) && !removing.count(all[k].a);
     found[2 * k + 1] = all[k].b >= 0 && local.count(all[k].b) && !removing.count(all[k].b);
   }
   dec_.sum(found.data(), static_cast<int>(found.size()));
-  std::vector<char> keep(p.size(), 1);
+  std::unordered_set<std::int64_t> gone;
   long long removed = 0;
   for (size_t k = 0; k < all.size(); ++k) {
     const auto& r = all[k];
@@ -209,57 +392,137 @@ long long SheetStage::remove(Particles& p, const Particles& halo) {
     const double to_b = a_ok && b_ok ? r.m - to_a : (b_ok ? r.m : 0.0);
     if (a_ok && local.count(r.a)) p.mass[local[r.a]] += to_a;
     if (b_ok && local.count(r.b)) p.mass[local[r.b]] += to_b;
-    if (local.count(r.id)) keep[local[r.id]] = 0;
+    gone.insert(r.id);
     ++removed;
   }
-  p.compact(keep);
-  size_t w = 0;  // the density of the survivors stays aligned with them
-  for (size_t r = 0; r < keep.size(); ++r)
-    if (keep[r]) density_[w++] = density_[r];
-  density_.resize(w);
+  const IdSet g(gone.begin(), gone.end());
+  for (size_t j = 0; j < pts.size(); ++j) dead[j] = g.contains(pts.id(j));  // owned and halo copies
   return removed;
 }
 
-long long SheetStage::insert(Particles& p, SheetReport& rep) {
+long long SheetStage::insert(Particles& p, const Neighbours& nb, const std::vector<char>& dead, SheetReport& rep) {
   const Events& ev = Events::get();
   const double h1 = prm_.alpha1 * d0_, h3 = prm_.alpha3 * d0_, h4 = prm_.alpha4 * d0_;
   std::vector<Candidate> all;
   {
     Phase ph(ev.sheet_candidates);
+    // The halo again, for the thin flags just computed on the other ranks:
+    // the owned particles have not moved, so it is the same set in the same
+    // order, and nb's grid indexes it too. Masses are the ones after removal.
     const Particles halo = dec_.gather_halo_particles(p, h1);
     const Points pts(p, halo);
-    std::vector<std::int64_t> ids(pts.size());
-    for (size_t j = 0; j < pts.size(); ++j) ids[j] = pts.id(j);
-    // Keys = ids: neighbours come in an order independent of the ranks, so the
-    // candidate density below is the same sum on any decomposition.
-    NeighbourGrid grid(pts.pos, 0.5 * h4, &ids);
-    auto thin = [&](unsigned j) { return pts.attr(a_thin_, j) != 0; };
-    std::vector<char> mine;
+    if (pts.size() != nb.pts.size()) throw std::logic_error("sheet stage: halo changed between passes");
+    // Eq. 5 and 7 pair thin particles only: a grid over those (a few percent
+    // of the liquid) finds the pairs.
+    std::vector<unsigned> thin_index;
+    std::vector<const Vec3*> thin_pos;
     // A pair whose midpoint this rank owns has both particles within
     // alpha4 d0 / 2 of the owned region: other halo particles cannot start one.
     auto [rlo, rhi] = dec_.owned_region(dec_.rank());
     for (int a = 0; a < 3; ++a) { rlo[a] -= 0.5 * h4; rhi[a] += 0.5 * h4; }
-    for (unsigned i = 0; i < pts.size(); ++i) {
-      if (!thin(i)) continue;
-      const Vec3& xi = pts.x(i);
-      if (i >= p.size() && (xi.x < rlo.x || xi.y < rlo.y || xi.z < rlo.z || xi.x > rhi.x || xi.y > rhi.y || xi.z > rhi.z))
+    const auto& thin_own = p.attribute(a_thin_);
+    const auto& thin_halo = halo.attribute(a_thin_);
+    for (unsigned j = 0; j < pts.size(); ++j) {
+      if (dead[j] || (j < p.size() ? thin_own[j] : thin_halo[j - p.size()]) == 0) continue;
+      const Vec3& x = pts.x(j);
+      if (j >= p.size() && (x.x < rlo.x || x.y < rlo.y || x.z < rlo.z || x.x > rhi.x || x.y > rhi.y || x.z > rhi.z))
         continue;
-      grid.query(xi, h4, [&](unsigned j, double d2) {
-        if (!thin(j) || ids[j] <= ids[i] || d2 < h3 * h3) return;  // Eq. 5, each pair once
-        if (dot(pts.x(i) - pts.x(j), pts.v(i) - pts.v(j)) <= 0) return;  // Eq. 7: moving apart
-        const Vec3 m = 0.5 * (pts.x(i) + pts.x(j));
-        if (dec_.owner_of_cell(dec_.cell_of(m)) != dec_.rank()) return;  // the midpoint's owner handles it
-        if (valid_position_ && !valid_position_(m)) return;
-        bool empty = true;                                                 // Eq. 6
-        grid.query(m, h3, [&](unsigned, double e2) { empty = empty && e2 >= h3 * h3; });
-        if (!empty) return;
-        Candidate c{m, pts.x(i), pts.x(j), pts.v(i), pts.v(j), 0, pts.m(i), pts.m(j), ids[i], ids[j]};
-        // Eq. 11 at the midpoint (the grid's visiting order is rank independent).
-        grid.query(m, h1, [&](unsigned k, double e2) { c.rho += pts.m(k) * w_smooth(e2, h1); });
-        append(mine, c);
+      thin_index.push_back(j);
+      thin_pos.push_back(&x);
+    }
+    const NeighbourGrid thin_grid(thin_pos, 0.5 * h4);
+    // Eq. 11 at a candidate, summed in fixed point (multiples of 2^-32 m0):
+    // integer sums do not depend on the order of the terms, so the density,
+    // which orders the greedy selection (Eq. 8), has the same bits on every
+    // decomposition. Resolution 2^-32 m0 per term, far below any density
+    // difference that matters; no overflow below 2^31 m0.
+    const double unit = scene_.density * d0_ * d0_ * d0_ * 0x1p-32, inv_unit = 1 / unit;
+    std::vector<char> mine;
+    // The thin particles' ids and velocities in thin-grid slot order (the
+    // grid holds the positions so), one array per axis.
+    const size_t nt = thin_index.size();
+    std::vector<std::int64_t> tid(nt);
+    std::vector<double> tvx(nt), tvy(nt), tvz(nt);
+    for (unsigned s = 0; s < nt; ++s) {
+      const unsigned j = thin_index[thin_grid.index(s)];
+      tid[s] = pts.id(j);
+      tvx[s] = pts.v(j).x;
+      tvy[s] = pts.v(j).y;
+      tvz[s] = pts.v(j).z;
+    }
+    const double *TX = thin_grid.coordinate(0), *TY = thin_grid.coordinate(1), *TZ = thin_grid.coordinate(2);
+    // A pair closer than 2 alpha3 d0 has its own particles within alpha3 d0
+    // of the midpoint, so Eq. 6 rejects it; the margin keeps the boundary
+    // case (equality up to round-off) for the full test.
+    const double d2_min = 4 * h3 * h3 * (1 - 1e-9), d2_max = h4 * h4;
+    const Box3i own_cells = dec_.owned(Stagger::Cell);
+    // Each unordered pair once: bucket by bucket, the partners in the slots
+    // after the particle's own among the buckets within alpha4 d0. Eq. 5 and
+    // Eq. 7 are evaluated for a whole run without branches (they vectorise),
+    // the rest for the pairs that pass them.
+    std::vector<std::pair<unsigned, unsigned>> runs;
+    std::vector<unsigned char> pass;
+    for (size_t c = 0; c < thin_grid.buckets(); ++c) {
+      if (thin_grid.begin(c) == thin_grid.end(c)) continue;
+      runs.clear();
+      thin_grid.near_bucket(c, h4, [&](unsigned s0, unsigned s1) {
+        if (s1 > thin_grid.begin(c)) runs.emplace_back(std::max(s0, thin_grid.begin(c)), s1);
       });
+      for (unsigned sa = thin_grid.begin(c); sa < thin_grid.end(c); ++sa)
+        for (const auto& [s0, s1] : runs) {
+          const unsigned first = std::max(s0, sa + 1);
+          if (first >= s1) continue;
+          const size_t len = s1 - first;
+          pass.resize(len);
+          const double xa = TX[sa], ya = TY[sa], za = TZ[sa], ua = tvx[sa], va = tvy[sa], wa = tvz[sa];
+          for (size_t k = 0; k < len; ++k) {
+            const size_t sb = first + k;
+            const double dx = xa - TX[sb], dy = ya - TY[sb], dz = za - TZ[sb];
+            const double d2 = dx * dx + dy * dy + dz * dz;
+            const double apart = dx * (ua - tvx[sb]) + dy * (va - tvy[sb]) + dz * (wa - tvz[sb]);  // symmetric in a, b
+            pass[k] = (d2 <= d2_max) & (d2 >= d2_min) & (apart > 0);  // Eq. 5 (and Eq. 6 for close pairs), Eq. 7
+          }
+          for (size_t q = 0; q < len; ++q) {
+            if (!pass[q]) continue;
+            const unsigned sb = first + static_cast<unsigned>(q);
+            const Vec3 xa_ = thin_grid.sorted(sa), xb = thin_grid.sorted(sb);
+            // The owner of the midpoint handles the pair, then Eq. 6 (no
+            // particle near the midpoint), then the solids. The pair is
+            // oriented by id (i the smaller).
+            const bool a_first = tid[sa] < tid[sb];
+            const unsigned si = a_first ? sa : sb, sj = a_first ? sb : sa;
+            const Vec3 xi = a_first ? xa_ : xb, xj = a_first ? xb : xa_;
+            const Vec3 m = 0.5 * (xi + xj);
+            const Index3 mc = dec_.cell_of(m);
+            if (!own_cells.contains(mc[0], mc[1], mc[2])) continue;
+        // In a sheet the particle that fills a midpoint is mostly thin too:
+        // the few thin points are searched before all of them.
+            if (thin_grid.any_closer(m, h3, [](unsigned) { return true; })) continue;
+            if (nb.grid.any_closer(m, h3, [&](unsigned k) { return !dead[k]; })) continue;
+            if (valid_position_ && !valid_position_(m)) continue;
+            const unsigned i = thin_index[thin_grid.index(si)], j = thin_index[thin_grid.index(sj)];
+            Candidate cand{m, xi, xj, pts.v(i), pts.v(j), 0, pts.m(i), pts.m(j), tid[si], tid[sj]};
+            long long rho = 0;
+            nb.grid.query(m, h1, [&](unsigned k, double e2) {  // terms >= 0: rounding is a cast of t + 1/2
+              if (!dead[k]) rho += static_cast<long long>(pts.m(k) * w_smooth(e2, h1) * inv_unit + 0.5);
+            });
+            cand.rho = static_cast<double>(rho) * unit;
+            append(mine, cand);
+          }
+        }
     }
     all = unpack<Candidate>(dec_.allgather(mine));
+  }
+  // The removed particles go now that no query needs the old indices.
+  if (std::find(dead.begin(), dead.begin() + static_cast<std::ptrdiff_t>(p.size()), 1) !=
+      dead.begin() + static_cast<std::ptrdiff_t>(p.size())) {
+    std::vector<char> keep(p.size());
+    for (size_t i = 0; i < p.size(); ++i) keep[i] = !dead[i];
+    p.compact(keep);
+    size_t w = 0;  // the density of the survivors stays aligned with them
+    for (size_t r = 0; r < keep.size(); ++r)
+      if (keep[r]) density_[w++] = density_[r];
+    density_.resize(w);
   }
   last_.clear();
   if (all.empty()) return 0;
@@ -313,8 +576,14 @@ long long SheetStage::insert(Particles& p, SheetReport& rep) {
     M.emplace(all[k].ia, all[k].ma);
     M.emplace(all[k].ib, all[k].mb);
   }
-  std::unordered_map<std::int64_t, size_t> local;
-  for (size_t i = 0; i < p.size(); ++i) local.emplace(p.id[i], i);
+  std::unordered_map<std::int64_t, size_t> local;  // only the sources
+  {
+    std::vector<std::int64_t> src;
+    for (const auto& kv : M) src.push_back(kv.first);
+    const IdSet w(src.begin(), src.end());
+    for (size_t i = 0; i < p.size(); ++i)
+      if (w.contains(p.id[i])) local.emplace(p.id[i], i);
+  }
   for (size_t n = 0; n < chosen.size(); ++n) {
     const Candidate& c = all[chosen[n]];
     const double ma = M[c.ia], mb = M[c.ib];
@@ -341,17 +610,21 @@ long long SheetStage::insert(Particles& p, SheetReport& rep) {
 SheetReport SheetStage::run(Particles& p) {
   const Events& ev = Events::get();
   SheetReport rep;
+  std::vector<char> dead;
+  Particles halo;
+  std::unique_ptr<Neighbours> nb;
   {
     Phase ph(ev.sheet_covariance);
-    const Particles halo = dec_.gather_halo_particles(p, prm_.alpha1 * d0_);
-    anisotropy(p, halo);
+    halo = dec_.gather_halo_particles(p, prm_.alpha1 * d0_);
+    nb = std::make_unique<Neighbours>(p, halo, prm_.alpha1 * d0_);
+    anisotropy(p, *nb);
     Phase ph2(ev.sheet_removal);
     // The halo carries the neighbours' attributes of the last step (inserted).
-    rep.removed = remove(p, halo);
+    rep.removed = remove(p, *nb, dead);
   }
   // The survivors keep the flags computed with the removed particles still
   // present: the removed ones were redundant (Eq. 13-14) by definition.
-  rep.inserted = insert(p, rep);
+  rep.inserted = insert(p, *nb, dead, rep);
   return rep;
 }
 

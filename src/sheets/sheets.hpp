@@ -56,9 +56,13 @@ class SheetStage {
   void set_valid_position(std::function<bool(const Vec3&)> f) { valid_position_ = std::move(f); }
 
  private:
-  void anisotropy(Particles& p, const Particles& halo);
-  long long remove(Particles& p, const Particles& halo);
-  long long insert(Particles& p, SheetReport& rep);
+  struct Neighbours;  // own + halo particles and one grid over them, shared by the passes of a run
+  void anisotropy(Particles& p, const Neighbours& nb);
+  /// Decides the removals (Eq. 13-14) and returns their mass; the removed
+  /// particles stay in place, marked in `dead` (indexed like nb), until the
+  /// candidates have been found.
+  long long remove(Particles& p, const Neighbours& nb, std::vector<char>& dead);
+  long long insert(Particles& p, const Neighbours& nb, const std::vector<char>& dead, SheetReport& rep);
 
   const Scene& scene_;
   const Decomposition& dec_;

@@ -19,7 +19,7 @@ void deposit_trilinear(const Particles& p, const std::vector<double>& mass, int 
     bool interior = true;
     for (int c = 0; c < 3; ++c) {
       const double gx = x[c] * inv_dx - sample_offset(s, c);
-      base[c] = static_cast<int>(std::floor(gx));
+      base[c] = floor_int(gx);
       t[c] = gx - base[c];
       interior = interior && base[c] >= g.lo[c] && base[c] + 1 < g.hi[c];
     }
@@ -63,7 +63,7 @@ void deposit_sharp(const Particles& p, const std::vector<double>& mass, int a, d
     for (int c = 0; c < 3; ++c) {
       gx[c] = x[c] * inv_dx - sample_offset(s, c);
       lo[c] = std::max(g.lo[c], static_cast<int>(std::ceil(gx[c] - hr)));
-      hi[c] = std::min(g.hi[c] - 1, static_cast<int>(std::floor(gx[c] + hr)));
+      hi[c] = std::min(g.hi[c] - 1, floor_int(gx[c] + hr));
     }
     const double m = mass[n], mu = m * p.velocity[n][a];
     for (int kk = lo[2]; kk <= hi[2]; ++kk)

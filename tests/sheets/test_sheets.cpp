@@ -3,8 +3,11 @@
 // independence of the inserted set from the number of ranks.
 #include <gtest/gtest.h>
 
+#include <Eigen/Eigenvalues>
+
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <cstdlib>
 #include <cstring>
 #include <memory>
@@ -98,6 +101,83 @@ TEST(Sheets, SingleLayerSheetIsThin) {
   long long thin = 0;
   for (size_t i = 0; i < p.size(); ++i) thin += attr(p, "thin", i) != 0;
   EXPECT_EQ(dec.sum(thin), 24 * 24);
+}
+
+TEST(Sheets, FlagsMatchDirectEvaluation) {
+  // The stage's fast paths (interior shortcut, bucket gathers, single
+  // precision with a double fallback near alpha2) against Eq. 1-4 evaluated
+  // directly in double over all particles: a jittered block, a curved
+  // single-layer sheet leaving it, and scattered drops.
+  const Scene s = sheet_scene();
+  Decomposition dec(PETSC_COMM_WORLD, s.grid, 3);
+  const double d0 = s.d0(), h = s.sheets.alpha1 * d0;
+  Particles p;
+  std::uint64_t state = 12345;
+  auto uniform = [&] {  // a fixed sequence on every rank
+    state = state * 6364136223846793005ULL + 1442695040888963407ULL;
+    return static_cast<double>(state >> 11) * 0x1p-53;
+  };
+  std::int64_t id = 0;
+  auto add = [&](const Vec3& x) {
+    if (dec.owner_of_cell(dec.cell_of(x)) == dec.rank()) p.push_back(x, {}, 1.0, id);
+    ++id;
+  };
+  const Vec3 lo{0.3, 0.3, 0.3};
+  for (int k = 0; k < 14; ++k)
+    for (int j = 0; j < 14; ++j)
+      for (int i = 0; i < 14; ++i)
+        add(lo + Vec3{(i + 0.3 * uniform()) * d0, (j + 0.3 * uniform()) * d0, (k + 0.3 * uniform()) * d0});
+  for (int j = 0; j < 30; ++j)
+    for (int i = 0; i < 20; ++i) {
+      const double u = i * d0, bend = 0.2 * std::sin(10 * u);
+      add(lo + Vec3{14 * d0 + u, (j + 0.2 * uniform()) * d0 * 0.8, 7 * d0 + bend * 0.1 + 0.1 * d0 * uniform()});
+    }
+  for (int n = 0; n < 200; ++n) add({0.25 + 0.5 * uniform(), 0.25 + 0.5 * uniform(), 0.7 + 0.1 * uniform()});
+  const AllParticles all = gather(p, dec);
+  const size_t n_own = p.size();
+  std::vector<Vec3> own(p.position.begin(), p.position.end());
+  SheetStage st(s, dec, p);
+  st.run(p);
+  long long thin = 0, compared = 0, mismatched = 0, near_threshold = 0;
+  double worst_ratio = 0;
+  for (size_t i = 0; i < n_own; ++i) {
+    ASSERT_EQ(p.position[i].x, own[i].x);  // the seeded particles keep their slots (nothing removed)
+    double ws = 0;
+    Eigen::Vector3d m1 = Eigen::Vector3d::Zero();
+    Eigen::Matrix3d m2 = Eigen::Matrix3d::Zero();
+    for (const Vec3& x : all.x) {
+      const Vec3 d = x - own[i];
+      const double w = w_smooth(dot(d, d), h);
+      if (w <= 0) continue;
+      const Eigen::Vector3d e(d.x, d.y, d.z);
+      ws += w;
+      m1 += w * e;
+      m2 += w * e * e.transpose();
+    }
+    const Eigen::Vector3d mean = m1 / ws;
+    Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(m2 / ws - mean * mean.transpose(), Eigen::EigenvaluesOnly);
+    const double s1 = es.eigenvalues()(2);  // a lone drop (s1 = 0) is not a sheet: ratio 1
+    const double ratio = s1 > 0 ? std::max(0.0, es.eigenvalues()(0)) / s1 : 1.0;
+    // A ratio within round-off (1e-12) of alpha2 may go either way.
+    if (std::abs(ratio - s.sheets.alpha2) < 1e-12) { ++near_threshold; continue; }
+    const bool t = ratio <= s.sheets.alpha2;
+    ++compared;
+    thin += t;
+    mismatched += t != (attr(p, "thin", i) != 0);
+    // The ratio itself: single precision, error bound 1e-3 (see anisotropy);
+    // the interior shortcut reports 1 for the bulk, which the direct
+    // evaluation must find far from thin.
+    const double got = attr(p, "sigma_ratio", i);
+    if (got == 1.0)
+      EXPECT_GT(ratio, 2 * s.sheets.alpha2) << "interior shortcut on a particle near a sheet";
+    else
+      worst_ratio = std::max(worst_ratio, std::abs(got - ratio));
+  }
+  EXPECT_EQ(dec.sum(mismatched), 0);
+  EXPECT_GT(dec.sum(thin), 400);                                       // the sheet and the drops
+  EXPECT_LT(dec.sum(thin), dec.sum(compared) - 1000);                  // and not the block
+  EXPECT_LT(dec.max(worst_ratio), 1e-3);
+  EXPECT_EQ(dec.sum(near_threshold), 0);
 }
 
 TEST(Sheets, StretchedBlockThinOnlyOnTheRim) {
