@@ -7,6 +7,7 @@ add_library(ghostflip_core
   transfer/transfer.cpp
   pressure/pressure.cpp
   sheets/sheets.cpp
+  sheets/ghost_mass.cpp
   sim/simulation.cpp
   io/frame_writer.cpp)
 target_include_directories(ghostflip_core PUBLIC ${PROJECT_SOURCE_DIR} ${HDF5_INCLUDE_DIRS})

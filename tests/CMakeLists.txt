@@ -28,6 +28,7 @@ ghostflip_mpi_test(test_transfer transfer/test_transfer.cpp mpi 1 2 4)
 ghostflip_mpi_test(test_pressure pressure/test_pressure.cpp mpi 1 2 4)
 ghostflip_mpi_test(test_invariants sim/test_invariants.cpp regression 1 2 4)
 ghostflip_mpi_test(test_sheets sheets/test_sheets.cpp mpi 1 2 4)
+ghostflip_mpi_test(test_ghost_mass sheets/test_ghost_mass.cpp mpi 1 2 4)
 
 # Whole-program tests through the ghostflip binary and an independent reader.
 set(GF_PY ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/scripts)

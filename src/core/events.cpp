@@ -22,6 +22,7 @@ const Events& Events::get() {
     PetscLogEventRegister("gfSheetCandidates", cid, &ev.sheet_candidates);
     PetscLogEventRegister("gfSheetInsertion", cid, &ev.sheet_insertion);
     PetscLogEventRegister("gfSheetRemoval", cid, &ev.sheet_removal);
+    PetscLogEventRegister("gfGhostMass", cid, &ev.ghost_mass);
     return ev;
   }();
   return e;

@@ -1,6 +1,7 @@
 #pragma once
 // Cell-sorted particle indices for fixed-radius neighbour queries.
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdint>
 #include <vector>
@@ -87,27 +88,41 @@ class NeighbourGrid {
   Vec3 sorted(unsigned s) const { return {sorted_[0][s], sorted_[1][s], sorted_[2][s]}; }
   /// Coordinate a (0, 1, 2) of all points in slot order (contiguous).
   const double* coordinate(int a) const { return sorted_[a].data(); }
-  /// Calls f(s0, s1) for runs of slots covering every point within r of any
-  /// point of bucket c: the buckets whose cube comes within r of c's cube.
-  template <class F>
-  void near_bucket(size_t c, double r, F&& f) const {
-    const int a = static_cast<int>(c % n_[0]), b = static_cast<int>((c / n_[0]) % n_[1]),
-              k = static_cast<int>(c / (static_cast<size_t>(n_[0]) * n_[1]));
+  /// The rows of buckets (dj, dk) and their half-width di along x whose cubes
+  /// come within r of a bucket's cube; the same for every bucket, so it is
+  /// made once per radius.
+  struct Stencil {
+    std::vector<std::array<int, 3>> rows;  ///< dj, dk, di
+  };
+  Stencil stencil(double r) const {
+    Stencil st;
     const int R = static_cast<int>(std::ceil(r / h_));
     auto gap = [&](int d) { return std::max(0, std::abs(d) - 1) * h_; };  // cube-to-cube distance along an axis
-    for (int dk = -R; dk <= R; ++dk) {
-      if (k + dk < 0 || k + dk >= n_[2]) continue;
+    for (int dk = -R; dk <= R; ++dk)
       for (int dj = -R; dj <= R; ++dj) {
-        if (b + dj < 0 || b + dj >= n_[1]) continue;
         const double rest = r * r - gap(dj) * gap(dj) - gap(dk) * gap(dk);
-        if (rest < 0) continue;
-        const int di = std::min(R, static_cast<int>(std::sqrt(rest) / h_) + 1);
-        const int lo = std::max(0, a - di), hi = std::min(n_[0] - 1, a + di);
-        const size_t row = static_cast<size_t>(n_[0]) * ((b + dj) + static_cast<size_t>(n_[1]) * (k + dk));
-        if (start_[row + lo] < start_[row + hi + 1]) f(start_[row + lo], start_[row + hi + 1]);
+        if (rest >= 0) st.rows.push_back({dj, dk, std::min(R, static_cast<int>(std::sqrt(rest) / h_) + 1)});
       }
+    return st;
+  }
+  /// Calls f(s0, s1) for runs of slots covering every point within the
+  /// stencil's radius of any point of bucket c.
+  template <class F>
+  void near_bucket(size_t c, const Stencil& st, F&& f) const {
+    const int a = static_cast<int>(c % n_[0]), b = static_cast<int>((c / n_[0]) % n_[1]),
+              k = static_cast<int>(c / (static_cast<size_t>(n_[0]) * n_[1]));
+    for (const auto& [dj, dk, di] : st.rows) {
+      if (k + dk < 0 || k + dk >= n_[2] || b + dj < 0 || b + dj >= n_[1]) continue;
+      const int lo = std::max(0, a - di), hi = std::min(n_[0] - 1, a + di);
+      const size_t row = static_cast<size_t>(n_[0]) * ((b + dj) + static_cast<size_t>(n_[1]) * (k + dk));
+      if (start_[row + lo] < start_[row + hi + 1]) f(start_[row + lo], start_[row + hi + 1]);
     }
   }
+  template <class F>
+  void near_bucket(size_t c, double r, F&& f) const {
+    near_bucket(c, stencil(r), f);
+  }
+
   /// True when some point for which counts(index) holds lies strictly closer
   /// than r to x. The bucket holding x is searched first, where such a point
   /// most likely is, and the search stops at the first.

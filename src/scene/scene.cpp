@@ -329,14 +329,20 @@ Scene load_scene(const std::string& file, const std::vector<std::string>& overri
   // effects = [...] and [sheets]
   if (const toml::node* e = r.find(root, "", "effects")) {
     const toml::array* a = e->as_array();
-    if (!a) r.fail("effects", "an array of effect names (\"thin_sheets\")", e);
+    if (!a) r.fail("effects", "an array of effect names (\"thin_sheets\", \"ghost_mass\")", e);
     for (const auto& el : *a) {
       const auto v = el.value<std::string>();
-      if (!v || *v != "thin_sheets") r.fail("effects", "effect names among \"thin_sheets\"", &el);
+      if (!v || (*v != "thin_sheets" && *v != "ghost_mass"))
+        r.fail("effects", "effect names among \"thin_sheets\", \"ghost_mass\"", &el);
       s.effects.push_back(*v);
     }
   }
-  s.thin_sheets = std::find(s.effects.begin(), s.effects.end(), "thin_sheets") != s.effects.end();
+  auto has = [&](const char* name) { return std::find(s.effects.begin(), s.effects.end(), name) != s.effects.end(); };
+  s.thin_sheets = has("thin_sheets");
+  s.ghost_mass = has("ghost_mass");
+  if (s.ghost_mass && !s.thin_sheets)
+    r.fail("effects", "effect \"ghost_mass\" needs effect \"thin_sheets\" (it redistributes the mass of the "
+                      "particles the sheet stage inserts)");
   if (const toml::table* t = r.table(root, "", "sheets")) {
     if (!s.thin_sheets) r.fail("sheets", "only with effects = [\"thin_sheets\", ...]");
     SheetParams& q = s.sheets;
@@ -399,7 +405,7 @@ std::string scene_keys_help() {
   [[fluid.sphere]] center, radius, velocity   a ball of liquid
   [[solid.box]]    min, max              a static solid box
   [[solid.sphere]] center, radius        a static solid sphere
-  effects                stages to run: "thin_sheets" (default none)
+  effects                stages to run: "thin_sheets", "ghost_mass" (needs thin_sheets) (default none)
   [sheets]  alpha1       W_smooth radius of covariance and density, units of d0 (default 4.0)
             alpha2       thin when sigma3 <= alpha2 sigma1 (default 0.2)
             alpha3       minimum pair distance / empty radius of a candidate, units of d0 (default 0.8)

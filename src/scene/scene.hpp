@@ -63,6 +63,7 @@ struct Scene {
   long long max_steps = 0;      ///< stop after this many substeps (0: no limit)
   std::vector<std::string> effects;  ///< stages the scene asks for
   bool thin_sheets = false;     ///< effect "thin_sheets" (paper section 3.1)
+  bool ghost_mass = false;      ///< effect "ghost_mass" (paper section 3.2): mass mode ghost, else split
   SheetParams sheets;
 
   /// Initial particle spacing d0 = dx / particles_per_axis.

@@ -27,8 +27,9 @@ namespace {
 struct Points {
   const Particles& own;
   const Particles& halo;
+  long density_slot;  ///< attribute of the mass that Eq. 11 uses (ghost mass), or -1: the mass
   std::vector<const Vec3*> pos;
-  Points(const Particles& o, const Particles& h) : own(o), halo(h) {
+  Points(const Particles& o, const Particles& h, long dslot) : own(o), halo(h), density_slot(dslot) {
     pos.reserve(o.size() + h.size());
     for (const Vec3& x : o.position) pos.push_back(&x);
     for (const Vec3& x : h.position) pos.push_back(&x);
@@ -37,6 +38,8 @@ struct Points {
   const Vec3& x(size_t j) const { return *pos[j]; }
   const Vec3& v(size_t j) const { return j < own.size() ? own.velocity[j] : halo.velocity[j - own.size()]; }
   double m(size_t j) const { return j < own.size() ? own.mass[j] : halo.mass[j - own.size()]; }
+  /// The mass in the density (Eq. 11): m_G when the ghost-mass stage runs.
+  double dm(size_t j) const { return density_slot < 0 ? m(j) : attr(static_cast<size_t>(density_slot), j); }
   std::int64_t id(size_t j) const { return j < own.size() ? own.id[j] : halo.id[j - own.size()]; }
   double attr(size_t slot, size_t j) const {
     return j < own.size() ? own.attribute(slot)[j] : halo.attribute(slot)[j - own.size()];
@@ -178,7 +181,8 @@ double stretch_ratio(const Moments& s) {
 struct SheetStage::Neighbours {
   Points pts;
   NeighbourGrid grid;
-  Neighbours(const Particles& own, const Particles& halo, double h) : pts(own, halo), grid(pts.pos, 0.5 * h) {}
+  Neighbours(const Particles& own, const Particles& halo, long dslot, double h)
+      : pts(own, halo, dslot), grid(pts.pos, 0.5 * h) {}
 };
 
 void SheetStage::anisotropy(Particles& p, const Neighbours& nb) {
@@ -262,7 +266,7 @@ void SheetStage::anisotropy(Particles& p, const Neighbours& nb) {
   const double inv_h2 = 1.0 / (h * h);
   const float inv_h2f = static_cast<float>(inv_h2);
   std::vector<double> mass(pts.size());
-  for (unsigned s = 0; s < pts.size(); ++s) mass[s] = pts.m(grid.index(s));
+  for (unsigned s = 0; s < pts.size(); ++s) mass[s] = pts.dm(grid.index(s));
   const double *X = grid.coordinate(0), *Y = grid.coordinate(1), *Z = grid.coordinate(2);
   // Single-precision copies, relative to one origin o, made once: a bucket's
   // neighbours are then gathered by plain copies. A coordinate carries an
@@ -295,13 +299,14 @@ void SheetStage::anisotropy(Particles& p, const Neighbours& nb) {
     return mo;
   };
   constexpr double margin = 2e-3;
+  const NeighbourGrid::Stencil near = grid.stencil(h);
   for (size_t c = 0; c < grid.buckets(); ++c) {
     bool any = false;
     for (unsigned s = grid.begin(c); s < grid.end(c) && !any; ++s)
       any = grid.index(s) < p.size() && need[grid.index(s)];
     if (!any) continue;
     runs.clear();
-    grid.near_bucket(c, h, [&](unsigned s0, unsigned s1) { runs.emplace_back(s0, s1); });
+    grid.near_bucket(c, near, [&](unsigned s0, unsigned s1) { runs.emplace_back(s0, s1); });
     size_t n = 0;
     if (single) {
       for (const auto& [s0, s1] : runs) n += s1 - s0;
@@ -410,7 +415,7 @@ long long SheetStage::insert(Particles& p, const Neighbours& nb, const std::vect
     // the owned particles have not moved, so it is the same set in the same
     // order, and nb's grid indexes it too. Masses are the ones after removal.
     const Particles halo = dec_.gather_halo_particles(p, h1);
-    const Points pts(p, halo);
+    const Points pts(p, halo, density_slot_);
     if (pts.size() != nb.pts.size()) throw std::logic_error("sheet stage: halo changed between passes");
     // Eq. 5 and 7 pair thin particles only: a grid over those (a few percent
     // of the liquid) finds the pairs.
@@ -462,10 +467,11 @@ long long SheetStage::insert(Particles& p, const Neighbours& nb, const std::vect
     // the rest for the pairs that pass them.
     std::vector<std::pair<unsigned, unsigned>> runs;
     std::vector<unsigned char> pass;
+    const NeighbourGrid::Stencil thin_near = thin_grid.stencil(h4);
     for (size_t c = 0; c < thin_grid.buckets(); ++c) {
       if (thin_grid.begin(c) == thin_grid.end(c)) continue;
       runs.clear();
-      thin_grid.near_bucket(c, h4, [&](unsigned s0, unsigned s1) {
+      thin_grid.near_bucket(c, thin_near, [&](unsigned s0, unsigned s1) {
         if (s1 > thin_grid.begin(c)) runs.emplace_back(std::max(s0, thin_grid.begin(c)), s1);
       });
       for (unsigned sa = thin_grid.begin(c); sa < thin_grid.end(c); ++sa)
@@ -504,7 +510,7 @@ long long SheetStage::insert(Particles& p, const Neighbours& nb, const std::vect
             Candidate cand{m, xi, xj, pts.v(i), pts.v(j), 0, pts.m(i), pts.m(j), tid[si], tid[sj]};
             long long rho = 0;
             nb.grid.query(m, h1, [&](unsigned k, double e2) {  // terms >= 0: rounding is a cast of t + 1/2
-              if (!dead[k]) rho += static_cast<long long>(pts.m(k) * w_smooth(e2, h1) * inv_unit + 0.5);
+              if (!dead[k]) rho += static_cast<long long>(pts.dm(k) * w_smooth(e2, h1) * inv_unit + 0.5);
             });
             cand.rho = static_cast<double>(rho) * unit;
             append(mine, cand);
@@ -616,7 +622,7 @@ SheetReport SheetStage::run(Particles& p) {
   {
     Phase ph(ev.sheet_covariance);
     halo = dec_.gather_halo_particles(p, prm_.alpha1 * d0_);
-    nb = std::make_unique<Neighbours>(p, halo, prm_.alpha1 * d0_);
+    nb = std::make_unique<Neighbours>(p, halo, density_slot_, prm_.alpha1 * d0_);
     anisotropy(p, *nb);
     Phase ph2(ev.sheet_removal);
     // The halo carries the neighbours' attributes of the last step (inserted).

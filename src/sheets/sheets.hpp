@@ -54,6 +54,10 @@ class SheetStage {
   const std::vector<double>& density() const { return density_; }
   /// Where a new particle may go (the simulation excludes solids).
   void set_valid_position(std::function<bool(const Vec3&)> f) { valid_position_ = std::move(f); }
+  /// The density (Eq. 11) weighs particles by this attribute (the ghost mass,
+  /// paper section 3.2) instead of the stored mass, which stays the split
+  /// bookkeeping.
+  void set_density_mass(size_t slot) { density_slot_ = static_cast<long>(slot); }
 
  private:
   struct Neighbours;  // own + halo particles and one grid over them, shared by the passes of a run
@@ -73,6 +77,7 @@ class SheetStage {
   std::vector<double> density_;
   std::vector<Insertion> last_;
   std::function<bool(const Vec3&)> valid_position_;
+  long density_slot_ = -1;
 };
 
 }  // namespace ghostflip

@@ -60,23 +60,54 @@ Simulation::Simulation(const Scene& scene, const Decomposition& dec)
     sheets_ = std::make_unique<SheetStage>(scene, dec, particles_);
     sheets_->set_valid_position([this](const Vec3& x) { return solids_.distance(x) > 1e-3 * scene_.grid.dx; });
   }
+  if (scene.ghost_mass) {  // the scene loader guarantees thin_sheets
+    ghost_ = std::make_unique<GhostMass>(scene, dec, particles_);
+    sheets_->set_density_mass(ghost_->slot());
+  }
   update_liquid();  // frame 0 shows the liquid cells too
 }
 
+const std::vector<double>& Simulation::p2g_mass() const {
+  return ghost_ ? particles_.attribute(ghost_->slot()) : particles_.mass;
+}
+
 std::vector<std::string> Simulation::stage_stat_names() const {
-  if (!sheets_) return {};
-  return {"thin", "inserted", "removed", "budget_reached"};
+  std::vector<std::string> n;
+  if (sheets_) n = {"thin", "inserted", "removed", "budget_reached", "inserted_mass_min", "inserted_mass_mean"};
+  if (ghost_)
+    for (const char* c : {"ghost_mass_sum", "ghost_mass_min", "ghost_mass_max"}) n.emplace_back(c);
+  return n;
 }
 
 std::vector<double> Simulation::take_stage_stats() {
-  if (!sheets_) return {};
-  long long thin = 0;
-  const long slot = particles_.find_attribute("thin");
-  for (double t : particles_.attribute(slot)) thin += t != 0;
-  std::vector<double> v{static_cast<double>(dec_.sum(thin)), static_cast<double>(frame_inserted_),
-                        static_cast<double>(frame_removed_), frame_budget_ ? 1.0 : 0.0};
-  frame_inserted_ = frame_removed_ = 0;
-  frame_budget_ = false;
+  std::vector<double> v;
+  if (sheets_) {
+    // Inserted particles: the mass P2G gives them (m_G with ghost_mass, else
+    // the split mass), over all inserted particles alive at the frame.
+    long long thin = 0, n_ins = 0;
+    double ins_min = 1e300, ins_sum = 0;
+    const auto& t = particles_.attribute(particles_.find_attribute("thin"));
+    const auto& ins = particles_.attribute(particles_.find_attribute("inserted"));
+    const auto& m = p2g_mass();
+    for (size_t i = 0; i < particles_.size(); ++i) {
+      thin += t[i] != 0;
+      if (ins[i] == 0) continue;
+      ++n_ins;
+      ins_min = std::min(ins_min, m[i]);
+      ins_sum += m[i];
+    }
+    n_ins = dec_.sum(n_ins);
+    ins_sum = dec_.sum(ins_sum);
+    ins_min = dec_.min(ins_min);
+    v = {static_cast<double>(dec_.sum(thin)), static_cast<double>(frame_inserted_), static_cast<double>(frame_removed_),
+         frame_budget_ ? 1.0 : 0.0, n_ins > 0 ? ins_min : 0.0, n_ins > 0 ? ins_sum / static_cast<double>(n_ins) : 0.0};
+    frame_inserted_ = frame_removed_ = 0;
+    frame_budget_ = false;
+  }
+  if (ghost_) {
+    const GhostReport g = ghost_->report(particles_);
+    v.insert(v.end(), {g.sum, g.min, g.max});
+  }
   return v;
 }
 
@@ -173,10 +204,11 @@ void Simulation::step(double dt) {
     frame_removed_ += r.removed;
     frame_budget_ = frame_budget_ || r.budget_reached;
   }
+  if (ghost_) ghost_->run(particles_);  // paper section 3.2, step 5: Eq. 15-19, inserted particles included
   update_liquid();
   {
     Phase ph(ev.p2g);
-    particles_to_grid(particles_, particles_.mass, kernel_, dec_, u_, u_old_);
+    particles_to_grid(particles_, p2g_mass(), kernel_, dec_, u_, u_old_);  // step 6: m_G with ghost_mass
   }
   {
     Phase ph(ev.extrapolate);

@@ -1,6 +1,6 @@
 #pragma once
 // The FLIP solver of one rank: a time step as a short list of named, timed
-// stages (paper section 3, steps 1-7, without the sheet and ghost-mass stages).
+// stages (paper section 3, steps 1-7; the sheet and ghost-mass stages only where the scene names them).
 
 #include <memory>
 
@@ -8,6 +8,7 @@
 #include "src/grid/mac.hpp"
 #include "src/pressure/pressure.hpp"
 #include "src/scene/scene.hpp"
+#include "src/sheets/ghost_mass.hpp"
 #include "src/sheets/sheets.hpp"
 #include "src/solids/solids.hpp"
 #include "src/transfer/transfer.hpp"
@@ -61,6 +62,9 @@ class Simulation {
   std::vector<std::string> stage_stat_names() const;
   std::vector<double> take_stage_stats();
   long long steps() const { return steps_; }
+  /// The mass P2G uses (Eq. 10): m_G with the ghost-mass stage, else the stored mass.
+  const std::vector<double>& p2g_mass() const;
+  const GhostMass* ghost_mass() const { return ghost_.get(); }
 
  private:
   void seed();
@@ -83,6 +87,7 @@ class Simulation {
   long long steps_ = 0;
   int extrapolation_layers_ = 3;
   std::unique_ptr<SheetStage> sheets_;
+  std::unique_ptr<GhostMass> ghost_;
   long long frame_inserted_ = 0, frame_removed_ = 0;
   bool frame_budget_ = false;
 };

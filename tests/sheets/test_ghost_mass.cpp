@@ -1,0 +1,171 @@
+// Ghost density and ghost mass (paper section 3.2, Eq. 15-19): a hand-computed
+// case, the normalisation every step and its independence of the number of
+// ranks, and split versus ghost masses under repeated splitting.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <map>
+#include <memory>
+#include <numeric>
+
+#include "src/sheets/ghost_mass.hpp"
+#include "src/sheets/sheets.hpp"
+#include "tests/common/test_scene.hpp"
+
+using namespace ghostflip;
+
+namespace {
+// 32^3 cells of 1/32 m: d0 = 1/64 m; alpha5 d0 = d0.
+Scene ghost_scene() {
+  return test::scene_from_text(
+      test::box_scene_text("ghost", 32, "[0.1, 0.1, 0.1]", "effects = [\"thin_sheets\", \"ghost_mass\"]"));
+}
+
+void add_owned(Particles& p, const Decomposition& dec, const Vec3& x, double m, std::int64_t id) {
+  if (dec.owner_of_cell(dec.cell_of(x)) == dec.rank()) p.push_back(x, {}, m, id);
+}
+
+/// (id, value) of all particles on every rank, by id.
+std::map<std::int64_t, double> by_id(const Particles& p, const std::vector<double>& v, const Decomposition& dec) {
+  std::vector<char> mine(p.size() * 16);
+  for (size_t i = 0; i < p.size(); ++i) {
+    std::memcpy(mine.data() + 16 * i, &p.id[i], 8);
+    std::memcpy(mine.data() + 16 * i + 8, &v[i], 8);
+  }
+  const std::vector<char> all = dec.allgather(mine);
+  std::map<std::int64_t, double> out;
+  for (size_t o = 0; o < all.size(); o += 16) {
+    std::int64_t id;
+    double x;
+    std::memcpy(&id, all.data() + o, 8);
+    std::memcpy(&x, all.data() + o + 8, 8);
+    out[id] = x;
+  }
+  return out;
+}
+}  // namespace
+
+TEST(GhostMass, HandComputedEq15To19) {
+  // Three particles in an L (legs d0/2) and one alone, around the domain
+  // centre, where the subdomains of 2 and 4 ranks meet. With W_smooth of
+  // radius d0: rho_G = 1 + 3/4 + 3/4 = 5/2 at the corner, 1 + 3/4 + 1/2 = 9/4
+  // at the ends (their distance is d0/sqrt(2)), 1 alone. Scaled by 5/2:
+  // 1, 9/10, 9/10, 2/5, sum 16/5; sigma_target = 1 + 2 + 3 + 4 = 10, so
+  // m_G = 25/8, 45/16, 45/16, 5/4.
+  const Scene s = ghost_scene();
+  Decomposition dec(PETSC_COMM_WORLD, s.grid, 3);
+  const double d0 = s.d0();
+  const Vec3 c{0.5 - 0.25 * d0, 0.5 - 0.25 * d0, 0.5 - 0.25 * d0};
+  Particles p;
+  add_owned(p, dec, c, 1.0, 0);
+  add_owned(p, dec, c + Vec3{0.5 * d0, 0, 0}, 2.0, 1);
+  add_owned(p, dec, c + Vec3{0, 0.5 * d0, 0}, 3.0, 2);
+  add_owned(p, dec, c + Vec3{0, 0, 10 * d0}, 4.0, 3);
+  GhostMass g(s, dec, p);
+  EXPECT_EQ(g.sigma_target(), 10.0);
+  const double rho_max = g.run(p);
+  EXPECT_EQ(rho_max, 2.5);  // sums of 2^-50 multiples of exact terms: exact
+  const auto rho = by_id(p, g.ghost_density(), dec);
+  const auto mg = by_id(p, p.attribute(g.slot()), dec);
+  const double rho_want[] = {2.5, 2.25, 2.25, 1.0}, mg_want[] = {25.0 / 8, 45.0 / 16, 45.0 / 16, 5.0 / 4};
+  for (std::int64_t id = 0; id < 4; ++id) {
+    EXPECT_EQ(rho.at(id), rho_want[id]) << id;
+    // 9/10 is rounded to 2^-52 and there is one division and one product:
+    // a few units of double round-off.
+    EXPECT_NEAR(mg.at(id), mg_want[id], 4e-16 * mg_want[id]) << id;
+  }
+  const GhostReport r = g.report(p);
+  EXPECT_NEAR(r.sum, 10.0, 1e-15 * 10);
+  EXPECT_NEAR(r.min, 1.25, 1e-15);
+  EXPECT_NEAR(r.max, 25.0 / 8, 4e-15);
+  const auto m = by_id(p, p.mass, dec);
+  for (std::int64_t id = 0; id < 4; ++id) EXPECT_EQ(m.at(id), static_cast<double>(id + 1));  // stored mass untouched
+}
+
+namespace {
+struct SplitRun {
+  std::map<std::int64_t, double> ghost;  ///< m_G by id at the end
+  std::vector<double> min_split, min_ghost, mean_mass;  ///< per step: min stored mass, min m_G, sigma/N
+  double worst_sum = 0;                  ///< max |sum m_G - sigma| / sigma over the steps
+};
+/// A disc sheet stretched radially (as in test_sheets), the sheet stage
+/// inserting into it every step and the ghost mass computed after it.
+SplitRun stretch(const Scene& s, MPI_Comm comm, int steps) {
+  Decomposition dec(comm, s.grid, 3);
+  const double d0 = s.d0();
+  const Vec3 c{0.5, 0.5, 0.5 + 0.25 * d0};
+  Particles p;
+  std::int64_t id = 0;
+  for (int j = -6; j <= 6; ++j)
+    for (int i = -6; i <= 6; ++i, ++id)
+      if (i * i + j * j <= 36) add_owned(p, dec, c + Vec3{i * d0, j * d0, 0}, 1.0, id);
+  SheetStage st(s, dec, p);
+  GhostMass g(s, dec, p);
+  st.set_density_mass(g.slot());
+  SplitRun out;
+  for (int step = 0; step < steps; ++step) {
+    for (size_t i = 0; i < p.size(); ++i) {
+      p.velocity[i] = 1.0 * (p.position[i] - c);
+      p.velocity[i].z = 0;
+    }
+    st.run(p);
+    g.run(p);
+    const GhostReport r = g.report(p);
+    out.worst_sum = std::max(out.worst_sum, std::abs(r.sum - g.sigma_target()) / g.sigma_target());
+    out.min_ghost.push_back(r.min);
+    out.min_split.push_back(dec.min(p.size() ? *std::min_element(p.mass.begin(), p.mass.end()) : 1e300));
+    out.mean_mass.push_back(g.sigma_target() / static_cast<double>(dec.sum(static_cast<long long>(p.size()))));
+    for (size_t i = 0; i < p.size(); ++i) p.position[i] += 0.02 * p.velocity[i];
+    dec.migrate(p);
+  }
+  out.ghost = by_id(p, p.attribute(g.slot()), dec);
+  return out;
+}
+}  // namespace
+
+TEST(GhostMass, NormalisedEveryStepAndIndependentOfRanks) {
+  const Scene s = ghost_scene();
+  const SplitRun par = stretch(s, PETSC_COMM_WORLD, 40);
+  const SplitRun ser = stretch(s, PETSC_COMM_SELF, 40);  // each rank alone: the serial reference
+  // Eq. 19 sums to sigma_target up to the rounding of one division and one
+  // product per particle and of the compensated sum: far below 1e-12.
+  EXPECT_LT(par.worst_sum, 1e-12);
+  EXPECT_LT(ser.worst_sum, 1e-12);
+  ASSERT_EQ(par.ghost.size(), ser.ghost.size());
+  ASSERT_GT(par.ghost.size(), 300u);  // the sheet has been split many times
+  // rho_G and the normalising sum are integer sums, independent of the
+  // order of terms: m_G agrees to the round-off of the positions (1e-12 d0
+  // moves rho_G by ~1e-12 at most, so 1e-11 relative bounds it).
+  double worst = 0;
+  for (const auto& [id, m] : par.ghost) {
+    ASSERT_TRUE(ser.ghost.count(id)) << id;
+    worst = std::max(worst, std::abs(m - ser.ghost.at(id)) / m);
+  }
+  EXPECT_LT(worst, 1e-11);
+}
+
+TEST(GhostMass, SplitMassesDecayGhostMassesStayBounded) {
+  // The paper's Figure 6: under repeated splitting, split masses fall like
+  // (2/3)^k (k splits of a particle's ancestry); ghost masses stay within a
+  // band set by the geometric density alone: m_G / (sigma/N) = rho_G /
+  // mean(rho_G), and rho_G lies in [1, 1 + neighbours within d0].
+  const Scene s = ghost_scene();
+  const SplitRun r = stretch(s, PETSC_COMM_WORLD, 40);
+  const size_t n = r.min_split.size();
+  // Split: the lightest particle has been split at least 4 times, and the
+  // lightest mass only falls (nothing here is removed to return mass).
+  EXPECT_LT(r.min_split[n - 1], std::pow(2.0 / 3.0, 4));
+  for (size_t k = 1; k < n; ++k) EXPECT_LE(r.min_split[k], r.min_split[k - 1]) << "step " << k;
+  // Relative to the mean mass sigma/N it ends far below the ghost band.
+  EXPECT_LT(r.min_split[n - 1] / r.mean_mass[n - 1], 0.5);
+  // Ghost: every step, the lightest particle keeps at least a quarter of the
+  // mean mass, however many splits there were (rho_G <= 4 here: at most
+  // three neighbours closer than d0 in a sheet whose pairs are >= 0.8 d0
+  // apart at insertion).
+  for (size_t k = 0; k < n; ++k) EXPECT_GT(r.min_ghost[k] / r.mean_mass[k], 0.25) << "step " << k;
+  if (PetscGlobalRank == 0)
+    std::printf("after %zu steps: split min %.3g, ghost min %.3g, mean %.3g (masses in m0)\n", n, r.min_split[n - 1],
+                r.min_ghost[n - 1], r.mean_mass[n - 1]);
+}
