@@ -7,6 +7,30 @@
 #include "src/particles/neighbour_grid.hpp"
 
 namespace ghostflip {
+namespace {
+
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+#define GF_CLONES __attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default")))
+#else
+#define GF_CLONES
+#endif
+/// Eq. 15 at one particle (xa, ya, za) over the n points X, Y, Z (itself
+/// among them): W_smooth in fixed point (multiples of 2^-50), 0 at and
+/// beyond the radius (the term then rounds to 0), so the loop has no branch
+/// and vectorises; the integer sum does not depend on the order.
+GF_CLONES long long ghost_sum(const double* X, const double* Y, const double* Z, size_t n, double xa, double ya,
+                              double za, double inv_r2) {
+  long long total = 0;
+#pragma omp simd reduction(+ : total)
+  for (size_t k = 0; k < n; ++k) {
+    const double dx = xa - X[k], dy = ya - Y[k], dz = za - Z[k];
+    const double w = std::max(0.0, 1 - (dx * dx + dy * dy + dz * dz) * inv_r2);
+    total += static_cast<long long>(w * 0x1p50 + 0.5);
+  }
+  return total;
+}
+
+}  // namespace
 
 GhostMass::GhostMass(const Scene& scene, const Decomposition& dec, Particles& p)
     : dec_(dec), radius_(scene.sharp_radius * scene.d0()) {
@@ -28,41 +52,34 @@ double GhostMass::run(Particles& p) {
   pos.reserve(p.size() + halo.size());
   for (const Vec3& x : p.position) pos.push_back(&x);
   for (const Vec3& x : halo.position) pos.push_back(&x);
-  // Each pair once (the integer sums make the order irrelevant): bucket by
-  // bucket, the partners in later slots of the buckets within the radius.
-  const NeighbourGrid grid(pos, radius_);
+  // Buckets of two radii; the points near a bucket are gathered once into
+  // contiguous arrays and serve each of its particles in one vectorised loop.
+  const NeighbourGrid grid(pos, 2 * radius_);
   const size_t own = p.size();
-  std::vector<long long> acc(own, 1LL << 50);  // the particle itself: W_smooth(0) = 1
-  const double r2 = radius_ * radius_, inv_r2 = 1 / r2;
+  rho_.resize(own);
+  const double inv_r2 = 1 / (radius_ * radius_);
   const double *X = grid.coordinate(0), *Y = grid.coordinate(1), *Z = grid.coordinate(2);
-  std::vector<std::pair<unsigned, unsigned>> runs;
   const NeighbourGrid::Stencil near = grid.stencil(radius_);
+  std::vector<double> gx, gy, gz;
+  double rho_max = 0;
   for (size_t c = 0; c < grid.buckets(); ++c) {
     const unsigned b0 = grid.begin(c), b1 = grid.end(c);
-    if (b0 == b1) continue;
-    runs.clear();
+    bool any = false;
+    for (unsigned s = b0; s < b1 && !any; ++s) any = grid.index(s) < own;
+    if (!any) continue;  // halo copies only: their own ranks sum them
+    gx.clear(); gy.clear(); gz.clear();
     grid.near_bucket(c, near, [&](unsigned s0, unsigned s1) {
-      if (s1 > b0) runs.emplace_back(std::max(s0, b0), s1);
+      gx.insert(gx.end(), X + s0, X + s1);
+      gy.insert(gy.end(), Y + s0, Y + s1);
+      gz.insert(gz.end(), Z + s0, Z + s1);
     });
-    for (unsigned sa = b0; sa < b1; ++sa) {
-      const unsigned ia = grid.index(sa);
-      for (const auto& [s0, s1] : runs)
-        for (unsigned sb = std::max(s0, sa + 1); sb < s1; ++sb) {
-          const double dx = X[sa] - X[sb], dy = Y[sa] - Y[sb], dz = Z[sa] - Z[sb];
-          const double d2 = dx * dx + dy * dy + dz * dz;
-          if (d2 >= r2) continue;  // W_smooth is 0 at and beyond the radius
-          const long long k = static_cast<long long>((1 - d2 * inv_r2) * 0x1p50 + 0.5);
-          const unsigned ib = grid.index(sb);
-          if (ia < own) acc[ia] += k;
-          if (ib < own) acc[ib] += k;
-        }
+    for (unsigned s = b0; s < b1; ++s) {
+      const unsigned i = grid.index(s);
+      if (i >= own) continue;
+      rho_[i] = static_cast<double>(ghost_sum(gx.data(), gy.data(), gz.data(), gx.size(), X[s], Y[s], Z[s], inv_r2)) *
+                0x1p-50;
+      rho_max = std::max(rho_max, rho_[i]);
     }
-  }
-  rho_.resize(own);
-  double rho_max = 0;
-  for (size_t i = 0; i < own; ++i) {
-    rho_[i] = static_cast<double>(acc[i]) * 0x1p-50;
-    rho_max = std::max(rho_max, rho_[i]);
   }
   // Eq. 17: scale by the global maximum.
   rho_max = dec_.max(rho_max);

@@ -143,7 +143,7 @@ __attribute__((always_inline)) inline void accumulate_in(Moments& r, const T* X,
   r.m2[0] += sxx; r.m2[1] += syy; r.m2[2] += szz; r.m2[3] += sxy; r.m2[4] += sxz; r.m2[5] += syz;
 }
 #if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
-#define GF_CLONES __attribute__((target_clones("arch=x86-64-v3", "default")))
+#define GF_CLONES __attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default")))
 #else
 #define GF_CLONES
 #endif
@@ -467,6 +467,7 @@ long long SheetStage::insert(Particles& p, const Neighbours& nb, const std::vect
     // the rest for the pairs that pass them.
     std::vector<std::pair<unsigned, unsigned>> runs;
     std::vector<unsigned char> pass;
+    std::vector<unsigned> hits;
     const NeighbourGrid::Stencil thin_near = thin_grid.stencil(h4);
     for (size_t c = 0; c < thin_grid.buckets(); ++c) {
       if (thin_grid.begin(c) == thin_grid.end(c)) continue;
@@ -488,9 +489,16 @@ long long SheetStage::insert(Particles& p, const Neighbours& nb, const std::vect
             const double apart = dx * (ua - tvx[sb]) + dy * (va - tvy[sb]) + dz * (wa - tvz[sb]);  // symmetric in a, b
             pass[k] = (d2 <= d2_max) & (d2 >= d2_min) & (apart > 0);  // Eq. 5 (and Eq. 6 for close pairs), Eq. 7
           }
-          for (size_t q = 0; q < len; ++q) {
-            if (!pass[q]) continue;
-            const unsigned sb = first + static_cast<unsigned>(q);
+          // The passing partners, compacted without branches (a quarter
+          // pass: a branch per partner would mispredict often).
+          hits.resize(len);
+          size_t nh = 0;
+          for (size_t k = 0; k < len; ++k) {
+            hits[nh] = static_cast<unsigned>(k);
+            nh += pass[k];
+          }
+          for (size_t q = 0; q < nh; ++q) {
+            const unsigned sb = first + hits[q];
             const Vec3 xa_ = thin_grid.sorted(sa), xb = thin_grid.sorted(sb);
             // The owner of the midpoint handles the pair, then Eq. 6 (no
             // particle near the midpoint), then the solids. The pair is
