@@ -125,7 +125,7 @@ int run(const Args& args, int rank) {
       const double left = t_end - t;
       const double n = std::ceil(left / dt - 1e-9);
       dt = left / n;
-      sim.step(dt);
+      sim.step(dt, scene.write_frames && n <= 1);  // the last substep of a written frame
       t += dt;
       ++substeps;
       its += sim.last_projection().iterations;

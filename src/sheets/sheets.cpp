@@ -158,13 +158,16 @@ GF_CLONES void accumulate(Moments& r, const float* X, const float* Y, const floa
   accumulate_in<float>(r, X, Y, Z, M, n, xi, yi, zi, inv_h2);
 }
 
-/// sigma3/sigma1 of the weighted covariance about the weighted mean (Eq. 2, 4).
-double stretch_ratio(const Moments& s) {
-  if (s.ws <= 0) return 1.0;
+/// The weighted covariance about the weighted mean (Eq. 1, 2); ws > 0.
+Eigen::Matrix3d covariance(const Moments& s) {
   const Eigen::Vector3d mean(s.m1[0] / s.ws, s.m1[1] / s.ws, s.m1[2] / s.ws);
   Eigen::Matrix3d C;
   C << s.m2[0], s.m2[3], s.m2[4], s.m2[3], s.m2[1], s.m2[5], s.m2[4], s.m2[5], s.m2[2];
-  C = C / s.ws - mean * mean.transpose();
+  return C / s.ws - mean * mean.transpose();
+}
+
+/// sigma3/sigma1 of C (Eq. 4).
+double stretch_ratio(const Eigen::Matrix3d& C) {
   // Closed form for 3x3 (Eigen's computeDirect): several times cheaper than
   // the iterative solver; its error, relative to sigma1, is far below what
   // the alpha2 threshold resolves.
@@ -172,6 +175,17 @@ double stretch_ratio(const Moments& s) {
   es.computeDirect(C, Eigen::EigenvaluesOnly);
   const double s_max = es.eigenvalues()(2), s_min = std::max(0.0, es.eigenvalues()(0));
   return s_max > 0 ? s_min / s_max : 1.0;  // a lone particle is not a sheet
+}
+double stretch_ratio(const Moments& s) { return s.ws > 0 ? stretch_ratio(covariance(s)) : 1.0; }
+
+/// A lower bound on sigma3/sigma1 without eigenvalues: with m = trace/3 and
+/// S = |C - m I|_F^2, every eigenvalue lies within sqrt(2 S / 3) of m (the
+/// Laguerre-Samuelson inequality for n = 3), so sigma3/sigma1 >= (m - q) /
+/// (m + q). It decides "not thin" for the near-isotropic majority.
+double stretch_ratio_bound(const Eigen::Matrix3d& C) {
+  const double m = C.trace() / 3;
+  const double q = std::sqrt(2.0 / 3.0 * (C - m * Eigen::Matrix3d::Identity()).squaredNorm());
+  return m + q > 0 ? (m - q) / (m + q) : 1.0;
 }
 
 }  // namespace
@@ -185,7 +199,7 @@ struct SheetStage::Neighbours {
       : pts(own, halo, dslot), grid(pts.pos, 0.5 * h) {}
 };
 
-void SheetStage::anisotropy(Particles& p, const Neighbours& nb) {
+void SheetStage::anisotropy(Particles& p, const Neighbours& nb, bool exact_ratio) {
   // Eq. 1-4: weighted mean and covariance of the neighbours under W_smooth of
   // radius alpha1 d0, then its eigenvalues sigma1 >= sigma2 >= sigma3; the
   // covariance is taken about the weighted mean (Eq. 2). Eq. 11: density.
@@ -328,7 +342,15 @@ void SheetStage::anisotropy(Particles& p, const Neighbours& nb) {
       const bool fast = single && inserted[i] == 0;
       if (fast) {
         accumulate(mo, gx.data(), gy.data(), gz.data(), gm.data(), n, fx[s], fy[s], fz[s], inv_h2f);
-        r = stretch_ratio(mo);
+        if (mo.ws <= 0) {
+          r = 1.0;
+        } else {
+          const Eigen::Matrix3d C = covariance(mo);
+          // Without an output to show the ratio, a bound that clears alpha2
+          // settles the flag (the bound is what sigma_ratio then holds).
+          r = exact_ratio ? -1.0 : stretch_ratio_bound(C);
+          if (r < prm_.alpha2 + margin) r = stretch_ratio(C);
+        }
       }
       if (!fast || std::abs(r - prm_.alpha2) < margin) {
         mo = exact(s);
@@ -467,7 +489,8 @@ long long SheetStage::insert(Particles& p, const Neighbours& nb, const std::vect
     // the rest for the pairs that pass them.
     std::vector<std::pair<unsigned, unsigned>> runs;
     std::vector<unsigned char> pass;
-    std::vector<unsigned> hits;
+    std::vector<unsigned> hits, close;
+    const double d2_close = (h3 + 0.5 * h4) * (h3 + 0.5 * h4);
     const NeighbourGrid::Stencil thin_near = thin_grid.stencil(h4);
     for (size_t c = 0; c < thin_grid.buckets(); ++c) {
       if (thin_grid.begin(c) == thin_grid.end(c)) continue;
@@ -475,30 +498,41 @@ long long SheetStage::insert(Particles& p, const Neighbours& nb, const std::vect
       thin_grid.near_bucket(c, thin_near, [&](unsigned s0, unsigned s1) {
         if (s1 > thin_grid.begin(c)) runs.emplace_back(std::max(s0, thin_grid.begin(c)), s1);
       });
-      for (unsigned sa = thin_grid.begin(c); sa < thin_grid.end(c); ++sa)
+      for (unsigned sa = thin_grid.begin(c); sa < thin_grid.end(c); ++sa) {
+        // Over all partners after sa: Eq. 5 and Eq. 7 without branches (they
+        // vectorise), then the passing ones and the close ones (within
+        // alpha3 d0 + alpha4 d0 / 2, where a particle can fill the midpoint
+        // of a pair of sa) compacted without branches: a quarter pass, and a
+        // branch per partner would mispredict often.
+        const double xa = TX[sa], ya = TY[sa], za = TZ[sa], ua = tvx[sa], va = tvy[sa], wa = tvz[sa];
+        hits.clear();
+        close.clear();
         for (const auto& [s0, s1] : runs) {
           const unsigned first = std::max(s0, sa + 1);
           if (first >= s1) continue;
           const size_t len = s1 - first;
-          pass.resize(len);
-          const double xa = TX[sa], ya = TY[sa], za = TZ[sa], ua = tvx[sa], va = tvy[sa], wa = tvz[sa];
+          pass.resize(2 * len);
           for (size_t k = 0; k < len; ++k) {
             const size_t sb = first + k;
             const double dx = xa - TX[sb], dy = ya - TY[sb], dz = za - TZ[sb];
             const double d2 = dx * dx + dy * dy + dz * dz;
             const double apart = dx * (ua - tvx[sb]) + dy * (va - tvy[sb]) + dz * (wa - tvz[sb]);  // symmetric in a, b
             pass[k] = (d2 <= d2_max) & (d2 >= d2_min) & (apart > 0);  // Eq. 5 (and Eq. 6 for close pairs), Eq. 7
+            pass[len + k] = d2 < d2_close;
           }
-          // The passing partners, compacted without branches (a quarter
-          // pass: a branch per partner would mispredict often).
-          hits.resize(len);
-          size_t nh = 0;
+          size_t nh = hits.size(), nc = close.size();
+          hits.resize(nh + len);
+          close.resize(nc + len);
           for (size_t k = 0; k < len; ++k) {
-            hits[nh] = static_cast<unsigned>(k);
+            hits[nh] = first + static_cast<unsigned>(k);
             nh += pass[k];
+            close[nc] = first + static_cast<unsigned>(k);
+            nc += pass[len + k];
           }
-          for (size_t q = 0; q < nh; ++q) {
-            const unsigned sb = first + hits[q];
+          hits.resize(nh);
+          close.resize(nc);
+        }
+        for (const unsigned sb : hits) {
             const Vec3 xa_ = thin_grid.sorted(sa), xb = thin_grid.sorted(sb);
             // The owner of the midpoint handles the pair, then Eq. 6 (no
             // particle near the midpoint), then the solids. The pair is
@@ -509,8 +543,15 @@ long long SheetStage::insert(Particles& p, const Neighbours& nb, const std::vect
             const Vec3 m = 0.5 * (xi + xj);
             const Index3 mc = dec_.cell_of(m);
             if (!own_cells.contains(mc[0], mc[1], mc[2])) continue;
-        // In a sheet the particle that fills a midpoint is mostly thin too:
-        // the few thin points are searched before all of them.
+            // In a sheet the particle that fills a midpoint is mostly thin
+            // too: first the close thin partners of sa (at hand), then all
+            // thin points, then all points.
+            bool filled = false;
+            for (size_t t = 0; t < close.size() && !filled; ++t) {
+              const double ex = TX[close[t]] - m.x, ey = TY[close[t]] - m.y, ez = TZ[close[t]] - m.z;
+              filled = ex * ex + ey * ey + ez * ez < h3 * h3;
+            }
+            if (filled) continue;
             if (thin_grid.any_closer(m, h3, [](unsigned) { return true; })) continue;
             if (nb.grid.any_closer(m, h3, [&](unsigned k) { return !dead[k]; })) continue;
             if (valid_position_ && !valid_position_(m)) continue;
@@ -522,8 +563,8 @@ long long SheetStage::insert(Particles& p, const Neighbours& nb, const std::vect
             });
             cand.rho = static_cast<double>(rho) * unit;
             append(mine, cand);
-          }
         }
+      }
     }
     all = unpack<Candidate>(dec_.allgather(mine));
   }
@@ -621,7 +662,7 @@ long long SheetStage::insert(Particles& p, const Neighbours& nb, const std::vect
   return static_cast<long long>(chosen.size());
 }
 
-SheetReport SheetStage::run(Particles& p) {
+SheetReport SheetStage::run(Particles& p, bool exact_ratio) {
   const Events& ev = Events::get();
   SheetReport rep;
   std::vector<char> dead;
@@ -631,7 +672,7 @@ SheetReport SheetStage::run(Particles& p) {
     Phase ph(ev.sheet_covariance);
     halo = dec_.gather_halo_particles(p, prm_.alpha1 * d0_);
     nb = std::make_unique<Neighbours>(p, halo, density_slot_, prm_.alpha1 * d0_);
-    anisotropy(p, *nb);
+    anisotropy(p, *nb, exact_ratio);
     Phase ph2(ev.sheet_removal);
     // The halo carries the neighbours' attributes of the last step (inserted).
     rep.removed = remove(p, *nb, dead);

@@ -44,7 +44,10 @@ class SheetStage {
   /// One pass: anisotropy and density, removal, candidates, insertion.
   /// Collective. The inserted set and masses do not depend on the number of
   /// ranks: candidates are gathered and selected identically on every rank.
-  SheetReport run(Particles& p);
+  /// exact_ratio = false (no frame is written after this pass): particles
+  /// that a cheap bound shows far from thin keep that lower bound as
+  /// sigma_ratio instead of the eigenvalue ratio; the thin flags are the same.
+  SheetReport run(Particles& p, bool exact_ratio = true);
 
   /// Rest density rho0 (Eq. 11 in the seeded lattice).
   double rho0() const { return rho0_; }
@@ -61,7 +64,7 @@ class SheetStage {
 
  private:
   struct Neighbours;  // own + halo particles and one grid over them, shared by the passes of a run
-  void anisotropy(Particles& p, const Neighbours& nb);
+  void anisotropy(Particles& p, const Neighbours& nb, bool exact_ratio);
   /// Decides the removals (Eq. 13-14) and returns their mass; the removed
   /// particles stay in place, marked in `dead` (indexed like nb), until the
   /// candidates have been found.

@@ -195,11 +195,11 @@ void Simulation::advect(double dt) {
   }
 }
 
-void Simulation::step(double dt) {
+void Simulation::step(double dt, bool output_follows) {
   const Events& ev = Events::get();
   const double dx = scene_.grid.dx;
   if (sheets_) {  // paper section 3, steps 1-4: thin particles, candidates, insertion, removal
-    const SheetReport r = sheets_->run(particles_);
+    const SheetReport r = sheets_->run(particles_, output_follows);
     frame_inserted_ += r.inserted;
     frame_removed_ += r.removed;
     frame_budget_ = frame_budget_ || r.budget_reached;

@@ -36,7 +36,9 @@ class Simulation {
   /// Largest substep allowed by the CFL number and max_dt. Collective.
   double stable_dt() const;
   /// Advances by dt (one substep). Collective. Throws SolverDiverged.
-  void step(double dt);
+  /// output_follows: a frame is written after this substep (stages compute
+  /// the per-particle output they may otherwise skip, like sigma_ratio).
+  void step(double dt, bool output_follows = true);
   /// Global figures. Collective.
   StepStats stats() const;
 
