@@ -272,11 +272,10 @@ void SheetStage::anisotropy(Particles& p, const Neighbours& nb, bool exact_ratio
   // (sigma1 >= trace/3, E|d|^2 <= 3 trace for a neighbourhood whose ratio is
   // near alpha2), an error below 10 x their sum ~ 1e-3 (measured: 3e-6, test
   // FlagsMatchDirectEvaluation). A particle whose single-precision ratio
-  // lies within 2e-3 of alpha2 is
-  // recomputed in double, and so are inserted particles, whose density
-  // decides their removal (Eq. 13). The thin flags are therefore those of the
-  // double computation; the density of other particles, which nothing reads,
-  // and the ratio carry ~1e-4 relative error.
+  // lies within 2e-3 of alpha2 is recomputed in double, and so is an inserted particle whose density is
+  // near the removal threshold (Eq. 13). The thin flags and the removals are
+  // therefore those of the double computation; the densities and ratios
+  // carry ~1e-5 relative error.
   const double inv_h2 = 1.0 / (h * h);
   const float inv_h2f = static_cast<float>(inv_h2);
   std::vector<double> mass(pts.size());
@@ -339,7 +338,7 @@ void SheetStage::anisotropy(Particles& p, const Neighbours& nb, bool exact_ratio
       if (i >= p.size() || !need[i]) continue;
       Moments mo;
       double r = 0;
-      const bool fast = single && inserted[i] == 0;
+      const bool fast = single;
       if (fast) {
         accumulate(mo, gx.data(), gy.data(), gz.data(), gm.data(), n, fx[s], fy[s], fz[s], inv_h2f);
         if (mo.ws <= 0) {
@@ -352,7 +351,12 @@ void SheetStage::anisotropy(Particles& p, const Neighbours& nb, bool exact_ratio
           if (r < prm_.alpha2 + margin) r = stretch_ratio(C);
         }
       }
-      if (!fast || std::abs(r - prm_.alpha2) < margin) {
+      // An inserted particle's density decides its removal (Eq. 13): within
+      // 1e-4 rho0 of alpha6 rho0 (several times the worst-case single-
+      // precision error n 2^-24 rho of n <~ 10^3 positive terms) it is
+      // recomputed in double.
+      const bool near_eq13 = inserted[i] != 0 && std::abs(mo.rho - prm_.alpha6 * rho0_) < 1e-4 * rho0_;
+      if (!fast || near_eq13 || std::abs(r - prm_.alpha2) < margin) {
         mo = exact(s);
         r = stretch_ratio(mo);
       }
