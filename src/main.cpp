@@ -86,11 +86,10 @@ int run(const Args& args, int rank) {
     const Index3& pg = dec.process_grid();
     std::printf("ghostflip: scene %s (%s)\n  grid %dx%dx%d, dx %.5g m, %d ranks as %dx%dx%d, halo %d\n"
                 "  %lld particles, mass %.6g kg, end %.4g s at %.4g fps, cfl %.3g, max_dt %.4g s\n"
-                "  pipeline: seed -> [halo particles, liquid distance, P2G (%s), extrapolate, gravity, "
-                "pressure (KSP prefix pressure_), extrapolate, G2P (flip %.3g), RK2 advect, migrate]\n",
+                "  pipeline: seed -> %s\n",
                 scene.name.c_str(), scene.file.c_str(), g.cells[0], g.cells[1], g.cells[2], g.dx, dec.size(), pg[0],
                 pg[1], pg[2], halo, st.particles, st.total_mass, scene.end_time, scene.fps, scene.cfl, scene.max_dt,
-                scene.kernel == Kernel::Sharp ? "sharp" : "trilinear", scene.flip_ratio);
+                sim.pipeline().c_str());
     std::printf("  output: %s\n", scene.output_folder.c_str());
     std::fflush(stdout);
   }

@@ -148,6 +148,7 @@ void FrameWriter::write(const Simulation& sim, int frame, double t) {
   write_attr_double(file, "time", t);
   write_attr_double(file, "frame", frame);
   write_attr_string(file, "scene", scene_.resolved);
+  write_attr_string(file, "pipeline", sim.pipeline());
 
   const long long count = static_cast<long long>(p.size());
   const long long offset = dec_.exscan(count), total = dec_.sum(count);

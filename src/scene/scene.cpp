@@ -213,6 +213,17 @@ void apply_override(toml::table& root, const std::string& file, const std::strin
   t->insert_or_assign(rest, *parsed.get("v"));
 }
 
+/// Copies the keys of src into dst; tables present in both are merged.
+void merge_tables(toml::table& dst, const toml::table& src) {
+  for (auto&& [k, v] : src) {
+    toml::node* d = dst.get(k.str());
+    if (v.is_table() && d && d->is_table())
+      merge_tables(*d->as_table(), *v.as_table());
+    else
+      dst.insert_or_assign(k.str(), v);
+  }
+}
+
 }  // namespace
 
 Scene load_scene(const std::string& file, const std::vector<std::string>& overrides) {
@@ -229,6 +240,35 @@ Scene load_scene(const std::string& file, const std::vector<std::string>& overri
       << e.description();
     throw SceneError(s.str());
   }
+  // Profiles: profile = "<name>" (in the file or on the command line)
+  // applies the keys of the file's [profiles.<name>] table over the scene's;
+  // the command-line overrides still win. The tables themselves are dropped.
+  {
+    toml::table probe;
+    if (const toml::node* n = root.get("profile")) probe.insert("profile", *n);
+    for (const auto& o : overrides)
+      if (o.rfind("profile=", 0) == 0) apply_override(probe, file, o);
+    std::string profile;
+    if (const toml::node* n = probe.get("profile")) {
+      const auto v = n->value<std::string>();
+      if (!v) throw SceneError(file + ": key 'profile': expected a profile name (a string)");
+      profile = *v;
+    }
+    const toml::table* all = root.get("profiles") ? root.get("profiles")->as_table() : nullptr;
+    if (!profile.empty()) {
+      const toml::table* pt = all && all->get(profile) ? all->get(profile)->as_table() : nullptr;
+      if (!pt) {
+        std::string names;
+        if (all)
+          for (auto&& [k, v] : *all) names += (names.empty() ? "" : ", ") + std::string(k.str());
+        throw SceneError(file + ": key 'profile': no table [profiles." + profile + "] in the scene (profiles: " +
+                         (names.empty() ? "none" : names) + ")");
+      }
+      const toml::table chosen = *pt;
+      merge_tables(root, chosen);
+    }
+    root.erase("profiles");
+  }
   for (const auto& o : overrides) apply_override(root, file, o);
 
   Reader r(root, file);
@@ -236,6 +276,7 @@ Scene load_scene(const std::string& file, const std::vector<std::string>& overri
   s.file = file;
   s.name = r.string(root, "", "name", "");
   if (s.name.empty()) r.fail("name", "a non-empty string naming the scene", root.get("name"));
+  s.profile = r.string(root, "", "profile", "");
 
   // [domain]
   const toml::table* dom = r.table(root, "", "domain");
@@ -406,6 +447,8 @@ std::string scene_keys_help() {
   [[solid.box]]    min, max              a static solid box
   [[solid.sphere]] center, radius        a static solid sphere
   effects                stages to run: "thin_sheets", "ghost_mass" (needs thin_sheets) (default none)
+  profile                name of a [profiles.<name>] table whose keys replace the scene's (default none);
+                         e.g. profile=paper on the command line for the paper's Table 2 sizes
   [sheets]  alpha1       W_smooth radius of covariance and density, units of d0 (default 4.0)
             alpha2       thin when sigma3 <= alpha2 sigma1 (default 0.2)
             alpha3       minimum pair distance / empty radius of a candidate, units of d0 (default 0.8)

@@ -40,6 +40,7 @@ enum class Kernel { Trilinear, Sharp };
 struct Scene {
   std::string file;        ///< where it was read from
   std::string name;
+  std::string profile;          ///< the [profiles.<name>] applied, empty for none
   std::string resolved;    ///< the scene after overrides, as TOML (stored in outputs)
   GridGeometry grid;
   Vec3 gravity{0, -9.81, 0};

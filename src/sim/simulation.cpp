@@ -67,6 +67,33 @@ Simulation::Simulation(const Scene& scene, const Decomposition& dec)
   update_liquid();  // frame 0 shows the liquid cells too
 }
 
+std::string Simulation::pipeline() const {
+  // The stages in the order a substep runs them, with the parameters that
+  // shape them; printed at start and stored in every frame.
+  char b[512];
+  std::string out = "[";
+  if (sheets_) {
+    const SheetParams& q = scene_.sheets;
+    std::snprintf(b, sizeof b,
+                  "thin sheets (alpha1 %g, alpha2 %g, alpha3 %g, alpha4 %g, alpha6 %g, alpha7 %g, removal %s, "
+                  "budget %lld, mass %s), ",
+                  q.alpha1, q.alpha2, q.alpha3, q.alpha4, q.alpha6, q.alpha7, q.removal_both ? "both" : "either",
+                  q.max_particles, ghost_ ? "ghost" : "split");
+    out += b;
+  }
+  if (ghost_) {
+    std::snprintf(b, sizeof b, "ghost mass (alpha5 %g, sigma_target %.9g kg), ", scene_.sharp_radius,
+                  ghost_->sigma_target());
+    out += b;
+  }
+  std::snprintf(b, sizeof b,
+                "halo particles, liquid distance, P2G (%s, alpha5 %g, mass %s), extrapolate, gravity, pressure (KSP "
+                "prefix pressure_), extrapolate, G2P (flip %g), RK2 advect, migrate]",
+                scene_.kernel == Kernel::Sharp ? "sharp" : "trilinear", scene_.sharp_radius, ghost_ ? "m_G" : "m",
+                scene_.flip_ratio);
+  return out + b;
+}
+
 const std::vector<double>& Simulation::p2g_mass() const {
   return ghost_ ? particles_.attribute(ghost_->slot()) : particles_.mass;
 }

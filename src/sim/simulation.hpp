@@ -3,6 +3,7 @@
 // stages (paper section 3, steps 1-7; the sheet and ghost-mass stages only where the scene names them).
 
 #include <memory>
+#include <string>
 
 #include "decomposition/decomposition.hpp"
 #include "src/grid/mac.hpp"
@@ -64,6 +65,8 @@ class Simulation {
   std::vector<std::string> stage_stat_names() const;
   std::vector<double> take_stage_stats();
   long long steps() const { return steps_; }
+  /// The stages a substep runs, in order, with their parameters (one line).
+  std::string pipeline() const;
   /// The mass P2G uses (Eq. 10): m_G with the ghost-mass stage, else the stored mass.
   const std::vector<double>& p2g_mass() const;
   const GhostMass* ghost_mass() const { return ghost_.get(); }

@@ -63,3 +63,24 @@ TEST(Scene, ErrorsNameTheKey) {
   EXPECT_NE(error_of("name = \n").find("not valid TOML"), std::string::npos);
   EXPECT_NE(error_of(kMinimal, {"noequals"}).find("expected key=value"), std::string::npos);
 }
+
+TEST(Scene, ProfilesReplaceKeysAndOverridesWin) {
+  const std::string text = std::string(kMinimal) +
+                           "[time]\nend = 2.0\n[profiles.paper.domain]\ncells = [32, 16, 32]\n"
+                           "[profiles.paper.time]\nfps = 60.0\n";
+  const Scene plain = scene_from_text(text);
+  EXPECT_DOUBLE_EQ(plain.grid.dx, 0.125);  // no profile named: the scene as written
+  EXPECT_EQ(plain.profile, "");
+  const Scene paper = scene_from_text(text, {"profile=paper"});
+  EXPECT_DOUBLE_EQ(paper.grid.dx, 1.0 / 32);  // the profile's cells
+  EXPECT_DOUBLE_EQ(paper.fps, 60.0);          // merged into [time] ...
+  EXPECT_DOUBLE_EQ(paper.end_time, 2.0);      // ... whose other keys stay
+  EXPECT_EQ(paper.profile, "paper");
+  const Scene both = scene_from_text(text, {"profile=paper", "domain.cells=[16,8,16]"});
+  EXPECT_DOUBLE_EQ(both.grid.dx, 1.0 / 16);  // the command line wins over the profile
+  const Scene in_file = scene_from_text("profile = \"paper\"\n" + text);
+  EXPECT_DOUBLE_EQ(in_file.grid.dx, 1.0 / 32);
+  EXPECT_NE(error_of(text, {"profile=huge"}).find("no table [profiles.huge] in the scene (profiles: paper)"),
+            std::string::npos);
+  EXPECT_NE(error_of(text, {"profile=1"}).find("key 'profile'"), std::string::npos);
+}

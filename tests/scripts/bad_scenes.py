@@ -41,6 +41,7 @@ case("missing_domain", scene_file("nodomain", "name = \"x\"\n[[fluid.block]]\nmi
 case("zero_liquid", base, ["solid.box=[{min=[0.0,0.0,0.0],max=[0.5,0.75,1.0]}]"], ["key 'fluid'", "zero liquid cells"])
 case("unknown_effect", base, ['effects=["foam"]'], ["key 'effects'", "\"thin_sheets\""])
 case("sheets_without_effect", base, ["sheets.alpha2=0.3"], ["key 'sheets'", "thin_sheets"])
+case("unknown_profile", base, ["profile=huge"], ["key 'profile'", "[profiles.huge]"])
 case("ghost_without_sheets", base, ['effects=["ghost_mass"]'], ["key 'effects'", "\"ghost_mass\" needs effect \"thin_sheets\""])
 case("sheet_alpha_range", base, ['effects=["thin_sheets"]', "sheets.alpha7=0.9"], ["key 'sheets.alpha7'"])
 case("bad_option_value", base, [], ["option -pressure_theta_min", "(0, 1]"], ["-pressure_theta_min", "2"])

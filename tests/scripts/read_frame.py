@@ -37,6 +37,12 @@ for r in rows:
         c.check(np.allclose(com, [float(r["com_x"]), float(r["com_y"]), float(r["com_z"])], rtol=0, atol=1e-12),
                 f"frame {f}: centre of mass {com}")
         c.check(len(np.unique(ids)) == len(ids), f"frame {f}: ids unique")
+        pipe = h.attrs["pipeline"]
+        pipe = pipe.decode() if isinstance(pipe, bytes) else pipe
+        c.check("P2G" in pipe and "thin sheets" not in pipe and "ghost mass" not in pipe,
+                f"frame {f}: pipeline stored, without the stages the scene does not name: {pipe[:80]!r}")
+        c.check(not any(k in h["particles"] for k in ("thin", "sigma_ratio", "inserted", "ghost_mass")),
+                f"frame {f}: no sheet or ghost-mass fields without those effects")
         c.check(set(np.unique(rank)) <= {0, 1}, f"frame {f}: owning ranks in 0..1")
         c.check(bool(np.all((x >= 0) & (x < 1.0))), f"frame {f}: every particle inside the domain")
         if "grid" in h:
