@@ -57,11 +57,14 @@ bool SolidGeometry::project_out(Vec3& x, double margin) const {
 }
 
 namespace {
-/// Fraction of the segment from a to b where phi < 0, phi linear along it.
+/// Fraction of the segment from a to b where phi <= 0, phi linear along it.
+/// The solid's surface itself (phi = 0) counts as solid: a face that lies on
+/// the surface of a solid (a grid-aligned box) separates the fluid from the
+/// solid and must be closed, not open to a cell that has no pressure unknown.
 double fraction_inside(double a, double b) {
-  if (a < 0 && b < 0) return 1;
-  if (a < 0) return a / (a - b);
-  if (b < 0) return b / (b - a);
+  if (a <= 0 && b <= 0) return 1;
+  if (a <= 0) return a / (a - b);
+  if (b <= 0) return b / (b - a);
   return 0;
 }
 }  // namespace
@@ -70,7 +73,7 @@ double fraction_inside(double bl, double br, double tr, double tl) {
   // Marching squares on the corner values: the inside region is a polygon
   // cut by the zero crossings on the edges.
   double c[4] = {bl, br, tr, tl};
-  const int inside = (bl < 0) + (br < 0) + (tr < 0) + (tl < 0);
+  const int inside = (bl <= 0) + (br <= 0) + (tr <= 0) + (tl <= 0);
   auto rotate_until = [&](auto pred) {
     for (int r = 0; r < 4 && !pred(); ++r) std::rotate(c, c + 1, c + 4);
   };
@@ -78,20 +81,20 @@ double fraction_inside(double bl, double br, double tr, double tl) {
     case 4: return 1;
     case 0: return 0;
     case 1: {  // one inside corner: a triangle
-      rotate_until([&] { return c[0] < 0; });
+      rotate_until([&] { return c[0] <= 0; });
       return 0.5 * fraction_inside(c[0], c[1]) * fraction_inside(c[0], c[3]);
     }
     case 3: {  // one outside corner: one minus a triangle
-      rotate_until([&] { return c[0] >= 0; });
+      rotate_until([&] { return c[0] > 0; });
       return 1 - 0.5 * (1 - fraction_inside(c[0], c[1])) * (1 - fraction_inside(c[0], c[3]));
     }
     default: {  // two inside corners
-      rotate_until([&] { return c[0] < 0 && (c[1] < 0 || c[2] < 0); });
-      if (c[1] < 0)  // adjacent: a trapezoid
+      rotate_until([&] { return c[0] <= 0 && (c[1] <= 0 || c[2] <= 0); });
+      if (c[1] <= 0)  // adjacent: a trapezoid
         return 0.5 * (fraction_inside(c[0], c[3]) + fraction_inside(c[1], c[2]));
       // Diagonal: the centre value decides whether the inside corners connect.
       const double mid = 0.25 * (c[0] + c[1] + c[2] + c[3]);
-      if (mid < 0)
+      if (mid <= 0)
         return 1 - 0.5 * (1 - fraction_inside(c[0], c[1])) * (1 - fraction_inside(c[2], c[1])) -
                0.5 * (1 - fraction_inside(c[0], c[3])) * (1 - fraction_inside(c[2], c[3]));
       return 0.5 * fraction_inside(c[0], c[1]) * fraction_inside(c[0], c[3]) +

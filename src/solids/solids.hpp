@@ -54,7 +54,8 @@ class FaceWeights {
 };
 FaceWeights compute_face_weights(const SolidGeometry& solids, const Decomposition& dec);
 
-/// Fraction of a unit square inside (phi < 0), from the signed distance at its
+/// Fraction of a unit square inside (phi <= 0: the surface counts as solid),
+/// from the signed distance at its
 /// corners (counter-clockwise), by linear interpolation along the edges.
 double fraction_inside(double bl, double br, double tr, double tl);
 

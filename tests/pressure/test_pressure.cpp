@@ -98,3 +98,40 @@ TEST_P(Pressure, FreeSurfaceDivergenceAtSolverTolerance) {
   EXPECT_LT(dec.max(dmax), bound);
   PetscOptionsClearValue(nullptr, "-pressure_ksp_rtol");
 }
+
+TEST(FaceWeights, GridAlignedSolidSurfaceIsClosed) {
+  // A solid box whose top lies on a grid face (y = 0.5 in a 16^3 box) and
+  // whose side cuts the cells at x = 0.40625, half way through cell 6. The
+  // face on the top surface separates the fluid from the solid: closed (0),
+  // not open to a cell without a pressure unknown. Faces above it are open;
+  // the y faces that the side halves are half open.
+  const Scene s = test::scene_from_text(test::box_scene_text(
+      "faces", 16, "[1.0, 0.25, 1.0]", "", "[[solid.box]]\nmin = [0.0, 0.0, 0.0]\nmax = [0.40625, 0.5, 1.0]\n"));
+  Decomposition dec(PETSC_COMM_WORLD, s.grid, 2);
+  const SolidGeometry solids(s);
+  const FaceWeights w = compute_face_weights(solids, dec);
+  const Box3i own = dec.owned(Stagger::FaceY);
+  for (int k = own.lo[2]; k < own.hi[2]; ++k)
+    for (int i = own.lo[0]; i < own.hi[0]; ++i)
+      for (int j = own.lo[1]; j < own.hi[1]; ++j) {
+        if (j == 0 || j == 16) continue;  // container walls
+        // (The face at the top's edge, i = 6, j = 8, lies on the surface over
+        // half its area; linear interpolation of the distance along its edges
+        // cannot see that, so it is left out.)
+        if (i == 6 && j == 8) continue;
+        // (Likewise the faces of the first and last layers in z, whose corners
+        // lie on the box's own z faces, in the container walls.)
+        if (k == 0 || k == 15) continue;
+        const float got = w(1, i, j, k);
+        if (j <= 8 && i < 6) {
+          EXPECT_EQ(got, 0.0f) << i << " " << j << " " << k;  // on or under the top: closed
+        } else if (j < 8 && i == 6) {
+          EXPECT_FLOAT_EQ(got, 0.5f) << i << " " << j << " " << k;  // halved by the side
+        } else {
+          EXPECT_EQ(got, 1.0f) << i << " " << j << " " << k;  // above or beside: open
+        }
+      }
+  EXPECT_DOUBLE_EQ(fraction_inside(0, 0, 0, 0), 1.0);   // a face on the surface: solid
+  EXPECT_DOUBLE_EQ(fraction_inside(0, 0, 1, 1), 0.0);   // touching along an edge: open
+  EXPECT_DOUBLE_EQ(fraction_inside(-1, -1, 1, 1), 0.5);  // half
+}

@@ -1,0 +1,63 @@
+"""Every scene of scenes/ at a small size (20^3 cells, so that the cliff's
+faces fall on grid faces) for 0.6 s on 2 ranks, with its own effects: exit 0,
+all positions and velocities finite, total mass equal to frame 0's, no
+particle inside a solid or outside the domain, every frame readable; and, as
+no scene has moving solids, no energy from nowhere: kinetic energy at most
+the initial kinetic energy plus the potential energy released (PE = -sum m g.x
+with the stored mass), with 5% of the released energy for the noise of the
+particle-grid transfers and a floor for the settling of the seed jitter:
+0.5 M (0.01 sqrt(|g| L))^2, i.e. speeds of 1% of the gravity wave speed over
+the box size L (the still tank's settling currents stay below 0.5% of it)."""
+import glob
+import os
+import tomllib
+
+import h5py
+import numpy as np
+
+import gftest
+
+args = gftest.parse_args()
+c = gftest.Checks()
+for scene in sorted(glob.glob(os.path.join(args.scenes, "*.toml"))):
+    name = os.path.splitext(os.path.basename(scene))[0]
+    out = gftest.fresh_dir(os.path.join(args.work, "smoke_" + name))
+    r = gftest.run(args, 2, scene, ["domain.cells=[20,20,20]", "time.end=0.6", "time.fps=10",
+                                    f"output.folder={out}"], check=False, timeout=600)
+    c.check(r.returncode == 0, f"{name}: exit 0 (got {r.returncode}: {r.stderr.strip()[-300:]!r})")
+    if r.returncode != 0:
+        continue
+    frames = sorted(glob.glob(os.path.join(out, "frame_*.h5")))
+    c.check(len(frames) == 7, f"{name}: 7 frames written ({len(frames)})")
+    e0 = m0 = None
+    for path in frames:
+        with h5py.File(path, "r") as h:
+            x = h["particles/position"][:]
+            v = h["particles/velocity"][:]
+            m = h["particles/mass"][:]
+            text = h.attrs["scene"]
+            sc = tomllib.loads(text.decode() if isinstance(text, bytes) else text)
+        f = os.path.basename(path)
+        c.check(np.all(np.isfinite(x)) and np.all(np.isfinite(v)), f"{name} {f}: finite positions and velocities")
+        g = np.array(sc.get("physics", {}).get("gravity", [0.0, -9.81, 0.0]))
+        size = np.array(sc["domain"]["size"])
+        ke = 0.5 * float(np.sum(m * np.sum(v * v, axis=1)))
+        pe = -float(np.sum(m * (x @ g)))
+        mass = float(np.sum(m))
+        if e0 is None:
+            e0, pe0, m0 = ke, pe, mass
+        # Total mass: the same particles' masses summed in another order (and
+        # the sheet stage's exact /3, *2/3 moves): 1e-12 relative.
+        c.check(abs(mass - m0) <= 1e-12 * m0, f"{name} {f}: total mass {mass!r} = {m0!r}")
+        released = max(pe0 - pe, 0.0)
+        floor = 0.5 * m0 * (0.01 * np.sqrt(np.linalg.norm(g) * size.max())) ** 2
+        c.check(ke <= e0 + 1.05 * released + floor,
+                f"{name} {f}: KE {ke:.4g} <= KE0 {e0:.4g} + released {released:.4g} + floor {floor:.2g}")
+        c.check(bool(np.all((x >= 0) & (x <= size))), f"{name} {f}: inside the domain")
+        inside = np.zeros(len(x), bool)
+        for b in sc.get("solid", {}).get("box", []):
+            inside |= np.all((x > np.array(b["min"])) & (x < np.array(b["max"])), axis=1)
+        for s in sc.get("solid", {}).get("sphere", []):
+            inside |= np.linalg.norm(x - np.array(s["center"]), axis=1) < s["radius"]
+        c.check(not inside.any(), f"{name} {f}: no particle inside a solid ({int(inside.sum())})")
+c.finish()
