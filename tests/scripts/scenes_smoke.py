@@ -1,5 +1,5 @@
-"""Every scene of scenes/ at a small size (20^3 cells, so that the cliff's
-faces fall on grid faces) for 0.6 s on 2 ranks, with its own effects: exit 0,
+"""Every scene of scenes/ at a small size (20^3 cells for the 1 m boxes, so
+that the cliff's faces fall on grid faces) for 0.6 s on 2 ranks, with its own effects: exit 0,
 all positions and velocities finite, total mass equal to frame 0's, no
 particle inside a solid or outside the domain, every frame readable; and, as
 no scene has moving solids, no energy from nowhere: kinetic energy at most
@@ -22,8 +22,12 @@ c = gftest.Checks()
 for scene in sorted(glob.glob(os.path.join(args.scenes, "*.toml"))):
     name = os.path.splitext(os.path.basename(scene))[0]
     out = gftest.fresh_dir(os.path.join(args.work, "smoke_" + name))
-    r = gftest.run(args, 2, scene, ["domain.cells=[20,20,20]", "time.end=0.6", "time.fps=10",
-                                    f"output.folder={out}"], check=False, timeout=600)
+    with open(scene, "rb") as f:
+        size = tomllib.load(f)["domain"]["size"]
+    # Cubic boxes at 20^3; other shapes (the validation tank) as they are.
+    cells = ["domain.cells=[20,20,20]"] if len(set(size)) == 1 else []
+    r = gftest.run(args, 2, scene, cells + ["time.end=0.6", "time.fps=10", f"output.folder={out}"], check=False,
+                   timeout=600)
     c.check(r.returncode == 0, f"{name}: exit 0 (got {r.returncode}: {r.stderr.strip()[-300:]!r})")
     if r.returncode != 0:
         continue
