@@ -56,6 +56,8 @@ set_tests_properties(dam_break_ranks_agree PROPERTIES LABELS "regression" FIXTUR
 add_test(NAME frame_reader COMMAND ${GF_PY}/read_frame.py ${GF_RUN_ARGS})
 add_test(NAME martin_moyce COMMAND ${GF_PY}/martin_moyce.py ${GF_RUN_ARGS})
 set_tests_properties(martin_moyce PROPERTIES LABELS "regression" PROCESSORS 2 ENVIRONMENT "${GHOSTFLIP_TEST_ENV}" TIMEOUT 600)
+add_test(NAME effects_cost COMMAND ${GF_PY}/effects_cost.py ${GF_RUN_ARGS})
+set_tests_properties(effects_cost PROPERTIES LABELS "regression" ENVIRONMENT "${GHOSTFLIP_TEST_ENV}" TIMEOUT 600)
 add_test(NAME scenes_smoke COMMAND ${GF_PY}/scenes_smoke.py ${GF_RUN_ARGS})
 set_tests_properties(scenes_smoke PROPERTIES LABELS "regression" PROCESSORS 2 ENVIRONMENT "${GHOSTFLIP_TEST_ENV}" TIMEOUT 900)
 set_tests_properties(frame_reader PROPERTIES LABELS "io" FIXTURES_REQUIRED "dam_break_np_2")
