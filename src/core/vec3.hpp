@@ -29,6 +29,9 @@ constexpr Vec3 operator*(double s, Vec3 a) { return a *= s; }
 constexpr Vec3 operator*(Vec3 a, double s) { return a *= s; }
 constexpr double dot(const Vec3& a, const Vec3& b) { return a.x * b.x + a.y * b.y + a.z * b.z; }
 inline double norm(const Vec3& a) { return std::sqrt(dot(a, a)); }
+constexpr Vec3 cross(const Vec3& a, const Vec3& b) {
+  return {a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x};
+}
 
 /// Integer index triple (cell or face index).
 using Index3 = std::array<int, 3>;

@@ -102,7 +102,8 @@ inline double theta(double d_air, double dx, double theta_min) {
 }
 }  // namespace
 
-ProjectionStats PressureSolver::project(MacField& u, const Field& phi, const FaceWeights& w, Field& q) {
+ProjectionStats PressureSolver::project(MacField& u, const Field& phi, const FaceWeights& w, Field& q,
+                                       const MacField* u_solid) {
   const Box3i own = dec_.owned(Stagger::Cell);
   const Index3& n = dec_.geometry().cells;
   const double dx = dec_.geometry().dx;
@@ -170,7 +171,7 @@ ProjectionStats PressureSolver::project(MacField& u, const Field& phi, const Fac
   };
 
   // 2. Assemble A q = b with A_ii = sum_f w_f (+ w_f/theta to air), A_ij = -w_f,
-  //    b_i = -dx * sum_f w_f u_f . n_out (static solids: u_solid = 0).
+  //    b_i = -dx * sum_f (w_f u_f + (1 - w_f) u_solid,f) . n_out (static solids: u_solid = 0).
   std::vector<PetscInt> d_nnz(local, 1), o_nnz(local, 0);
   long long surface_faces = 0;
   {
@@ -221,9 +222,15 @@ ProjectionStats PressureSolver::project(MacField& u, const Field& phi, const Fac
       int nc = 1;
       double diag = 0, div = 0;
       for_faces(i, j, k, [&](int a, const Index3& f, const Index3& nb, double sign) {
+        // The flux through a face: the fluid's over its open part, the
+        // solid's over the rest (u_solid . n, moving solids; 0 for static).
         const double wf = w(a, f[0], f[1], f[2]);
-        if (wf <= 0) return;
-        div += sign * wf * u[a](f[0], f[1], f[2]);
+        const double us = u_solid ? (*u_solid)[a](f[0], f[1], f[2]) : 0.0;
+        if (wf <= 0) {
+          div += sign * us;
+          return;
+        }
+        div += sign * (wf * u[a](f[0], f[1], f[2]) + (1 - wf) * us);
         if (!in_domain(nb)) return;
         if (is_unknown(nb[0], nb[1], nb[2])) {
           diag += wf;
@@ -322,7 +329,7 @@ ProjectionStats PressureSolver::project(MacField& u, const Field& phi, const Fac
     for_each(ua.ghosted(), [&](int i, int j, int k) {
       const double wf = w(a, i, j, k);
       if (wf <= 0) {
-        ua(i, j, k) = 0;  // closed face: the (static) solid velocity
+        ua(i, j, k) = u_solid ? (*u_solid)[a](i, j, k) : 0.0;  // closed face: the solid's velocity
         return;
       }
       Index3 lo{i, j, k}, hi{i, j, k};
@@ -352,7 +359,8 @@ ProjectionStats PressureSolver::project(MacField& u, const Field& phi, const Fac
   return st;
 }
 
-void PressureSolver::divergence(const MacField& u, const Field& phi, const FaceWeights& w, Field& div) const {
+void PressureSolver::divergence(const MacField& u, const Field& phi, const FaceWeights& w, Field& div,
+                                const MacField* u_solid) const {
   const Box3i own = dec_.owned(Stagger::Cell);
   const double dx = dec_.geometry().dx;
   div.fill(0);
@@ -362,7 +370,11 @@ void PressureSolver::divergence(const MacField& u, const Field& phi, const FaceW
     for (int a = 0; a < 3; ++a) {
       Index3 hi{i, j, k};
       hi[a] += 1;
-      d += w(a, hi[0], hi[1], hi[2]) * u[a](hi[0], hi[1], hi[2]) - w(a, i, j, k) * u[a](i, j, k);
+      auto flux = [&](int fi, int fj, int fk) {
+        const double wf = w(a, fi, fj, fk), us = u_solid ? (*u_solid)[a](fi, fj, fk) : 0.0;
+        return wf * u[a](fi, fj, fk) + (1 - wf) * us;
+      };
+      d += flux(hi[0], hi[1], hi[2]) - flux(i, j, k);
     }
     div(i, j, k) = d / dx;
   });

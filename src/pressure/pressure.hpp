@@ -45,11 +45,16 @@ class PressureSolver {
   /// value is the initial guess (warm start), its new one is written with
   /// halos filled. On return faces adjacent to a liquid cell carry the
   /// projected velocity, other faces are NaN when `mark_invalid` is set.
+  /// u_solid (moving solids): the solid's velocity component on each face,
+  /// the flux through a face's closed part (u . n = u_solid . n) and the
+  /// velocity of closed faces; null for static solids.
   /// Throws SolverDiverged. Collective.
-  ProjectionStats project(MacField& u, const Field& phi, const FaceWeights& weights, Field& q);
+  ProjectionStats project(MacField& u, const Field& phi, const FaceWeights& weights, Field& q,
+                          const MacField* u_solid = nullptr);
 
   /// Discrete divergence (1/s) of u in each owned liquid cell, 0 elsewhere.
-  void divergence(const MacField& u, const Field& phi, const FaceWeights& weights, Field& div) const;
+  void divergence(const MacField& u, const Field& phi, const FaceWeights& weights, Field& div,
+                  const MacField* u_solid = nullptr) const;
 
  private:
   void create_ksp();

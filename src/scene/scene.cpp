@@ -350,20 +350,29 @@ Scene load_scene(const std::string& file, const std::vector<std::string>& overri
   if (s.fluid_blocks.empty() && s.fluid_spheres.empty())
     r.fail("fluid", "at least one [[fluid.block]] or [[fluid.sphere]]");
   // [[solid.box]], [[solid.sphere]]
+  std::vector<std::pair<std::string, bool>> moving_keys;  // (solid, moves), checked against the effects
   if (const toml::table* f = r.table(root, "", "solid")) {
     int e = 0;
     for (const toml::table* b : r.tables(*f, "solid", "box")) {
       const std::string p = "solid.box[" + std::to_string(e++) + "]";
-      SolidBox sb{r.vec3(*b, p, "min", nullptr), r.vec3(*b, p, "max", nullptr)};
+      SolidBox sb{r.vec3(*b, p, "min", nullptr), r.vec3(*b, p, "max", nullptr), {}, {}, {}};
       for (int a = 0; a < 3; ++a)
         if (!(sb.lo[a] < sb.hi[a])) r.fail(p + ".max", "greater than min on every axis", b->get("max"));
+      const Vec3 zero{}, centre = 0.5 * (sb.lo + sb.hi);
+      sb.velocity = r.vec3(*b, p, "velocity", &zero, -1e3, 1e3);
+      sb.angular_velocity = r.vec3(*b, p, "angular_velocity", &zero, -1e4, 1e4);
+      sb.pivot = r.vec3(*b, p, "pivot", &centre);
+      moving_keys.push_back({p, norm(sb.velocity) > 0 || norm(sb.angular_velocity) > 0});
       s.solid_boxes.push_back(sb);
     }
     e = 0;
     for (const toml::table* b : r.tables(*f, "solid", "sphere")) {
       const std::string p = "solid.sphere[" + std::to_string(e++) + "]";
-      SolidSphere ss{r.vec3(*b, p, "center", nullptr), r.number(*b, p, "radius", -1, 0, 1e9, true)};
+      const Vec3 zero{};
+      SolidSphere ss{r.vec3(*b, p, "center", nullptr), r.number(*b, p, "radius", -1, 0, 1e9, true),
+                     r.vec3(*b, p, "velocity", &zero, -1e3, 1e3)};
       if (ss.radius < 0) r.fail(p + ".radius", "is required (a positive number)");
+      moving_keys.push_back({p, norm(ss.velocity) > 0});
       s.solid_spheres.push_back(ss);
     }
   }
@@ -373,14 +382,24 @@ Scene load_scene(const std::string& file, const std::vector<std::string>& overri
     if (!a) r.fail("effects", "an array of effect names (\"thin_sheets\", \"ghost_mass\")", e);
     for (const auto& el : *a) {
       const auto v = el.value<std::string>();
-      if (!v || (*v != "thin_sheets" && *v != "ghost_mass"))
-        r.fail("effects", "effect names among \"thin_sheets\", \"ghost_mass\"", &el);
+      if (!v || (*v != "thin_sheets" && *v != "ghost_mass" && *v != "moving_solids"))
+        r.fail("effects", "effect names among \"thin_sheets\", \"ghost_mass\", \"moving_solids\"", &el);
       s.effects.push_back(*v);
     }
   }
   auto has = [&](const char* name) { return std::find(s.effects.begin(), s.effects.end(), name) != s.effects.end(); };
   s.thin_sheets = has("thin_sheets");
   s.ghost_mass = has("ghost_mass");
+  s.moving_solids = has("moving_solids");
+  bool any_moving = false;
+  for (const auto& [key, moves] : moving_keys) {
+    if (moves && !s.moving_solids)
+      r.fail(key, "moves (velocity or angular_velocity), which needs effect \"moving_solids\" in effects");
+    any_moving = any_moving || moves;
+  }
+  if (s.moving_solids && !any_moving)
+    r.fail("effects", "effect \"moving_solids\" with no solid that moves (give a solid a velocity or "
+                      "angular_velocity)");
   if (s.ghost_mass && !s.thin_sheets)
     r.fail("effects", "effect \"ghost_mass\" needs effect \"thin_sheets\" (it redistributes the mass of the "
                       "particles the sheet stage inserts)");
@@ -444,9 +463,11 @@ std::string scene_keys_help() {
             particle_radius  r of the free-surface distance in units of d0, [0, 4] (default 1.0)
   [[fluid.block]]  min, max, velocity   a box of liquid
   [[fluid.sphere]] center, radius, velocity   a ball of liquid
-  [[solid.box]]    min, max              a static solid box
-  [[solid.sphere]] center, radius        a static solid sphere
-  effects                stages to run: "thin_sheets", "ghost_mass" (needs thin_sheets) (default none)
+  [[solid.box]]    min, max, velocity, angular_velocity (rad/s), pivot (default the centre)
+                   a solid box; it moves only with effect "moving_solids"
+  [[solid.sphere]] center, radius, velocity   a solid sphere; moves only with "moving_solids"
+  effects                stages to run: "thin_sheets", "ghost_mass" (needs thin_sheets), "moving_solids"
+                         (default none)
   profile                name of a [profiles.<name>] table whose keys replace the scene's (default none);
                          e.g. profile=paper on the command line for the paper's Table 2 sizes
   [sheets]  alpha1       W_smooth radius of covariance and density, units of d0 (default 4.0)

@@ -19,8 +19,19 @@ class SceneError : public std::runtime_error {
 
 struct FluidBlock { Vec3 lo, hi, velocity; };
 struct FluidSphere { Vec3 center; double radius = 0; Vec3 velocity; };
-struct SolidBox { Vec3 lo, hi; };
-struct SolidSphere { Vec3 center; double radius = 0; };
+/// A solid box, axis-aligned at t = 0; with the effect moving_solids it
+/// translates with `velocity` and rotates with `angular_velocity` (rad/s,
+/// right-handed about its direction) about `pivot` (default: the centre).
+struct SolidBox {
+  Vec3 lo, hi;
+  Vec3 velocity, angular_velocity, pivot;
+};
+/// A solid sphere; with moving_solids it translates with `velocity`.
+struct SolidSphere {
+  Vec3 center;
+  double radius = 0;
+  Vec3 velocity;
+};
 
 /// Parameters of the thin-sheet stage (paper Table 1; lengths in units of d0).
 struct SheetParams {
@@ -65,6 +76,7 @@ struct Scene {
   std::vector<std::string> effects;  ///< stages the scene asks for
   bool thin_sheets = false;     ///< effect "thin_sheets" (paper section 3.1)
   bool ghost_mass = false;      ///< effect "ghost_mass" (paper section 3.2): mass mode ghost, else split
+  bool moving_solids = false;   ///< effect "moving_solids": solids move as their velocity keys say
   SheetParams sheets;
 
   /// Initial particle spacing d0 = dx / particles_per_axis.

@@ -50,6 +50,7 @@ Simulation::Simulation(const Scene& scene, const Decomposition& dec)
     : scene_(scene), dec_(dec), solids_(scene), weights_(compute_face_weights(solids_, dec)),
       u_(MacField::make(dec)), u_old_(MacField::make(dec)), phi_(dec.make_field(Stagger::Cell, 1.0)),
       q_(dec.make_field(Stagger::Cell, 0.0)), pressure_(dec) {
+  if (solids_.moving()) u_solid_ = MacField::make(dec);
   Events::get();
   kernel_.kind = scene.kernel;
   kernel_.h = scene.sharp_radius * scene.d0();
@@ -189,6 +190,9 @@ double Simulation::stable_dt() const {
   const double speed = vmax + norm(scene_.gravity) * scene_.max_dt;
   double dt = scene_.max_dt;
   if (speed > 0) dt = std::min(dt, scene_.cfl * scene_.grid.dx / speed);
+  // A moving solid advances at most one cell per substep (see step()).
+  const double solid = solids_.max_speed();
+  if (solid > 0) dt = std::min(dt, std::min(scene_.cfl, 1.0) * scene_.grid.dx / solid);
   return dt;
 }
 
@@ -217,14 +221,43 @@ void Simulation::advect(double dt) {
     // RK2 (midpoint) through the grid velocity.
     const Vec3 xm = x0 + (0.5 * dt) * interpolate(u_, x0, inv_dx);
     Vec3 x1 = x0 + dt * interpolate(u_, xm, inv_dx);
-    if (!solids_.project_out(x1, margin)) x1 = x0;  // never end inside a solid or outside the domain
+    // Never end inside a solid or outside the domain.
+    const bool ok = solids_.moving() ? solids_.project_out_moving(x1, x0, time_, margin) : solids_.project_out(x1, margin);
+    if (!ok) {  // keep the last valid position (where a moving solid has gone, pushed out along its path)
+      x1 = x0;
+      if (solids_.moving()) solids_.project_out_moving(x1, x0, time_, margin);
+    }
     particles_.position[p] = x1;
+  }
+}
+
+void Simulation::update_moving_solids() {
+  // The geometry at the start of the substep: face weights and the solid's
+  // velocity on every face (its normal component), the boundary condition
+  // u . n = u_solid . n of the projection. The container walls stay at rest.
+  solids_.set_time(time_);
+  weights_ = compute_face_weights(solids_, dec_);
+  const double dx = scene_.grid.dx;
+  const Index3& n = dec_.geometry().cells;
+  for (int a = 0; a < 3; ++a) {
+    Field& us = u_solid_[a];
+    for_each(us.ghosted(), [&](int i, int j, int k) {
+      const Index3 idx{i, j, k};
+      if (idx[a] <= 0 || idx[a] >= n[a]) {
+        us(i, j, k) = 0;
+        return;
+      }
+      Vec3 x{(i + 0.5) * dx, (j + 0.5) * dx, (k + 0.5) * dx};
+      x[a] -= 0.5 * dx;  // the face centre
+      us(i, j, k) = solids_.velocity(x)[a];
+    });
   }
 }
 
 void Simulation::step(double dt, bool output_follows) {
   const Events& ev = Events::get();
   const double dx = scene_.grid.dx;
+  if (solids_.moving()) update_moving_solids();
   if (sheets_) {  // paper section 3, steps 1-4: thin particles, candidates, insertion, removal
     const SheetReport r = sheets_->run(particles_, output_follows);
     frame_inserted_ += r.inserted;
@@ -251,7 +284,8 @@ void Simulation::step(double dt, bool output_follows) {
     }
   }
   try {
-    last_projection_ = pressure_.project(u_, phi_, weights_, q_);  // logs gfPressureBuild, gfPressureSolve
+    last_projection_ = pressure_.project(u_, phi_, weights_, q_, solids_.moving() ? &u_solid_ : nullptr);
+    // (logs gfPressureBuild, gfPressureSolve)
   } catch (const SolverDiverged& e) {
     throw SolverDiverged("step " + std::to_string(steps_ + 1) + " (t = " + std::to_string(time_ + dt) +
                              " s): " + e.what(),
@@ -281,6 +315,12 @@ void Simulation::step(double dt, bool output_follows) {
   }
   {
     Phase ph(ev.advect);
+    // Particles end outside the solids where those are at the end of the
+    // substep. The time step keeps a solid's motion below one cell per
+    // substep (stable_dt), so a particle the solid sweeps over is within
+    // half of a two-cell wall of the side it came from, and is pushed out
+    // there: no particle tunnels through a moving wall.
+    if (solids_.moving()) solids_.set_time(time_ + dt);
     advect(dt);
   }
   {
@@ -330,7 +370,7 @@ void Simulation::pressure_field(Field& p) const {
 }
 
 void Simulation::divergence_field(Field& div) const {
-  pressure_.divergence(u_, phi_, weights_, div);
+  pressure_.divergence(u_, phi_, weights_, div, solids_.moving() ? &u_solid_ : nullptr);
 }
 
 }  // namespace ghostflip

@@ -77,13 +77,15 @@ class Simulation {
   void update_liquid();
   void sort_by_cell();
   void advect(double dt);
+  /// Moving solids: face weights and solid face velocities at time_.
+  void update_moving_solids();
 
   const Scene& scene_;
   const Decomposition& dec_;
   SolidGeometry solids_;
   FaceWeights weights_;
   Particles particles_;
-  MacField u_, u_old_;
+  MacField u_, u_old_, u_solid_;  // u_solid_: moving solids only
   Field phi_, q_;
   PressureSolver pressure_;
   P2GKernel kernel_;

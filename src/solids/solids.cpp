@@ -6,24 +6,152 @@
 namespace ghostflip {
 
 SolidGeometry::SolidGeometry(const Scene& scene)
-    : size_(scene.grid.size()), dx_(scene.grid.dx), boxes_(scene.solid_boxes), spheres_(scene.solid_spheres) {}
+    : size_(scene.grid.size()), dx_(scene.grid.dx), boxes_(scene.solid_boxes), spheres_(scene.solid_spheres),
+      moving_(scene.moving_solids) {
+  if (!moving_)  // static scenes ignore the motion keys (the loader has rejected them)
+    for (auto& b : boxes_) b.velocity = b.angular_velocity = Vec3{};
+}
+
+void SolidGeometry::set_time(double t) { t_ = moving_ ? t : 0.0; }
+
+namespace {
+/// v rotated by the angle |w| t about w (Rodrigues' formula).
+Vec3 rotate(const Vec3& v, const Vec3& w, double t) {
+  const double wn = norm(w), angle = wn * t;
+  if (wn == 0 || angle == 0) return v;
+  const Vec3 k = (1.0 / wn) * w;
+  const double c = std::cos(angle), s = std::sin(angle);
+  return c * v + s * cross(k, v) + (1 - c) * dot(k, v) * k;
+}
+}  // namespace
+
+Vec3 SolidGeometry::to_body(const SolidBox& b, const Vec3& x, double t) const {
+  // x = pivot + v t + R(t) (x0 - pivot)  =>  x0 = pivot + R(-t) (x - pivot - v t)
+  return b.pivot + rotate(x - b.pivot - t * b.velocity, b.angular_velocity, -t);
+}
+
+Vec3 SolidGeometry::from_body(const SolidBox& b, const Vec3& xb, double t) const {
+  return b.pivot + t * b.velocity + rotate(xb - b.pivot, b.angular_velocity, t);
+}
+
+double SolidGeometry::box_body_distance(const SolidBox& b, const Vec3& xb) {
+  Vec3 q;
+  double inside = -1e30;
+  for (int a = 0; a < 3; ++a) {
+    const double c = 0.5 * (b.lo[a] + b.hi[a]), h = 0.5 * (b.hi[a] - b.lo[a]);
+    q[a] = std::abs(xb[a] - c) - h;
+    inside = std::max(inside, q[a]);
+  }
+  const Vec3 out{std::max(q.x, 0.0), std::max(q.y, 0.0), std::max(q.z, 0.0)};
+  return norm(out) + std::min(inside, 0.0);
+}
+
+double SolidGeometry::box_distance(const SolidBox& b, const Vec3& x) const {
+  // Exact box distance in the body frame (rigid motion keeps distances):
+  // outside part and (negative) inside part.
+  return box_body_distance(b, to_body(b, x, t_));
+}
+
+bool SolidGeometry::project_out_moving(Vec3& x1, const Vec3& x0, double t0, double margin) const {
+  // In a solid's own frame it stands still and the particle moved from xb0
+  // (outside: it was outside at t0) to xb1; the particle goes back along
+  // that path to where it entered, plus the margin: it stays on the side it
+  // came from, whatever the solid's speed, thickness or round-off near its
+  // medial plane, where the distance gradient is undefined.
+  for (const auto& b : boxes_) {
+    const Vec3 xb1 = to_body(b, x1, t_);
+    if (box_body_distance(b, xb1) >= margin) continue;
+    const Vec3 xb0 = to_body(b, x0, t0);
+    if (box_body_distance(b, xb0) >= margin) {
+      double lo = 0, hi = 1;  // fraction of the path: lo outside (>= margin), hi inside
+      for (int it = 0; it < 40; ++it) {
+        const double mid = 0.5 * (lo + hi);
+        (box_body_distance(b, xb0 + mid * (xb1 - xb0)) >= margin ? lo : hi) = mid;
+      }
+      x1 = from_body(b, xb0 + lo * (xb1 - xb0), t_);
+      continue;
+    }
+    // It started inside (within the margin): out through the nearest face
+    // that is not pressed against a container wall (a box standing on the
+    // floor has no exit through its bottom).
+    Vec3 xb = xb1;
+    double best = 1e300;
+    int axis = -1;
+    bool upper = false;
+    for (int a = 0; a < 3; ++a)
+      for (const bool up : {false, true}) {
+        Vec3 fc = 0.5 * (b.lo + b.hi);
+        fc[a] = up ? b.hi[a] : b.lo[a];
+        const Vec3 w = from_body(b, fc, t_);
+        bool on_wall = false;
+        for (int k = 0; k < 3; ++k) on_wall = on_wall || w[k] <= margin || w[k] >= size_[k] - margin;
+        const double d = up ? b.hi[a] - xb[a] : xb[a] - b.lo[a];
+        if (!on_wall && d < best) {
+          best = d;
+          axis = a;
+          upper = up;
+        }
+      }
+    if (axis >= 0) {
+      xb[axis] = upper ? b.hi[axis] + margin : b.lo[axis] - margin;
+      x1 = from_body(b, xb, t_);
+    }
+  }
+  for (const auto& s : spheres_) {
+    const Vec3 c1 = s.center + t_ * s.velocity, c0 = s.center + t0 * s.velocity;
+    const Vec3 xb1 = x1 - c1, xb0 = x0 - c0;  // relative to the centre: the sphere's frame
+    if (norm(xb1) - s.radius >= margin || norm(xb0) - s.radius < margin) continue;
+    double lo = 0, hi = 1;
+    for (int it = 0; it < 40; ++it) {
+      const double mid = 0.5 * (lo + hi);
+      (norm(xb0 + mid * (xb1 - xb0)) - s.radius >= margin ? lo : hi) = mid;
+    }
+    x1 = c1 + xb0 + lo * (xb1 - xb0);
+  }
+  return project_out(x1, margin);  // the container walls (and anything else)
+}
 
 double SolidGeometry::solid_distance(const Vec3& x) const {
   double d = 1e30;
-  for (const auto& b : boxes_) {
-    // Exact box distance: outside part and (negative) inside part.
-    Vec3 q;
-    double inside = -1e30;
-    for (int a = 0; a < 3; ++a) {
-      const double c = 0.5 * (b.lo[a] + b.hi[a]), h = 0.5 * (b.hi[a] - b.lo[a]);
-      q[a] = std::abs(x[a] - c) - h;
-      inside = std::max(inside, q[a]);
-    }
-    const Vec3 out{std::max(q.x, 0.0), std::max(q.y, 0.0), std::max(q.z, 0.0)};
-    d = std::min(d, norm(out) + std::min(inside, 0.0));
-  }
-  for (const auto& s : spheres_) d = std::min(d, norm(x - s.center) - s.radius);
+  for (const auto& b : boxes_) d = std::min(d, box_distance(b, x));
+  for (const auto& s : spheres_) d = std::min(d, norm(x - (s.center + t_ * s.velocity)) - s.radius);
   return d;
+}
+
+Vec3 SolidGeometry::velocity(const Vec3& x) const {
+  if (!moving_) return {};
+  double best = 1e30;
+  Vec3 v;
+  for (const auto& b : boxes_) {
+    const double d = box_distance(b, x);
+    if (d < best) {
+      best = d;
+      v = b.velocity + cross(b.angular_velocity, x - (b.pivot + t_ * b.velocity));
+    }
+  }
+  for (const auto& s : spheres_) {
+    const double d = norm(x - (s.center + t_ * s.velocity)) - s.radius;
+    if (d < best) {
+      best = d;
+      v = s.velocity;
+    }
+  }
+  return v;
+}
+
+double SolidGeometry::max_speed() const {
+  if (!moving_) return 0;
+  double vmax = 0;
+  for (const auto& b : boxes_) {
+    double r = 0;  // farthest corner from the pivot
+    for (int c = 0; c < 8; ++c) {
+      const Vec3 corner{(c & 1) ? b.hi.x : b.lo.x, (c & 2) ? b.hi.y : b.lo.y, (c & 4) ? b.hi.z : b.lo.z};
+      r = std::max(r, norm(corner - b.pivot));
+    }
+    vmax = std::max(vmax, norm(b.velocity) + norm(b.angular_velocity) * r);
+  }
+  for (const auto& s : spheres_) vmax = std::max(vmax, norm(s.velocity));
+  return vmax;
 }
 
 double SolidGeometry::distance(const Vec3& x) const {

@@ -23,12 +23,36 @@ class SolidGeometry {
   bool project_out(Vec3& x, double margin) const;
   bool has_solids() const { return !boxes_.empty() || !spheres_.empty(); }
 
+  /// Moving solids (effect moving_solids): the geometry at time t, rigidly
+  /// moved from its t = 0 placement (boxes translate and rotate about their
+  /// pivot, spheres translate).
+  void set_time(double t);
+  double time() const { return t_; }
+  bool moving() const { return moving_; }
+  /// project_out for a particle that moved from x0 (outside the solids at
+  /// time t0) to x1 while the solids moved from t0 to time(): if x1 is inside
+  /// a moving solid it goes back along its path, as seen from the solid, to
+  /// where it entered; it never crosses a wall, however thin. Then the walls.
+  bool project_out_moving(Vec3& x1, const Vec3& x0, double t0, double margin) const;
+  /// Velocity of the solid nearest to x (0 without moving solids).
+  Vec3 velocity(const Vec3& x) const;
+  /// Largest speed of any point of any solid (for the time step).
+  double max_speed() const;
+
  private:
   Vec3 gradient(const Vec3& x) const;
+  /// x at time t in the frame of box b at t = 0 (rotation and translation
+  /// undone), and back.
+  Vec3 to_body(const SolidBox& b, const Vec3& x, double t) const;
+  Vec3 from_body(const SolidBox& b, const Vec3& xb, double t) const;
+  static double box_body_distance(const SolidBox& b, const Vec3& xb);
+  double box_distance(const SolidBox& b, const Vec3& x) const;
   Vec3 size_;
   double dx_;
   std::vector<SolidBox> boxes_;
   std::vector<SolidSphere> spheres_;
+  bool moving_ = false;
+  double t_ = 0;
 };
 
 /// Open fraction of each MAC face (1 = fully fluid, 0 = closed), for the

@@ -135,3 +135,57 @@ TEST(FaceWeights, GridAlignedSolidSurfaceIsClosed) {
   EXPECT_DOUBLE_EQ(fraction_inside(0, 0, 1, 1), 0.0);   // touching along an edge: open
   EXPECT_DOUBLE_EQ(fraction_inside(-1, -1, 1, 1), 0.5);  // half
 }
+
+TEST(MovingSolidBoundary, SolidVelocityDrivesTheFlow) {
+  // A closed tank full of liquid at rest around a solid sphere moving at V:
+  // u . n = u_solid . n on the solid's faces must set the liquid in motion
+  // (fluid displaced around the sphere) and leave no divergence, counting
+  // the solid's flux through the closed part of each face, beyond the solver
+  // tolerance; with the sphere at rest nothing moves.
+  PetscOptionsSetValue(nullptr, "-pressure_ksp_rtol", "1e-12");
+  const Vec3 V{0.4, 0.0, -0.2};
+  const Scene s = test::scene_from_text(
+      test::box_scene_text("moving", 16, "[1.0, 1.0, 1.0]", "effects = [\"moving_solids\"]",
+                           "[[solid.sphere]]\ncenter = [0.5, 0.5, 0.5]\nradius = 0.2\nvelocity = [0.4, 0.0, -0.2]\n"));
+  Decomposition dec(PETSC_COMM_WORLD, s.grid, 2);
+  SolidGeometry solids(s);
+  const FaceWeights w = compute_face_weights(solids, dec);
+  MacField us = MacField::make(dec, 0.0);
+  const double dx = s.grid.dx;
+  for (int a = 0; a < 3; ++a)
+    for_each(us[a].ghosted(), [&](int i, int j, int k) {
+      const Index3 idx{i, j, k};
+      if (idx[a] <= 0 || idx[a] >= 16) return;  // walls at rest
+      Vec3 x{(i + 0.5) * dx, (j + 0.5) * dx, (k + 0.5) * dx};
+      x[a] -= 0.5 * dx;
+      us[a](i, j, k) = solids.velocity(x)[a];
+    });
+  // Liquid everywhere but in the cells whose centre is inside the sphere
+  // (they hold no particles in a simulation).
+  Field phi = dec.make_field(Stagger::Cell, -0.5 * dx);
+  for_each(phi.ghosted(), [&](int i, int j, int k) {
+    if (solids.solid_distance({(i + 0.5) * dx, (j + 0.5) * dx, (k + 0.5) * dx}) < 0) phi(i, j, k) = 0.5 * dx;
+  });
+  for (const bool moving : {true, false}) {
+    PressureSolver solver(dec);
+    Field q = dec.make_field(Stagger::Cell, 0.0), div = dec.make_field(Stagger::Cell, 0.0);
+    MacField u = MacField::make(dec, 0.0);
+    solver.project(u, phi, w, q, moving ? &us : nullptr);
+    solver.divergence(u, phi, w, div, moving ? &us : nullptr);
+    double umax = 0, dmax = 0;
+    for (int a = 0; a < 3; ++a)
+      for_each(dec.owned(face_stagger(a)), [&](int i, int j, int k) {
+        if (w(a, i, j, k) >= 1) umax = std::max(umax, std::abs(u[a](i, j, k)));  // open (fluid) faces
+      });
+    for_each(dec.owned(Stagger::Cell), [&](int i, int j, int k) { dmax = std::max(dmax, std::abs(div(i, j, k))); });
+    umax = dec.max(umax);
+    dmax = dec.max(dmax);
+    // Divergence: rtol 1e-12 on |b| ~ dx |V| sqrt(n), over dx^2: below 1e-8.
+    EXPECT_LT(dmax, 1e-8) << (moving ? "moving" : "at rest");
+    if (moving)
+      EXPECT_GT(umax, 0.1 * norm(V));  // the displaced liquid moves at a fair fraction of V
+    else
+      EXPECT_LT(umax, 1e-12);
+  }
+  PetscOptionsClearValue(nullptr, "-pressure_ksp_rtol");
+}

@@ -1,8 +1,9 @@
 """Every scene of scenes/ at a small size (20^3 cells for the 1 m boxes, so
 that the cliff's faces fall on grid faces) for 0.6 s on 2 ranks, with its own effects: exit 0,
 all positions and velocities finite, total mass equal to frame 0's, no
-particle inside a solid or outside the domain, every frame readable; and, as
-no scene has moving solids, no energy from nowhere: kinetic energy at most
+particle inside a solid (a moving one where it is at the frame's time) or
+outside the domain, every frame readable; and, for scenes without moving
+solids, no energy from nowhere: kinetic energy at most
 the initial kinetic energy plus the potential energy released (PE = -sum m g.x
 with the stored mass), with 5% of the released energy for the noise of the
 particle-grid transfers and a floor for the settling of the seed jitter:
@@ -16,6 +17,23 @@ import h5py
 import numpy as np
 
 import gftest
+
+
+
+def time_of(path):
+    with h5py.File(path, "r") as h:
+        return float(h.attrs["time"])
+
+
+def body_frame(x, pivot, w, t):
+    """Positions at time t in the frame of a solid turning at w about pivot."""
+    wn = np.linalg.norm(w)
+    if wn == 0:
+        return x
+    k, a = w / wn, -wn * t
+    v = x - pivot
+    return pivot + np.cos(a) * v + np.sin(a) * np.cross(k, v) + (1 - np.cos(a)) * np.outer(v @ k, k)
+
 
 args = gftest.parse_args()
 c = gftest.Checks()
@@ -55,13 +73,24 @@ for scene in sorted(glob.glob(os.path.join(args.scenes, "*.toml"))):
         c.check(abs(mass - m0) <= 1e-12 * m0, f"{name} {f}: total mass {mass!r} = {m0!r}")
         released = max(pe0 - pe, 0.0)
         floor = 0.5 * m0 * (0.01 * np.sqrt(np.linalg.norm(g) * size.max())) ** 2
-        c.check(ke <= e0 + 1.05 * released + floor,
-                f"{name} {f}: KE {ke:.4g} <= KE0 {e0:.4g} + released {released:.4g} + floor {floor:.2g}")
+        moving = "moving_solids" in sc.get("effects", [])
+        if not moving:  # a moving solid does work on the water
+            c.check(ke <= e0 + 1.05 * released + floor,
+                    f"{name} {f}: KE {ke:.4g} <= KE0 {e0:.4g} + released {released:.4g} + floor {floor:.2g}")
         c.check(bool(np.all((x >= 0) & (x <= size))), f"{name} {f}: inside the domain")
         inside = np.zeros(len(x), bool)
+        t = time_of(path)
         for b in sc.get("solid", {}).get("box", []):
-            inside |= np.all((x > np.array(b["min"])) & (x < np.array(b["max"])), axis=1)
+            lo, hi = np.array(b["min"]), np.array(b["max"])
+            xb = x
+            if moving:  # the box's own frame at time t (its placement at t = 0)
+                v = np.array(b.get("velocity", [0.0, 0.0, 0.0]))
+                w = np.array(b.get("angular_velocity", [0.0, 0.0, 0.0]))
+                piv = np.array(b.get("pivot", list(0.5 * (lo + hi))))
+                xb = body_frame(x - v * t, piv, w, t)
+            inside |= np.all((xb > lo) & (xb < hi), axis=1)
         for s in sc.get("solid", {}).get("sphere", []):
-            inside |= np.linalg.norm(x - np.array(s["center"]), axis=1) < s["radius"]
+            cen = np.array(s["center"]) + (np.array(s.get("velocity", [0.0, 0.0, 0.0])) * t if moving else 0.0)
+            inside |= np.linalg.norm(x - cen, axis=1) < s["radius"]
         c.check(not inside.any(), f"{name} {f}: no particle inside a solid ({int(inside.sum())})")
 c.finish()

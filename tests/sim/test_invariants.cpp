@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <map>
 
 #include "src/sim/simulation.hpp"
 #include "tests/common/test_scene.hpp"
@@ -69,4 +70,64 @@ TEST(Invariants, DamBreakWithThinSheets) {
   // (1e-13 relative bounds 60 steps of that).
   const Scene s = test::scene_from_text(kDamBreakWithSolids, {"effects=[\"thin_sheets\"]"});
   run_and_check(s, 60, 1e-13);
+}
+
+namespace {
+/// x in the frame of a box turning at w about pivot, at time t (as SolidGeometry).
+Vec3 body_frame(const Vec3& x, const Vec3& pivot, const Vec3& w, double t) {
+  const double wn = norm(w), angle = -wn * t;
+  const Vec3 k = (1.0 / wn) * w, v = x - pivot;
+  const double c = std::cos(angle), s = std::sin(angle);
+  return pivot + c * v + s * cross(k, v) + (1 - c) * dot(k, v) * k;
+}
+}  // namespace
+
+TEST(MovingSolids, ThinFastPaddleLeaksNothing) {
+  // A paddle two cells thick (24^3 cells) turning at two revolutions per
+  // second about the vertical axis in a 0.3 m pool: tip speed 3.8 m/s. After
+  // every substep no particle may be inside it, and no particle that was
+  // beside its blade (away from the tips and the top) may have changed sides
+  // of it: nothing tunnels through the moving wall. Half a revolution.
+  const double dx = 1.0 / 24, w = 4 * M_PI;
+  const Vec3 pivot{0.5, 0.3, 0.5}, omega{0, w, 0};
+  const Scene s = test::scene_from_text(test::box_scene_text(
+      "paddle", 24, "[1.0, 0.3, 1.0]", "effects = [\"moving_solids\"]",
+      "[[solid.box]]\nmin = [0.2, 0.0, " + std::to_string(0.5 - dx) + "]\nmax = [0.8, 0.6, " +
+          std::to_string(0.5 + dx) + "]\nangular_velocity = [0.0, " + std::to_string(w) +
+          ", 0.0]\npivot = [0.5, 0.3, 0.5]\n"));
+  Decomposition dec(PETSC_COMM_WORLD, s.grid, required_halo(s));
+  Simulation sim(s, dec);
+  SolidGeometry paddle(s);
+  auto side = [&](const Vec3& x, double t, int& out) {  // -1/+1 beside the blade, 0 elsewhere
+    const Vec3 b = body_frame(x, pivot, omega, t);
+    const bool blade = std::abs(b.x - 0.5) < 0.3 - 2 * dx && b.y < 0.55 && std::abs(b.z - 0.5) < 3 * dx;
+    out = blade ? (b.z > 0.5 ? 1 : -1) : 0;
+  };
+  long long inside = 0, crossed = 0, checked = 0;
+  int steps = 0;
+  while (sim.time() < 0.25) {
+    const Particles& p = sim.particles();
+    std::map<std::int64_t, int> before;
+    for (size_t i = 0; i < p.size(); ++i) {
+      int sd;
+      side(p.position[i], sim.time(), sd);
+      if (sd != 0) before[p.id[i]] = sd;
+    }
+    sim.step(sim.stable_dt());
+    ++steps;
+    paddle.set_time(sim.time());
+    for (size_t i = 0; i < p.size(); ++i) {
+      inside += paddle.solid_distance(p.position[i]) <= 0;
+      int sd;
+      side(p.position[i], sim.time(), sd);
+      const auto it = before.find(p.id[i]);
+      if (sd == 0 || it == before.end()) continue;
+      ++checked;
+      crossed += sd != it->second;
+    }
+  }
+  EXPECT_EQ(dec.sum(inside), 0);
+  EXPECT_EQ(dec.sum(crossed), 0);
+  EXPECT_GT(dec.sum(checked), 10000);  // many particles beside the blade, every substep
+  EXPECT_GE(steps, 20);                // the blade moved at most a cell per substep
 }
