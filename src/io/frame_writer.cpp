@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <cstring>
 #include <sstream>
 #include <stdexcept>
 
@@ -200,6 +201,7 @@ void FrameWriter::write(const Simulation& sim, int frame, double t) {
   frames_.push_back({frame, t, total, name, grid});
   attributes_.clear();
   for (size_t a = 0; a < p.attribute_count(); ++a) attributes_.push_back(p.attribute_name(a));
+  pipeline_ = sim.pipeline();
   if (dec_.rank() == 0) write_xdmf();
 }
 
@@ -211,7 +213,12 @@ void FrameWriter::write_xdmf() const {
   auto write_file = [&](const std::string& path, bool grid_part) {
     std::ostringstream x;
     x.precision(17);
+    std::string pipe = pipeline_;  // as an XML attribute value
+    for (const auto& [c, e] : {std::pair<char, const char*>{'&', "&amp;"}, {'"', "&quot;"}, {'<', "&lt;"}, {'>', "&gt;"}})
+      for (size_t at = pipe.find(c); at != std::string::npos; at = pipe.find(c, at + std::strlen(e)))
+        pipe.replace(at, 1, e);
     x << "<?xml version=\"1.0\" ?>\n<Xdmf Version=\"3.0\">\n <Domain>\n"
+      << "  <Information Name=\"pipeline\" Value=\"" << pipe << "\"/>\n"
       << "  <Grid Name=\"" << scene_.name << (grid_part ? "_grid" : "_particles")
       << "\" GridType=\"Collection\" CollectionType=\"Temporal\">\n";
     for (const auto& f : frames_) {

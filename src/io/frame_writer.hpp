@@ -40,6 +40,7 @@ class FrameWriter {
   const Decomposition& dec_;
   std::string folder_;
   std::vector<FrameRecord> frames_;
+  std::string pipeline_;  ///< Simulation::pipeline(), into the XDMF files too
   std::vector<std::string> attributes_;  ///< stage attributes of the particles
 };
 

@@ -51,6 +51,8 @@ for r in rows:
 
 xmf = os.path.join(out, "dam_break.xmf")
 tree = ET.parse(xmf)
+info = [e.get("Value", "") for e in tree.iter("Information") if e.get("Name") == "pipeline"]
+c.check(len(info) == 1 and "P2G" in info[0], f"XDMF: the pipeline line is stored ({info[:1]!r})")
 grids = tree.getroot().findall("./Domain/Grid/Grid")
 c.check(len(grids) == len(rows), f"XDMF lists {len(grids)} frames")
 for g in grids:
