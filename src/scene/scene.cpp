@@ -355,14 +355,34 @@ Scene load_scene(const std::string& file, const std::vector<std::string>& overri
     int e = 0;
     for (const toml::table* b : r.tables(*f, "solid", "box")) {
       const std::string p = "solid.box[" + std::to_string(e++) + "]";
-      SolidBox sb{r.vec3(*b, p, "min", nullptr), r.vec3(*b, p, "max", nullptr), {}, {}, {}};
+      SolidBox sb;
+      sb.lo = r.vec3(*b, p, "min", nullptr);
+      sb.hi = r.vec3(*b, p, "max", nullptr);
       for (int a = 0; a < 3; ++a)
         if (!(sb.lo[a] < sb.hi[a])) r.fail(p + ".max", "greater than min on every axis", b->get("max"));
       const Vec3 zero{}, centre = 0.5 * (sb.lo + sb.hi);
       sb.velocity = r.vec3(*b, p, "velocity", &zero, -1e3, 1e3);
       sb.angular_velocity = r.vec3(*b, p, "angular_velocity", &zero, -1e4, 1e4);
       sb.pivot = r.vec3(*b, p, "pivot", &centre);
-      moving_keys.push_back({p, norm(sb.velocity) > 0 || norm(sb.angular_velocity) > 0});
+      const Vec3 y{0, 1, 0};
+      sb.axis = r.vec3(*b, p, "axis", &y, -1e3, 1e3);
+      if (norm(sb.axis) <= 0) r.fail(p + ".axis", "a non-zero vector", b->get("axis"));
+      sb.axis = (1.0 / norm(sb.axis)) * sb.axis;
+      int kf = 0;
+      for (const toml::table* k : r.tables(*b, p, "keyframes")) {
+        const std::string q = p + ".keyframes[" + std::to_string(kf++) + "]";
+        SolidKeyframe key;
+        key.time = r.number(*k, q, "time", -1, 0, 1e6, false);
+        if (key.time < 0) r.fail(q + ".time", "is required (a time >= 0, s)");
+        key.offset = r.vec3(*k, q, "offset", &zero, -1e3, 1e3);
+        key.angle = r.number(*k, q, "angle", 0.0, -1e6, 1e6, false) * M_PI / 180;  // degrees in the file
+        if (!sb.keyframes.empty() && !(key.time > sb.keyframes.back().time))
+          r.fail(q + ".time", "later than the keyframe before", k->get("time"));
+        sb.keyframes.push_back(key);
+      }
+      if (!sb.keyframes.empty() && (norm(sb.velocity) > 0 || norm(sb.angular_velocity) > 0))
+        r.fail(p + ".keyframes", "either keyframes or velocity/angular_velocity, not both");
+      moving_keys.push_back({p, norm(sb.velocity) > 0 || norm(sb.angular_velocity) > 0 || sb.keyframes.size() > 1});
       s.solid_boxes.push_back(sb);
     }
     e = 0;
@@ -463,7 +483,8 @@ std::string scene_keys_help() {
             particle_radius  r of the free-surface distance in units of d0, [0, 4] (default 1.0)
   [[fluid.block]]  min, max, velocity   a box of liquid
   [[fluid.sphere]] center, radius, velocity   a ball of liquid
-  [[solid.box]]    min, max, velocity, angular_velocity (rad/s), pivot (default the centre)
+  [[solid.box]]    min, max, velocity, angular_velocity (rad/s), pivot (default the centre),
+                   or keyframes = [{time, offset, angle (degrees)}, ...] about axis (default [0,1,0])
                    a solid box; it moves only with effect "moving_solids"
   [[solid.sphere]] center, radius, velocity   a solid sphere; moves only with "moving_solids"
   effects                stages to run: "thin_sheets", "ghost_mass" (needs thin_sheets), "moving_solids"

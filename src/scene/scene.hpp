@@ -22,9 +22,19 @@ struct FluidSphere { Vec3 center; double radius = 0; Vec3 velocity; };
 /// A solid box, axis-aligned at t = 0; with the effect moving_solids it
 /// translates with `velocity` and rotates with `angular_velocity` (rad/s,
 /// right-handed about its direction) about `pivot` (default: the centre).
+struct SolidKeyframe {
+  double time = 0;
+  Vec3 offset;        ///< translation from the t = 0 placement (m)
+  double angle = 0;   ///< rotation about the box's `axis` through its pivot (radians)
+};
 struct SolidBox {
   Vec3 lo, hi;
   Vec3 velocity, angular_velocity, pivot;
+  /// Instead of velocity/angular_velocity: a keyframed path, linear between
+  /// keyframes (held before the first and after the last), rotating about
+  /// `axis` (unit vector).
+  std::vector<SolidKeyframe> keyframes;
+  Vec3 axis{0, 1, 0};
 };
 /// A solid sphere; with moving_solids it translates with `velocity`.
 struct SolidSphere {

@@ -9,29 +9,63 @@ SolidGeometry::SolidGeometry(const Scene& scene)
     : size_(scene.grid.size()), dx_(scene.grid.dx), boxes_(scene.solid_boxes), spheres_(scene.solid_spheres),
       moving_(scene.moving_solids) {
   if (!moving_)  // static scenes ignore the motion keys (the loader has rejected them)
-    for (auto& b : boxes_) b.velocity = b.angular_velocity = Vec3{};
+    for (auto& b : boxes_) {
+      b.velocity = b.angular_velocity = Vec3{};
+      b.keyframes.clear();
+    }
 }
 
 void SolidGeometry::set_time(double t) { t_ = moving_ ? t : 0.0; }
 
 namespace {
-/// v rotated by the angle |w| t about w (Rodrigues' formula).
-Vec3 rotate(const Vec3& v, const Vec3& w, double t) {
-  const double wn = norm(w), angle = wn * t;
-  if (wn == 0 || angle == 0) return v;
-  const Vec3 k = (1.0 / wn) * w;
+/// v rotated by angle about the unit vector k (Rodrigues' formula).
+Vec3 rotate(const Vec3& v, const Vec3& k, double angle) {
+  if (angle == 0) return v;
   const double c = std::cos(angle), s = std::sin(angle);
   return c * v + s * cross(k, v) + (1 - c) * dot(k, v) * k;
 }
 }  // namespace
 
+SolidGeometry::Motion SolidGeometry::motion(const SolidBox& b, double t) {
+  // x(t) = pivot + T(t) + R(k, angle(t)) (x(0) - pivot)
+  Motion m;
+  if (!b.keyframes.empty()) {
+    const auto& f = b.keyframes;
+    m.axis = b.axis;
+    if (t <= f.front().time || f.size() == 1) {
+      m.translation = f.front().offset;
+      m.angle = f.front().angle;
+    } else if (t >= f.back().time) {
+      m.translation = f.back().offset;
+      m.angle = f.back().angle;
+    } else {
+      size_t i = 1;
+      while (f[i].time < t) ++i;
+      const double span = f[i].time - f[i - 1].time, s = (t - f[i - 1].time) / span;
+      m.translation = f[i - 1].offset + s * (f[i].offset - f[i - 1].offset);
+      m.angle = f[i - 1].angle + s * (f[i].angle - f[i - 1].angle);
+      m.velocity = (1.0 / span) * (f[i].offset - f[i - 1].offset);
+      m.angular_velocity = ((f[i].angle - f[i - 1].angle) / span) * b.axis;
+    }
+    return m;
+  }
+  const double w = norm(b.angular_velocity);
+  m.axis = w > 0 ? (1.0 / w) * b.angular_velocity : Vec3{0, 1, 0};
+  m.angle = w * t;
+  m.translation = t * b.velocity;
+  m.velocity = b.velocity;
+  m.angular_velocity = b.angular_velocity;
+  return m;
+}
+
 Vec3 SolidGeometry::to_body(const SolidBox& b, const Vec3& x, double t) const {
-  // x = pivot + v t + R(t) (x0 - pivot)  =>  x0 = pivot + R(-t) (x - pivot - v t)
-  return b.pivot + rotate(x - b.pivot - t * b.velocity, b.angular_velocity, -t);
+  const Motion m = motion(b, t);
+  return b.pivot + rotate(x - b.pivot - m.translation, m.axis, -m.angle);
 }
 
 Vec3 SolidGeometry::from_body(const SolidBox& b, const Vec3& xb, double t) const {
-  return b.pivot + t * b.velocity + rotate(xb - b.pivot, b.angular_velocity, t);
+  const Motion m = motion(b, t);
+  return b.pivot + m.translation + rotate(xb - b.pivot, m.axis, m.angle);
 }
 
 double SolidGeometry::box_body_distance(const SolidBox& b, const Vec3& xb) {
@@ -126,7 +160,8 @@ Vec3 SolidGeometry::velocity(const Vec3& x) const {
     const double d = box_distance(b, x);
     if (d < best) {
       best = d;
-      v = b.velocity + cross(b.angular_velocity, x - (b.pivot + t_ * b.velocity));
+      const Motion m = motion(b, t_);
+      v = m.velocity + cross(m.angular_velocity, x - (b.pivot + m.translation));
     }
   }
   for (const auto& s : spheres_) {
@@ -149,6 +184,11 @@ double SolidGeometry::max_speed() const {
       r = std::max(r, norm(corner - b.pivot));
     }
     vmax = std::max(vmax, norm(b.velocity) + norm(b.angular_velocity) * r);
+    for (size_t i = 1; i < b.keyframes.size(); ++i) {  // the fastest keyframe segment
+      const auto &f0 = b.keyframes[i - 1], &f1 = b.keyframes[i];
+      const double span = f1.time - f0.time;
+      vmax = std::max(vmax, norm(f1.offset - f0.offset) / span + std::abs(f1.angle - f0.angle) / span * r);
+    }
   }
   for (const auto& s : spheres_) vmax = std::max(vmax, norm(s.velocity));
   return vmax;

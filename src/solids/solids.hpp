@@ -41,6 +41,13 @@ class SolidGeometry {
 
  private:
   Vec3 gradient(const Vec3& x) const;
+  /// A box's rigid motion at time t: x(t) = pivot + translation + R(axis,
+  /// angle) (x(0) - pivot), and its velocity (linear, angular).
+  struct Motion {
+    Vec3 translation, axis{0, 1, 0}, velocity, angular_velocity;
+    double angle = 0;
+  };
+  static Motion motion(const SolidBox& b, double t);
   /// x at time t in the frame of box b at t = 0 (rotation and translation
   /// undone), and back.
   Vec3 to_body(const SolidBox& b, const Vec3& x, double t) const;

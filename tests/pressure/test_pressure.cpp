@@ -189,3 +189,29 @@ TEST(MovingSolidBoundary, SolidVelocityDrivesTheFlow) {
   }
   PetscOptionsClearValue(nullptr, "-pressure_ksp_rtol");
 }
+
+TEST(Solids, KeyframedBoxFollowsItsPath) {
+  // A 0.2 m cube keyframed from rest to 0.2 m along x and 90 degrees about y
+  // in 1 s: halfway it is 0.1 m on and turned 45 degrees, moving at 0.2 m/s
+  // and pi/2 rad/s; after the last keyframe it holds still.
+  const Scene s = test::scene_from_text(test::box_scene_text(
+      "keys", 16, "[1.0, 0.25, 1.0]", "effects = [\"moving_solids\"]",
+      "[[solid.box]]\nmin = [0.4, 0.4, 0.4]\nmax = [0.6, 0.6, 0.6]\n"
+      "keyframes = [{time = 0.0}, {time = 1.0, offset = [0.2, 0.0, 0.0], angle = 90.0}]\n"));
+  SolidGeometry g(s);
+  ASSERT_TRUE(g.moving());
+  const double c45 = std::sqrt(0.5), w = M_PI / 2;
+  g.set_time(0.5);
+  const Vec3 centre{0.6, 0.5, 0.5};
+  EXPECT_NEAR(g.solid_distance(centre), -0.1, 1e-14);
+  // 0.01 beyond the face that the body's +x face has turned to (45 deg about y).
+  EXPECT_NEAR(g.solid_distance(centre + 0.11 * Vec3{c45, 0, -c45}), 0.01, 1e-14);
+  const Vec3 v = g.velocity(centre + Vec3{0, 0, 0.05});  // omega x r = (pi/2) y x 0.05 z
+  EXPECT_NEAR(v.x, 0.2 + w * 0.05, 1e-14);
+  EXPECT_NEAR(v.y, 0.0, 1e-14);
+  EXPECT_NEAR(v.z, 0.0, 1e-14);
+  EXPECT_NEAR(g.max_speed(), 0.2 + w * std::sqrt(3 * 0.01), 1e-14);  // corner 0.1 sqrt(3) from the pivot
+  g.set_time(2.0);
+  EXPECT_NEAR(g.solid_distance({0.7, 0.5, 0.5}), -0.1, 1e-14);
+  EXPECT_NEAR(norm(g.velocity({0.7, 0.5, 0.55})), 0.0, 1e-14);
+}

@@ -44,6 +44,9 @@ case("sheets_without_effect", base, ["sheets.alpha2=0.3"], ["key 'sheets'", "thi
 case("moving_without_effect", base, ['solid.box=[{min=[0.5,0.0,0.4],max=[0.6,0.3,0.6],angular_velocity=[0.0,1.0,0.0]}]'],
      ["key 'solid.box[0]'", "moving_solids"])
 case("moving_effect_nothing_moves", base, ['effects=["moving_solids"]'], ["key 'effects'", "no solid that moves"])
+case("keyframes_out_of_order", base, ['effects=["moving_solids"]',
+     'solid.box=[{min=[0.5,0.0,0.4],max=[0.6,0.3,0.6],keyframes=[{time=1.0},{time=0.5,angle=10.0}]}]'],
+     ["key 'solid.box[0].keyframes[1].time'", "later than the keyframe before"])
 case("unknown_profile", base, ["profile=huge"], ["key 'profile'", "[profiles.huge]"])
 case("ghost_without_sheets", base, ['effects=["ghost_mass"]'], ["key 'effects'", "\"ghost_mass\" needs effect \"thin_sheets\""])
 case("sheet_alpha_range", base, ['effects=["thin_sheets"]', "sheets.alpha7=0.9"], ["key 'sheets.alpha7'"])
