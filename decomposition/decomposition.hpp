@@ -70,6 +70,11 @@ class Decomposition {
   }
   /// Rank owning a cell.
   int owner_of_cell(const Index3& c) const;
+  /// Whether this rank owns the cell holding x (the cell_of that point).
+  bool owns(const Vec3& x) const {
+    const Index3 c = cell_of(x);
+    return owned_[static_cast<int>(Stagger::Cell)].contains(c[0], c[1], c[2]);
+  }
   /// Physical box [lo, hi) of a rank's owned cells.
   std::pair<Vec3, Vec3> owned_region(int rank) const;
   /// Ranks adjacent to this one in the process grid (up to 26; not self).
@@ -92,8 +97,9 @@ class Decomposition {
   /// Collective.
   Particles gather_halo_particles(const Particles& p, double radius) const;
 
-  /// Global reductions (collective). Sums of doubles are compensated locally
-  /// before the reduction.
+  /// Global reductions (collective). Callers that need it compensate their
+  /// local double sums first (CompensatedSum); the reduction adds one value
+  /// per rank.
   double sum(double v) const;
   double max(double v) const;
   double min(double v) const;

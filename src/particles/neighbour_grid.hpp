@@ -3,7 +3,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
-#include <cstdint>
+#include <cstdint>  // SIZE_MAX
 #include <vector>
 
 #include "src/core/vec3.hpp"
@@ -11,16 +11,15 @@
 namespace ghostflip {
 
 /// Buckets points by cubes of side `cell` of a lattice anchored at the
-/// origin (so bucket boundaries are the same on every rank), with the points
-/// of a bucket in the order of their keys (ids): a query visits points in an
-/// order that does not depend on the decomposition, so sums over neighbours
-/// are reproducible. Positions are copied in bucket order (one array per axis), so a
-/// query walks contiguous memory. query(x, r, f) calls f(index, squared distance) for
-/// every point within r of x. Not collective.
+/// origin (so bucket boundaries are the same on every rank). Positions are
+/// copied in bucket order (one array per axis), so a query walks contiguous
+/// memory. query(x, r, f) calls f(index, squared distance) for every point
+/// within r of x, in an order that depends on the points given: sums that
+/// must not depend on the decomposition are made order-free by their callers
+/// (integer sums). Not collective.
 class NeighbourGrid {
  public:
-  NeighbourGrid(const std::vector<const Vec3*>& points, double cell, const std::vector<std::int64_t>* keys = nullptr)
-      : h_(cell) {
+  NeighbourGrid(const std::vector<const Vec3*>& points, double cell) : h_(cell) {
     if (points.empty()) return;
     int lo[3], hi[3];
     for (int a = 0; a < 3; ++a) {
@@ -48,10 +47,6 @@ class NeighbourGrid {
       std::vector<unsigned> fill(start_.begin(), start_.end() - 1);
       for (size_t i = 0; i < points.size(); ++i) order_[fill[b[i]]++] = static_cast<unsigned>(i);
     }
-    if (keys)
-      for (size_t c = 0; c + 1 < start_.size(); ++c)
-        std::sort(order_.begin() + start_[c], order_.begin() + start_[c + 1],
-                  [&](unsigned x, unsigned y) { return (*keys)[x] < (*keys)[y]; });
     for (int a = 0; a < 3; ++a) sorted_[a].resize(points.size());
     for (size_t s = 0; s < order_.size(); ++s)
       for (int a = 0; a < 3; ++a) sorted_[a][s] = (*points[order_[s]])[a];
@@ -117,10 +112,6 @@ class NeighbourGrid {
       const size_t row = static_cast<size_t>(n_[0]) * ((b + dj) + static_cast<size_t>(n_[1]) * (k + dk));
       if (start_[row + lo] < start_[row + hi + 1]) f(start_[row + lo], start_[row + hi + 1]);
     }
-  }
-  template <class F>
-  void near_bucket(size_t c, double r, F&& f) const {
-    near_bucket(c, stencil(r), f);
   }
 
   /// True when some point for which counts(index) holds lies strictly closer

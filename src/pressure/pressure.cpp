@@ -97,6 +97,10 @@ namespace {
 /// surface lies, from the air cell's interface distance d (section 4 of the
 /// paper: the surface is d from the air centre, so theta = 1 - d/dx),
 /// clamped away from 0 to keep the matrix well conditioned.
+/// The flux (per unit area) through a face with open fraction w: the
+/// fluid's over the open part, the solid's (u_solid . n) over the rest.
+inline double face_flux(double w, double u, double u_solid) { return w * u + (1 - w) * u_solid; }
+
 inline double theta(double d_air, double dx, double theta_min) {
   return std::clamp(1.0 - d_air / dx, theta_min, 1.0);
 }
@@ -222,15 +226,12 @@ ProjectionStats PressureSolver::project(MacField& u, const Field& phi, const Fac
       int nc = 1;
       double diag = 0, div = 0;
       for_faces(i, j, k, [&](int a, const Index3& f, const Index3& nb, double sign) {
-        // The flux through a face: the fluid's over its open part, the
-        // solid's over the rest (u_solid . n, moving solids; 0 for static).
+        // The flux through the face (face_flux); a closed face (wf = 0) has
+        // no fluid velocity to read.
         const double wf = w(a, f[0], f[1], f[2]);
         const double us = u_solid ? (*u_solid)[a](f[0], f[1], f[2]) : 0.0;
-        if (wf <= 0) {
-          div += sign * us;
-          return;
-        }
-        div += sign * (wf * u[a](f[0], f[1], f[2]) + (1 - wf) * us);
+        div += sign * face_flux(wf, wf > 0 ? u[a](f[0], f[1], f[2]) : 0.0, us);
+        if (wf <= 0) return;
         if (!in_domain(nb)) return;
         if (is_unknown(nb[0], nb[1], nb[2])) {
           diag += wf;
@@ -371,8 +372,7 @@ void PressureSolver::divergence(const MacField& u, const Field& phi, const FaceW
       Index3 hi{i, j, k};
       hi[a] += 1;
       auto flux = [&](int fi, int fj, int fk) {
-        const double wf = w(a, fi, fj, fk), us = u_solid ? (*u_solid)[a](fi, fj, fk) : 0.0;
-        return wf * u[a](fi, fj, fk) + (1 - wf) * us;
+        return face_flux(w(a, fi, fj, fk), u[a](fi, fj, fk), u_solid ? (*u_solid)[a](fi, fj, fk) : 0.0);
       };
       d += flux(hi[0], hi[1], hi[2]) - flux(i, j, k);
     }

@@ -3,17 +3,14 @@
 #include <algorithm>
 #include <cmath>
 
+#include "src/core/compensated_sum.hpp"
 #include "src/core/events.hpp"
+#include "src/core/simd.hpp"
 #include "src/particles/neighbour_grid.hpp"
 
 namespace ghostflip {
 namespace {
 
-#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
-#define GF_CLONES __attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default")))
-#else
-#define GF_CLONES
-#endif
 /// Eq. 15 at one particle (xa, ya, za) over the n points X, Y, Z (itself
 /// among them): W_smooth in fixed point (multiples of 2^-50), 0 at and
 /// beyond the radius (the term then rounds to 0), so the loop has no branch
@@ -36,9 +33,9 @@ GhostMass::GhostMass(const Scene& scene, const Decomposition& dec, Particles& p)
     : dec_(dec), radius_(scene.sharp_radius * scene.d0()) {
   slot_ = p.add_attribute("ghost_mass");
   std::copy(p.mass.begin(), p.mass.end(), p.attribute(slot_).begin());
-  double local = 0;
-  for (double m : p.mass) local += m;
-  sigma_target_ = dec.sum(local);  // Eq. 16
+  CompensatedSum local;
+  for (double m : p.mass) local.add(m);
+  sigma_target_ = dec.sum(local.value());  // Eq. 16
 }
 
 double GhostMass::run(Particles& p) {
@@ -95,7 +92,7 @@ double GhostMass::run(Particles& p) {
   std::vector<long long> scaled(p.size());
   long long words[2] = {0, 0};
   for (size_t i = 0; i < p.size(); ++i) {
-    scaled[i] = rho_max > 0 ? static_cast<long long>(rho_[i] / rho_max * 0x1p52 + 0.5) : 0;
+    scaled[i] = rho_max > 0 ? static_cast<long long>(std::ldexp(rho_[i] / rho_max, bits) + 0.5) : 0;
     words[0] += scaled[i] >> low;
     words[1] += scaled[i] & ((1LL << low) - 1);
   }
@@ -110,18 +107,16 @@ double GhostMass::run(Particles& p) {
 }
 
 GhostReport GhostMass::report(const Particles& p) const {
-  // Neumaier-compensated local sum: the reported sum checks Eq. 19's
-  // normalisation, so its own round-off must stay far below that of m_G.
-  const auto& mg = p.attribute(slot_);
-  double sum = 0, carry = 0, lo = 1e300, hi = 0;
-  for (double m : mg) {
-    const double t = sum + m;
-    carry += std::abs(sum) >= std::abs(m) ? (sum - t) + m : (m - t) + sum;
-    sum = t;
+  // Compensated local sum: the reported sum checks Eq. 19's normalisation,
+  // so its own round-off must stay far below that of m_G.
+  CompensatedSum sum;
+  double lo = 1e300, hi = 0;
+  for (double m : p.attribute(slot_)) {
+    sum.add(m);
     lo = std::min(lo, m);
     hi = std::max(hi, m);
   }
-  return {dec_.sum(sum + carry), dec_.min(lo), dec_.max(hi)};
+  return {dec_.sum(sum.value()), dec_.min(lo), dec_.max(hi)};
 }
 
 }  // namespace ghostflip

@@ -15,6 +15,7 @@
 #include <unordered_set>
 
 #include "src/core/events.hpp"
+#include "src/core/simd.hpp"
 #include "src/particles/neighbour_grid.hpp"
 
 namespace ghostflip {
@@ -118,8 +119,7 @@ namespace {
 /// second moments of w (p_j - p_i), over n neighbours (per-axis positions X,
 /// Y, Z, masses M). W_smooth = max(0, 1 - r^2/h^2) gives the points beyond h
 /// weight zero, so the loop has no branch and vectorises (the reductions may
-/// be reordered: round-off only). An x86-64-v3 (AVX2 + FMA) clone of each
-/// entry point below is chosen at run time where the CPU has it.
+/// be reordered: round-off only); the entry points below are GF_CLONES.
 struct Moments {
   double ws = 0, rho = 0, m1[3] = {0, 0, 0}, m2[6] = {0, 0, 0, 0, 0, 0};  // m2: xx yy zz xy xz yz
 };
@@ -142,11 +142,6 @@ __attribute__((always_inline)) inline void accumulate_in(Moments& r, const T* X,
   r.m1[0] += sx; r.m1[1] += sy; r.m1[2] += sz;
   r.m2[0] += sxx; r.m2[1] += syy; r.m2[2] += szz; r.m2[3] += sxy; r.m2[4] += sxz; r.m2[5] += syz;
 }
-#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
-#define GF_CLONES __attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default")))
-#else
-#define GF_CLONES
-#endif
 GF_CLONES void accumulate(Moments& r, const double* X, const double* Y, const double* Z, const double* M, size_t n,
                           const Vec3& xi, double inv_h2) {
   accumulate_in<double>(r, X, Y, Z, M, n, xi.x, xi.y, xi.z, inv_h2);
@@ -272,10 +267,10 @@ void SheetStage::anisotropy(Particles& p, const Neighbours& nb, bool exact_ratio
   // (sigma1 >= trace/3, E|d|^2 <= 3 trace for a neighbourhood whose ratio is
   // near alpha2), an error below 10 x their sum ~ 1e-3 (measured: 3e-6, test
   // FlagsMatchDirectEvaluation). A particle whose single-precision ratio
-  // lies within 2e-3 of alpha2 is recomputed in double, and so is an inserted particle whose density is
-  // near the removal threshold (Eq. 13). The thin flags and the removals are
-  // therefore those of the double computation; the densities and ratios
-  // carry ~1e-5 relative error.
+  // lies within 2e-3 of alpha2 is recomputed in double, and so is an
+  // inserted particle whose density is near the removal threshold (Eq. 13).
+  // The thin flags and the removals are therefore those of the double
+  // computation; the densities and ratios carry ~1e-5 relative error.
   const double inv_h2 = 1.0 / (h * h);
   const float inv_h2f = static_cast<float>(inv_h2);
   std::vector<double> mass(pts.size());
@@ -338,8 +333,7 @@ void SheetStage::anisotropy(Particles& p, const Neighbours& nb, bool exact_ratio
       if (i >= p.size() || !need[i]) continue;
       Moments mo;
       double r = 0;
-      const bool fast = single;
-      if (fast) {
+      if (single) {
         accumulate(mo, gx.data(), gy.data(), gz.data(), gm.data(), n, fx[s], fy[s], fz[s], inv_h2f);
         if (mo.ws <= 0) {
           r = 1.0;
@@ -356,7 +350,7 @@ void SheetStage::anisotropy(Particles& p, const Neighbours& nb, bool exact_ratio
       // precision error n 2^-24 rho of n <~ 10^3 positive terms) it is
       // recomputed in double.
       const bool near_eq13 = inserted[i] != 0 && std::abs(mo.rho - prm_.alpha6 * rho0_) < 1e-4 * rho0_;
-      if (!fast || near_eq13 || std::abs(r - prm_.alpha2) < margin) {
+      if (!single || near_eq13 || std::abs(r - prm_.alpha2) < margin) {
         mo = exact(s);
         r = stretch_ratio(mo);
       }
@@ -486,7 +480,6 @@ long long SheetStage::insert(Particles& p, const Neighbours& nb, const std::vect
     // of the midpoint, so Eq. 6 rejects it; the margin keeps the boundary
     // case (equality up to round-off) for the full test.
     const double d2_min = 4 * h3 * h3 * (1 - 1e-9), d2_max = h4 * h4;
-    const Box3i own_cells = dec_.owned(Stagger::Cell);
     // Each unordered pair once: bucket by bucket, the partners in the slots
     // after the particle's own among the buckets within alpha4 d0. Eq. 5 and
     // Eq. 7 are evaluated for a whole run without branches (they vectorise),
@@ -537,36 +530,35 @@ long long SheetStage::insert(Particles& p, const Neighbours& nb, const std::vect
           close.resize(nc);
         }
         for (const unsigned sb : hits) {
-            const Vec3 xa_ = thin_grid.sorted(sa), xb = thin_grid.sorted(sb);
-            // The owner of the midpoint handles the pair, then Eq. 6 (no
-            // particle near the midpoint), then the solids. The pair is
-            // oriented by id (i the smaller).
-            const bool a_first = tid[sa] < tid[sb];
-            const unsigned si = a_first ? sa : sb, sj = a_first ? sb : sa;
-            const Vec3 xi = a_first ? xa_ : xb, xj = a_first ? xb : xa_;
-            const Vec3 m = 0.5 * (xi + xj);
-            const Index3 mc = dec_.cell_of(m);
-            if (!own_cells.contains(mc[0], mc[1], mc[2])) continue;
-            // In a sheet the particle that fills a midpoint is mostly thin
-            // too: first the close thin partners of sa (at hand), then all
-            // thin points, then all points.
-            bool filled = false;
-            for (size_t t = 0; t < close.size() && !filled; ++t) {
-              const double ex = TX[close[t]] - m.x, ey = TY[close[t]] - m.y, ez = TZ[close[t]] - m.z;
-              filled = ex * ex + ey * ey + ez * ez < h3 * h3;
-            }
-            if (filled) continue;
-            if (thin_grid.any_closer(m, h3, [](unsigned) { return true; })) continue;
-            if (nb.grid.any_closer(m, h3, [&](unsigned k) { return !dead[k]; })) continue;
-            if (valid_position_ && !valid_position_(m)) continue;
-            const unsigned i = thin_index[thin_grid.index(si)], j = thin_index[thin_grid.index(sj)];
-            Candidate cand{m, xi, xj, pts.v(i), pts.v(j), 0, pts.m(i), pts.m(j), tid[si], tid[sj]};
-            long long rho = 0;
-            nb.grid.query(m, h1, [&](unsigned k, double e2) {  // terms >= 0: rounding is a cast of t + 1/2
-              if (!dead[k]) rho += static_cast<long long>(pts.dm(k) * w_smooth(e2, h1) * inv_unit + 0.5);
-            });
-            cand.rho = static_cast<double>(rho) * unit;
-            append(mine, cand);
+          const Vec3 xa_ = thin_grid.sorted(sa), xb = thin_grid.sorted(sb);
+          // The owner of the midpoint handles the pair, then Eq. 6 (no
+          // particle near the midpoint), then the solids. The pair is
+          // oriented by id (i the smaller).
+          const bool a_first = tid[sa] < tid[sb];
+          const unsigned si = a_first ? sa : sb, sj = a_first ? sb : sa;
+          const Vec3 xi = a_first ? xa_ : xb, xj = a_first ? xb : xa_;
+          const Vec3 m = 0.5 * (xi + xj);
+          if (!dec_.owns(m)) continue;
+          // In a sheet the particle that fills a midpoint is mostly thin
+          // too: first the close thin partners of sa (at hand), then all
+          // thin points, then all points.
+          bool filled = false;
+          for (size_t t = 0; t < close.size() && !filled; ++t) {
+            const double ex = TX[close[t]] - m.x, ey = TY[close[t]] - m.y, ez = TZ[close[t]] - m.z;
+            filled = ex * ex + ey * ey + ez * ez < h3 * h3;
+          }
+          if (filled) continue;
+          if (thin_grid.any_closer(m, h3, [](unsigned) { return true; })) continue;
+          if (nb.grid.any_closer(m, h3, [&](unsigned k) { return !dead[k]; })) continue;
+          if (valid_position_ && !valid_position_(m)) continue;
+          const unsigned i = thin_index[thin_grid.index(si)], j = thin_index[thin_grid.index(sj)];
+          Candidate cand{m, xi, xj, pts.v(i), pts.v(j), 0, pts.m(i), pts.m(j), tid[si], tid[sj]};
+          long long rho = 0;
+          nb.grid.query(m, h1, [&](unsigned k, double e2) {  // terms >= 0: rounding is a cast of t + 1/2
+            if (!dead[k]) rho += static_cast<long long>(pts.dm(k) * w_smooth(e2, h1) * inv_unit + 0.5);
+          });
+          cand.rho = static_cast<double>(rho) * unit;
+          append(mine, cand);
         }
       }
     }
@@ -651,7 +643,7 @@ long long SheetStage::insert(Particles& p, const Neighbours& nb, const std::vect
     M[c.ib] = mb * 2 / 3;
     const std::int64_t nid = next_id_ + static_cast<std::int64_t>(n);
     last_.push_back({nid, c.ia, c.ib, c.m, c.pa, c.pb, c.ua, c.ub, c.rho});
-    if (dec_.owner_of_cell(dec_.cell_of(c.m)) != dec_.rank()) continue;
+    if (!dec_.owns(c.m)) continue;
     p.push_back(c.m, 0.5 * (c.ua + c.ub), m_new, nid);
     const size_t i = p.size() - 1;
     p.attribute(a_inserted_)[i] = 1;
@@ -677,7 +669,9 @@ SheetReport SheetStage::run(Particles& p, bool exact_ratio) {
     halo = dec_.gather_halo_particles(p, prm_.alpha1 * d0_);
     nb = std::make_unique<Neighbours>(p, halo, density_slot_, prm_.alpha1 * d0_);
     anisotropy(p, *nb, exact_ratio);
-    Phase ph2(ev.sheet_removal);
+  }
+  {
+    Phase ph(ev.sheet_removal);
     // The halo carries the neighbours' attributes of the last step (inserted).
     rep.removed = remove(p, *nb, dead);
   }

@@ -5,6 +5,7 @@
 #include <limits>
 #include <string>
 
+#include "src/core/compensated_sum.hpp"
 #include "src/core/events.hpp"
 #include "src/core/petsc_check.hpp"
 #include "src/grid/liquid.hpp"
@@ -113,7 +114,8 @@ std::vector<double> Simulation::take_stage_stats() {
     // Inserted particles: the mass P2G gives them (m_G with ghost_mass, else
     // the split mass), over all inserted particles alive at the frame.
     long long thin = 0, n_ins = 0;
-    double ins_min = 1e300, ins_sum = 0;
+    double ins_min = 1e300;
+    CompensatedSum ins_sum;
     const auto& t = particles_.attribute(particles_.find_attribute("thin"));
     const auto& ins = particles_.attribute(particles_.find_attribute("inserted"));
     const auto& m = p2g_mass();
@@ -122,13 +124,13 @@ std::vector<double> Simulation::take_stage_stats() {
       if (ins[i] == 0) continue;
       ++n_ins;
       ins_min = std::min(ins_min, m[i]);
-      ins_sum += m[i];
+      ins_sum.add(m[i]);
     }
     n_ins = dec_.sum(n_ins);
-    ins_sum = dec_.sum(ins_sum);
+    const double ins_total = dec_.sum(ins_sum.value());
     ins_min = dec_.min(ins_min);
     v = {static_cast<double>(dec_.sum(thin)), static_cast<double>(frame_inserted_), static_cast<double>(frame_removed_),
-         frame_budget_ ? 1.0 : 0.0, n_ins > 0 ? ins_min : 0.0, n_ins > 0 ? ins_sum / static_cast<double>(n_ins) : 0.0};
+         frame_budget_ ? 1.0 : 0.0, n_ins > 0 ? ins_min : 0.0, n_ins > 0 ? ins_total / static_cast<double>(n_ins) : 0.0};
     frame_inserted_ = frame_removed_ = 0;
     frame_budget_ = false;
   }
@@ -221,11 +223,11 @@ void Simulation::advect(double dt) {
     // RK2 (midpoint) through the grid velocity.
     const Vec3 xm = x0 + (0.5 * dt) * interpolate(u_, x0, inv_dx);
     Vec3 x1 = x0 + dt * interpolate(u_, xm, inv_dx);
-    // Never end inside a solid or outside the domain.
-    const bool ok = solids_.moving() ? solids_.project_out_moving(x1, x0, time_, margin) : solids_.project_out(x1, margin);
-    if (!ok) {  // keep the last valid position (where a moving solid has gone, pushed out along its path)
+    // Never end inside a solid or outside the domain: else the last valid
+    // position (out of where a moving solid has gone, along its path).
+    if (!solids_.project_out_moving(x1, x0, time_, margin)) {
       x1 = x0;
-      if (solids_.moving()) solids_.project_out_moving(x1, x0, time_, margin);
+      solids_.project_out_moving(x1, x0, time_, margin);
     }
     particles_.position[p] = x1;
   }
@@ -243,7 +245,9 @@ void Simulation::update_moving_solids() {
     Field& us = u_solid_[a];
     for_each(us.ghosted(), [&](int i, int j, int k) {
       const Index3 idx{i, j, k};
-      if (idx[a] <= 0 || idx[a] >= n[a]) {
+      // Only the closed part of a face carries the solid's velocity (the
+      // projection weighs it by 1 - w): open faces and the walls keep 0.
+      if (idx[a] <= 0 || idx[a] >= n[a] || weights_(a, i, j, k) >= 1) {
         us(i, j, k) = 0;
         return;
       }
@@ -335,26 +339,22 @@ void Simulation::step(double dt, bool output_follows) {
 
 StepStats Simulation::stats() const {
   StepStats s;
-  // Kahan-compensated local sums; the global sum then adds one value per rank.
-  double acc[6] = {0, 0, 0, 0, 0, 0}, comp[6] = {0, 0, 0, 0, 0, 0};
-  auto add = [&](int k, double v) {
-    const double y = v - comp[k];
-    const double t = acc[k] + y;
-    comp[k] = (t - acc[k]) - y;
-    acc[k] = t;
-  };
+  // Compensated local sums; the global sum then adds one value per rank.
+  CompensatedSum part[5];
   double vmax = 0;
   for (size_t p = 0; p < particles_.size(); ++p) {
     const double m = particles_.mass[p];
     const Vec3& v = particles_.velocity[p];
     const Vec3& x = particles_.position[p];
-    add(0, m);
-    add(1, 0.5 * m * dot(v, v));
-    add(2, m * x.x);
-    add(3, m * x.y);
-    add(4, m * x.z);
+    part[0].add(m);
+    part[1].add(0.5 * m * dot(v, v));
+    part[2].add(m * x.x);
+    part[3].add(m * x.y);
+    part[4].add(m * x.z);
     vmax = std::max(vmax, dot(v, v));
   }
+  double acc[5];
+  for (int k = 0; k < 5; ++k) acc[k] = part[k].value();
   dec_.sum(acc, 5);
   s.particles = dec_.sum(static_cast<long long>(particles_.size()));
   s.total_mass = acc[0];

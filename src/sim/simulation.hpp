@@ -69,7 +69,6 @@ class Simulation {
   std::string pipeline() const;
   /// The mass P2G uses (Eq. 10): m_G with the ghost-mass stage, else the stored mass.
   const std::vector<double>& p2g_mass() const;
-  const GhostMass* ghost_mass() const { return ghost_.get(); }
 
  private:
   void seed();

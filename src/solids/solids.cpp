@@ -13,9 +13,16 @@ SolidGeometry::SolidGeometry(const Scene& scene)
       b.velocity = b.angular_velocity = Vec3{};
       b.keyframes.clear();
     }
+  set_time(0);
 }
 
-void SolidGeometry::set_time(double t) { t_ = moving_ ? t : 0.0; }
+void SolidGeometry::set_time(double t) {
+  // The boxes' placement at t, computed once: every distance query (per
+  // particle, per face corner) then only applies it.
+  t_ = moving_ ? t : 0.0;
+  now_.clear();
+  for (const auto& b : boxes_) now_.push_back(motion(b, t_));
+}
 
 namespace {
 /// v rotated by angle about the unit vector k (Rodrigues' formula).
@@ -58,13 +65,11 @@ SolidGeometry::Motion SolidGeometry::motion(const SolidBox& b, double t) {
   return m;
 }
 
-Vec3 SolidGeometry::to_body(const SolidBox& b, const Vec3& x, double t) const {
-  const Motion m = motion(b, t);
+Vec3 SolidGeometry::to_body(const SolidBox& b, const Motion& m, const Vec3& x) {
   return b.pivot + rotate(x - b.pivot - m.translation, m.axis, -m.angle);
 }
 
-Vec3 SolidGeometry::from_body(const SolidBox& b, const Vec3& xb, double t) const {
-  const Motion m = motion(b, t);
+Vec3 SolidGeometry::from_body(const SolidBox& b, const Motion& m, const Vec3& xb) {
   return b.pivot + m.translation + rotate(xb - b.pivot, m.axis, m.angle);
 }
 
@@ -80,29 +85,42 @@ double SolidGeometry::box_body_distance(const SolidBox& b, const Vec3& xb) {
   return norm(out) + std::min(inside, 0.0);
 }
 
-double SolidGeometry::box_distance(const SolidBox& b, const Vec3& x) const {
+double SolidGeometry::box_distance(size_t i, const Vec3& x) const {
   // Exact box distance in the body frame (rigid motion keeps distances):
   // outside part and (negative) inside part.
-  return box_body_distance(b, to_body(b, x, t_));
+  return box_body_distance(boxes_[i], to_body(boxes_[i], now_[i], x));
 }
 
+namespace {
+/// The largest fraction s of the path a -> b (a outside, b inside) with
+/// dist(a + s (b - a)) >= margin, by bisection: where the particle entered.
+template <class D>
+double entry(const Vec3& a, const Vec3& b, double margin, D&& dist) {
+  double lo = 0, hi = 1;
+  for (int it = 0; it < 40; ++it) {
+    const double mid = 0.5 * (lo + hi);
+    (dist(a + mid * (b - a)) >= margin ? lo : hi) = mid;
+  }
+  return lo;
+}
+}  // namespace
+
 bool SolidGeometry::project_out_moving(Vec3& x1, const Vec3& x0, double t0, double margin) const {
+  if (!moving_) return project_out(x1, margin);
   // In a solid's own frame it stands still and the particle moved from xb0
   // (outside: it was outside at t0) to xb1; the particle goes back along
   // that path to where it entered, plus the margin: it stays on the side it
   // came from, whatever the solid's speed, thickness or round-off near its
   // medial plane, where the distance gradient is undefined.
-  for (const auto& b : boxes_) {
-    const Vec3 xb1 = to_body(b, x1, t_);
+  for (size_t i = 0; i < boxes_.size(); ++i) {
+    const SolidBox& b = boxes_[i];
+    const Motion& m1 = now_[i];
+    const Vec3 xb1 = to_body(b, m1, x1);
     if (box_body_distance(b, xb1) >= margin) continue;
-    const Vec3 xb0 = to_body(b, x0, t0);
+    const Vec3 xb0 = to_body(b, motion(b, t0), x0);
     if (box_body_distance(b, xb0) >= margin) {
-      double lo = 0, hi = 1;  // fraction of the path: lo outside (>= margin), hi inside
-      for (int it = 0; it < 40; ++it) {
-        const double mid = 0.5 * (lo + hi);
-        (box_body_distance(b, xb0 + mid * (xb1 - xb0)) >= margin ? lo : hi) = mid;
-      }
-      x1 = from_body(b, xb0 + lo * (xb1 - xb0), t_);
+      const double s = entry(xb0, xb1, margin, [&](const Vec3& y) { return box_body_distance(b, y); });
+      x1 = from_body(b, m1, xb0 + s * (xb1 - xb0));
       continue;
     }
     // It started inside (within the margin): out through the nearest face
@@ -116,7 +134,7 @@ bool SolidGeometry::project_out_moving(Vec3& x1, const Vec3& x0, double t0, doub
       for (const bool up : {false, true}) {
         Vec3 fc = 0.5 * (b.lo + b.hi);
         fc[a] = up ? b.hi[a] : b.lo[a];
-        const Vec3 w = from_body(b, fc, t_);
+        const Vec3 w = from_body(b, m1, fc);
         bool on_wall = false;
         for (int k = 0; k < 3; ++k) on_wall = on_wall || w[k] <= margin || w[k] >= size_[k] - margin;
         const double d = up ? b.hi[a] - xb[a] : xb[a] - b.lo[a];
@@ -128,27 +146,22 @@ bool SolidGeometry::project_out_moving(Vec3& x1, const Vec3& x0, double t0, doub
       }
     if (axis >= 0) {
       xb[axis] = upper ? b.hi[axis] + margin : b.lo[axis] - margin;
-      x1 = from_body(b, xb, t_);
+      x1 = from_body(b, m1, xb);
     }
   }
-  for (const auto& s : spheres_) {
-    const Vec3 c1 = s.center + t_ * s.velocity, c0 = s.center + t0 * s.velocity;
-    const Vec3 xb1 = x1 - c1, xb0 = x0 - c0;  // relative to the centre: the sphere's frame
-    if (norm(xb1) - s.radius >= margin || norm(xb0) - s.radius < margin) continue;
-    double lo = 0, hi = 1;
-    for (int it = 0; it < 40; ++it) {
-      const double mid = 0.5 * (lo + hi);
-      (norm(xb0 + mid * (xb1 - xb0)) - s.radius >= margin ? lo : hi) = mid;
-    }
-    x1 = c1 + xb0 + lo * (xb1 - xb0);
+  for (const auto& sp : spheres_) {
+    const Vec3 xb1 = x1 - centre(sp, t_), xb0 = x0 - centre(sp, t0);  // the sphere's frame
+    auto dist = [&](const Vec3& y) { return norm(y) - sp.radius; };
+    if (dist(xb1) >= margin || dist(xb0) < margin) continue;
+    x1 = centre(sp, t_) + xb0 + entry(xb0, xb1, margin, dist) * (xb1 - xb0);
   }
   return project_out(x1, margin);  // the container walls (and anything else)
 }
 
 double SolidGeometry::solid_distance(const Vec3& x) const {
   double d = 1e30;
-  for (const auto& b : boxes_) d = std::min(d, box_distance(b, x));
-  for (const auto& s : spheres_) d = std::min(d, norm(x - (s.center + t_ * s.velocity)) - s.radius);
+  for (size_t i = 0; i < boxes_.size(); ++i) d = std::min(d, box_distance(i, x));
+  for (const auto& s : spheres_) d = std::min(d, norm(x - centre(s, t_)) - s.radius);
   return d;
 }
 
@@ -156,16 +169,16 @@ Vec3 SolidGeometry::velocity(const Vec3& x) const {
   if (!moving_) return {};
   double best = 1e30;
   Vec3 v;
-  for (const auto& b : boxes_) {
-    const double d = box_distance(b, x);
+  for (size_t i = 0; i < boxes_.size(); ++i) {
+    const double d = box_distance(i, x);
     if (d < best) {
       best = d;
-      const Motion m = motion(b, t_);
-      v = m.velocity + cross(m.angular_velocity, x - (b.pivot + m.translation));
+      const Motion& m = now_[i];
+      v = m.velocity + cross(m.angular_velocity, x - (boxes_[i].pivot + m.translation));
     }
   }
   for (const auto& s : spheres_) {
-    const double d = norm(x - (s.center + t_ * s.velocity)) - s.radius;
+    const double d = norm(x - centre(s, t_)) - s.radius;
     if (d < best) {
       best = d;
       v = s.velocity;

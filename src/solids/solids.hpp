@@ -33,6 +33,7 @@ class SolidGeometry {
   /// time t0) to x1 while the solids moved from t0 to time(): if x1 is inside
   /// a moving solid it goes back along its path, as seen from the solid, to
   /// where it entered; it never crosses a wall, however thin. Then the walls.
+  /// Without moving solids it is project_out(x1, margin).
   bool project_out_moving(Vec3& x1, const Vec3& x0, double t0, double margin) const;
   /// Velocity of the solid nearest to x (0 without moving solids).
   Vec3 velocity(const Vec3& x) const;
@@ -48,18 +49,20 @@ class SolidGeometry {
     double angle = 0;
   };
   static Motion motion(const SolidBox& b, double t);
-  /// x at time t in the frame of box b at t = 0 (rotation and translation
-  /// undone), and back.
-  Vec3 to_body(const SolidBox& b, const Vec3& x, double t) const;
-  Vec3 from_body(const SolidBox& b, const Vec3& xb, double t) const;
+  /// x in the frame of box b at t = 0 (its motion m undone), and back.
+  static Vec3 to_body(const SolidBox& b, const Motion& m, const Vec3& x);
+  static Vec3 from_body(const SolidBox& b, const Motion& m, const Vec3& xb);
   static double box_body_distance(const SolidBox& b, const Vec3& xb);
-  double box_distance(const SolidBox& b, const Vec3& x) const;
+  /// Distance to box i where it is at time().
+  double box_distance(size_t i, const Vec3& x) const;
+  static Vec3 centre(const SolidSphere& s, double t) { return s.center + t * s.velocity; }
   Vec3 size_;
   double dx_;
   std::vector<SolidBox> boxes_;
   std::vector<SolidSphere> spheres_;
   bool moving_ = false;
   double t_ = 0;
+  std::vector<Motion> now_;  ///< each box's motion at t_
 };
 
 /// Open fraction of each MAC face (1 = fully fluid, 0 = closed), for the

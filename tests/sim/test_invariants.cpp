@@ -104,7 +104,7 @@ TEST(MovingSolids, ThinFastPaddleLeaksNothing) {
     out = blade ? (b.z > 0.5 ? 1 : -1) : 0;
   };
   long long inside = 0, crossed = 0, checked = 0;
-  int steps = 0;
+  double worst_move = 0;
   while (sim.time() < 0.25) {
     const Particles& p = sim.particles();
     std::map<std::int64_t, int> before;
@@ -113,8 +113,11 @@ TEST(MovingSolids, ThinFastPaddleLeaksNothing) {
       side(p.position[i], sim.time(), sd);
       if (sd != 0) before[p.id[i]] = sd;
     }
-    sim.step(sim.stable_dt());
-    ++steps;
+    const double dt = sim.stable_dt();
+    // The blade's fastest point moves at most one cell per substep (what
+    // keeps a two-cell wall from being jumped).
+    worst_move = std::max(worst_move, paddle.max_speed() * dt / dx);
+    sim.step(dt);
     paddle.set_time(sim.time());
     for (size_t i = 0; i < p.size(); ++i) {
       inside += paddle.solid_distance(p.position[i]) <= 0;
@@ -129,5 +132,5 @@ TEST(MovingSolids, ThinFastPaddleLeaksNothing) {
   EXPECT_EQ(dec.sum(inside), 0);
   EXPECT_EQ(dec.sum(crossed), 0);
   EXPECT_GT(dec.sum(checked), 10000);  // many particles beside the blade, every substep
-  EXPECT_GE(steps, 20);                // the blade moved at most a cell per substep
+  EXPECT_LE(worst_move, 1 + 1e-12);  // cells per substep, to round-off of dt = dx / speed
 }
