@@ -36,6 +36,15 @@ if(NOT HDF5_IS_PARALLEL)
 endif()
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 pkg_check_modules(TOMLPP REQUIRED IMPORTED_TARGET tomlplusplus)
+# VTK for the surface meshes: Debian's libvtk9-dev cannot be installed next to
+# python3-paraview (which the rendering scripts use), so the VTK that ParaView
+# ships (paraview-dev, VTK 9.2) is looked for first; any other VTK 9 works.
+find_package(VTK 9 CONFIG QUIET COMPONENTS CommonCore CommonDataModel FiltersCore IOXML
+             PATHS /usr/lib/${CMAKE_LIBRARY_ARCHITECTURE}/cmake/paraview-5.11/vtk NO_DEFAULT_PATH)
+if(NOT VTK_FOUND)
+  find_package(VTK 9 CONFIG REQUIRED COMPONENTS CommonCore CommonDataModel FiltersCore IOXML)
+endif()
+message(STATUS "VTK ${VTK_VERSION} (${VTK_DIR})")
 
 add_library(ghostflip_warnings INTERFACE)
 target_compile_options(ghostflip_warnings INTERFACE -Wall -Wextra -Wshadow)

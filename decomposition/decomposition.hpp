@@ -77,6 +77,9 @@ class Decomposition {
   }
   /// Physical box [lo, hi) of a rank's owned cells.
   std::pair<Vec3, Vec3> owned_region(int rank) const;
+  /// Start of each rank's slab of cells along an axis, then the cell count
+  /// (procs_[axis] + 1 entries).
+  const std::vector<int>& cell_starts(int axis) const { return cell_starts_[axis]; }
   /// Ranks adjacent to this one in the process grid (up to 26; not self).
   const std::vector<int>& neighbours() const { return neighbours_; }
 

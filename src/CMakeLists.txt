@@ -8,12 +8,15 @@ add_library(ghostflip_core
   pressure/pressure.cpp
   sheets/sheets.cpp
   sheets/ghost_mass.cpp
+  surface/surface.cpp
+  io/surface_writer.cpp
   sim/simulation.cpp
   io/frame_writer.cpp)
 target_include_directories(ghostflip_core PUBLIC ${PROJECT_SOURCE_DIR} ${HDF5_INCLUDE_DIRS})
 target_compile_definitions(ghostflip_core PUBLIC ${HDF5_DEFINITIONS})
 target_link_libraries(ghostflip_core
   PUBLIC ghostflip_decomposition PkgConfig::PETSC PkgConfig::TOMLPP Eigen3::Eigen MPI::MPI_CXX ${HDF5_C_LIBRARIES}
+         VTK::CommonCore VTK::CommonDataModel VTK::FiltersCore VTK::IOXML
   PRIVATE ghostflip_warnings)
 # `#pragma omp simd` only (vectorised reductions without -ffast-math); no OpenMP runtime.
 target_compile_options(ghostflip_core PRIVATE -fopenmp-simd)

@@ -2,6 +2,7 @@
 //   mpirun -n N ghostflip SCENE.toml [key=value ...] [PETSc options]
 #include <petscsys.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
@@ -15,6 +16,7 @@
 
 #include "decomposition/decomposition.hpp"
 #include "src/io/frame_writer.hpp"
+#include "src/io/surface_writer.hpp"
 #include "src/scene/scene.hpp"
 #include "src/sim/simulation.hpp"
 
@@ -109,7 +111,22 @@ int run(const Args& args, int rank) {
     }
     return r;
   };
-  if (scene.write_frames) writer->write(sim, 0, 0.0);
+  std::unique_ptr<SurfaceWriter> surface_writer;
+  if (sim.surface() && scene.write_frames) surface_writer = std::make_unique<SurfaceWriter>(scene, dec);
+  // A written frame: the surface first (its level set may go into the HDF5 file).
+  auto write_frame = [&](int frame, double t) {
+    if (!scene.write_frames) return;
+    sim.reconstruct_surface();
+    writer->write(sim, frame, t);
+    if (surface_writer) surface_writer->write(*sim.surface(), frame, t);
+  };
+  const std::vector<std::string> stat_names = sim.stage_stat_names();
+  auto column = [&](const char* name) -> long {
+    const auto at = std::find(stat_names.begin(), stat_names.end(), name);
+    return at == stat_names.end() ? -1 : static_cast<long>(at - stat_names.begin());
+  };
+  const long c_thin = column("thin"), c_tris = column("surface_triangles");
+  write_frame(0, 0.0);
   writer->append_stats(row(0, 0.0, 0, 0, 0, st, sim.take_stage_stats()));
 
   double t = 0;
@@ -132,7 +149,7 @@ int run(const Args& args, int rank) {
     st = sim.stats();
     const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - f_start).count();
     const double mean_its = substeps ? double(its) / substeps : 0.0;
-    if (scene.write_frames) writer->write(sim, frame, t);
+    write_frame(frame, t);
     const std::vector<double> extra = sim.take_stage_stats();
     writer->append_stats(row(frame, t, substeps, mean_its, wall, st, extra));
     if (rank == 0) {
@@ -142,9 +159,14 @@ int run(const Args& args, int rank) {
                   "max_speed=%.4g  its/solve=%.1f  wall=%.2fs  ETA %s\n",
                   frame, frames, t, substeps, st.particles, st.total_mass, st.kinetic_energy, st.com.x, st.com.y,
                   st.com.z, st.max_speed, mean_its, wall, format_seconds(eta).c_str());
-      if (!extra.empty()) {
-        std::printf("           sheets: thin=%.0f inserted=%.0f removed=%.0f%s\n", extra[0], extra[1], extra[2],
-                    extra[3] > 0 ? "  (particle budget sheets.max_particles reached: insertion limited)" : "");
+      if (c_thin >= 0) {
+        const double* e = extra.data() + c_thin;
+        std::printf("           sheets: thin=%.0f inserted=%.0f removed=%.0f%s\n", e[0], e[1], e[2],
+                    e[3] > 0 ? "  (particle budget sheets.max_particles reached: insertion limited)" : "");
+      }
+      if (c_tris >= 0 && surface_writer) {
+        const double* e = extra.data() + c_tris;
+        std::printf("           surface: triangles=%.0f area=%.5g m^2 volume=%.5g m^3\n", e[0], e[1], e[2]);
       }
       std::fflush(stdout);
     }

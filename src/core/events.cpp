@@ -23,6 +23,9 @@ const Events& Events::get() {
     PetscLogEventRegister("gfSheetInsertion", cid, &ev.sheet_insertion);
     PetscLogEventRegister("gfSheetRemoval", cid, &ev.sheet_removal);
     PetscLogEventRegister("gfGhostMass", cid, &ev.ghost_mass);
+    PetscLogEventRegister("gfSurfaceLevelSet", cid, &ev.surface_level_set);
+    PetscLogEventRegister("gfSurfaceMesh", cid, &ev.surface_mesh);
+    PetscLogEventRegister("gfSurfaceWrite", cid, &ev.surface_write);
     return ev;
   }();
   return e;

@@ -65,12 +65,11 @@ void write_attr_string(hid_t obj, const char* name, const std::string& v) {
   H5Sclose(sp);
 }
 
-/// Collective write of the owned part of a cell field as a (nz, ny, nx) dataset.
+/// Collective write of a rank's box o of an n[0] x n[1] x n[2] grid as a
+/// (nz, ny, nx) dataset.
 template <class T>
-void write_cells(hid_t group, const char* name, hid_t type, const Decomposition& dec, const std::vector<T>& owned,
-                 hid_t xfer) {
-  const Index3& n = dec.geometry().cells;
-  const Box3i o = dec.owned(Stagger::Cell);
+void write_box(hid_t group, const char* name, hid_t type, const Index3& n, const Box3i& o, const std::vector<T>& owned,
+               hid_t xfer) {
   hsize_t dims[3] = {hsize_t(n[2]), hsize_t(n[1]), hsize_t(n[0])};
   hsize_t start[3] = {hsize_t(o.lo[2]), hsize_t(o.lo[1]), hsize_t(o.lo[0])};
   hsize_t cnt[3] = {hsize_t(o.extent(2)), hsize_t(o.extent(1)), hsize_t(o.extent(0))};
@@ -82,6 +81,12 @@ void write_cells(hid_t group, const char* name, hid_t type, const Decomposition&
   H5Sclose(mspace);
   H5Sclose(fspace);
   H5Dclose(dset);
+}
+/// The owned part of a cell field.
+template <class T>
+void write_cells(hid_t group, const char* name, hid_t type, const Decomposition& dec, const std::vector<T>& owned,
+                 hid_t xfer) {
+  write_box(group, name, type, dec.geometry().cells, dec.owned(Stagger::Cell), owned, xfer);
 }
 
 template <class T>
@@ -164,7 +169,8 @@ void FrameWriter::write(const Simulation& sim, int frame, double t) {
   std::vector<int> owner(p.size(), dec_.rank());
   write_rows(g, "rank", H5T_NATIVE_INT, owner.data(), count, offset, total, 1, xfer);
   for (size_t a = 0; a < p.attribute_count(); ++a)
-    write_rows(g, p.attribute_name(a).c_str(), H5T_NATIVE_DOUBLE, p.attribute(a).data(), count, offset, total, 1,
+    if (p.attribute_output(a))
+      write_rows(g, p.attribute_name(a).c_str(), H5T_NATIVE_DOUBLE, p.attribute(a).data(), count, offset, total, 1,
                xfer);
   H5Gclose(g);
 
@@ -188,6 +194,20 @@ void FrameWriter::write(const Simulation& sim, int frame, double t) {
     }
     H5Gclose(gg);
   }
+  const bool level_set = sim.surface() && scene_.surface_params.write_level_set;
+  if (level_set) {
+    // The surface grid's nodes: (nz+1, ny+1, nx+1) values, each from its owner.
+    const NodeGrid& ng = sim.surface()->grid();
+    const Field& phi = sim.surface()->level_set();
+    std::vector<double> v;
+    v.reserve(static_cast<size_t>(ng.owned().volume()));
+    for_each(ng.owned(), [&](int i, int j, int k) { v.push_back(phi(i, j, k)); });
+    const Index3 nodes{ng.cells()[0] + 1, ng.cells()[1] + 1, ng.cells()[2] + 1};
+    hid_t gs = h5id(H5Gcreate2(file, "surface", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), "surface");
+    write_attr_double(gs, "spacing", ng.spacing());
+    write_box(gs, "phi", H5T_NATIVE_DOUBLE, nodes, ng.owned(), v, xfer);
+    H5Gclose(gs);
+  }
   H5Pclose(xfer);
   h5check(H5Fclose(file), "H5Fclose");
 
@@ -198,9 +218,14 @@ void FrameWriter::write(const Simulation& sim, int frame, double t) {
     ok = !ec;
   }
   if (!dec_.broadcast(ok)) throw std::runtime_error("cannot rename " + tmp_path);
-  frames_.push_back({frame, t, total, name, grid});
+  frames_.push_back({frame, t, total, name, grid, level_set});
+  if (level_set) {
+    surface_nodes_ = sim.surface()->grid().cells();
+    surface_h_ = sim.surface()->grid().spacing();
+  }
   attributes_.clear();
-  for (size_t a = 0; a < p.attribute_count(); ++a) attributes_.push_back(p.attribute_name(a));
+  for (size_t a = 0; a < p.attribute_count(); ++a)
+    if (p.attribute_output(a)) attributes_.push_back(p.attribute_name(a));
   pipeline_ = sim.pipeline();
   if (dec_.rank() == 0) write_xdmf();
 }
@@ -210,7 +235,9 @@ void FrameWriter::write_xdmf() const {
   // temporal collection of 3DCoRectMesh grids with cell attributes.
   const Index3& n = scene_.grid.cells;
   const double dx = scene_.grid.dx;
-  auto write_file = [&](const std::string& path, bool grid_part) {
+  enum Part { ParticlePart, GridPart, LevelSetPart };
+  auto write_file = [&](const std::string& path, Part part) {
+    const bool grid_part = part != ParticlePart;
     std::ostringstream x;
     x.precision(17);
     std::string pipe = pipeline_;  // as an XML attribute value
@@ -219,10 +246,10 @@ void FrameWriter::write_xdmf() const {
         pipe.replace(at, 1, e);
     x << "<?xml version=\"1.0\" ?>\n<Xdmf Version=\"3.0\">\n <Domain>\n"
       << "  <Information Name=\"pipeline\" Value=\"" << pipe << "\"/>\n"
-      << "  <Grid Name=\"" << scene_.name << (grid_part ? "_grid" : "_particles")
+      << "  <Grid Name=\"" << scene_.name << (part == GridPart ? "_grid" : part == LevelSetPart ? "_level_set" : "_particles")
       << "\" GridType=\"Collection\" CollectionType=\"Temporal\">\n";
     for (const auto& f : frames_) {
-      if (grid_part && !f.grid) continue;
+      if ((part == GridPart && !f.grid) || (part == LevelSetPart && !f.level_set)) continue;
       x << "   <Grid Name=\"frame_" << f.frame << "\" GridType=\"Uniform\">\n"
         << "    <Time Value=\"" << f.time << "\"/>\n";
       if (!grid_part) {
@@ -247,6 +274,17 @@ void FrameWriter::write_xdmf() const {
         for (const auto& a : attributes_)
           x << "    <Attribute Name=\"" << a << "\" AttributeType=\"Scalar\" Center=\"Node\">"
             << item(a.c_str(), "Float", 8, 1) << "</Attribute>\n";
+      } else if (part == LevelSetPart) {
+        const Index3& m = surface_nodes_;
+        x << "    <Topology TopologyType=\"3DCoRectMesh\" Dimensions=\"" << m[2] + 1 << " " << m[1] + 1 << " "
+          << m[0] + 1 << "\"/>\n"
+          << "    <Geometry GeometryType=\"ORIGIN_DXDYDZ\">\n"
+          << "     <DataItem Dimensions=\"3\" NumberType=\"Float\" Precision=\"8\" Format=\"XML\">0 0 0</DataItem>\n"
+          << "     <DataItem Dimensions=\"3\" NumberType=\"Float\" Precision=\"8\" Format=\"XML\">" << surface_h_ << " "
+          << surface_h_ << " " << surface_h_ << "</DataItem>\n    </Geometry>\n"
+          << "    <Attribute Name=\"phi\" AttributeType=\"Scalar\" Center=\"Node\"><DataItem Dimensions=\"" << m[2] + 1
+          << " " << m[1] + 1 << " " << m[0] + 1 << "\" NumberType=\"Float\" Precision=\"8\" Format=\"HDF\">" << f.file
+          << ":/surface/phi</DataItem></Attribute>\n";
       } else {
         x << "    <Topology TopologyType=\"3DCoRectMesh\" Dimensions=\"" << n[2] + 1 << " " << n[1] + 1 << " "
           << n[0] + 1 << "\"/>\n"
@@ -274,9 +312,11 @@ void FrameWriter::write_xdmf() const {
     }
     fs::rename(tmp, path);
   };
-  write_file(folder_ + "/" + scene_.name + ".xmf", false);
+  write_file(folder_ + "/" + scene_.name + ".xmf", ParticlePart);
   if (scene_.grid_pressure || scene_.grid_divergence || scene_.grid_liquid)
-    write_file(folder_ + "/" + scene_.name + "_grid.xmf", true);
+    write_file(folder_ + "/" + scene_.name + "_grid.xmf", GridPart);
+  if (!frames_.empty() && frames_.back().level_set)
+    write_file(folder_ + "/" + scene_.name + "_level_set.xmf", LevelSetPart);
 }
 
 }  // namespace ghostflip

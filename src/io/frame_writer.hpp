@@ -16,6 +16,7 @@ struct FrameRecord {
   long long particles = 0;
   std::string file;  ///< HDF5 file name, relative to the output folder
   bool grid = false;
+  bool level_set = false;  ///< /surface/phi on the surface grid's nodes
 };
 
 class FrameWriter {
@@ -42,6 +43,8 @@ class FrameWriter {
   std::vector<FrameRecord> frames_;
   std::string pipeline_;  ///< Simulation::pipeline(), into the XDMF files too
   std::vector<std::string> attributes_;  ///< stage attributes of the particles
+  Index3 surface_nodes_{0, 0, 0};  ///< surface grid cells (level set output)
+  double surface_h_ = 0;
 };
 
 }  // namespace ghostflip

@@ -5,9 +5,10 @@
 
 namespace ghostflip {
 
-size_t Particles::add_attribute(const std::string& name) {
+size_t Particles::add_attribute(const std::string& name, bool output) {
   if (find_attribute(name) >= 0) throw std::logic_error("particle attribute added twice: " + name);
   extra_.emplace_back(name, std::vector<double>(size(), 0.0));
+  output_.push_back(output);
   return extra_.size() - 1;
 }
 

@@ -23,7 +23,9 @@ class Particles {
   size_t size() const { return position.size(); }
 
   /// Adds a named per-particle attribute (zero-initialised); returns its slot.
-  size_t add_attribute(const std::string& name);
+  /// output = false: working data of a stage, migrated but not written to frames.
+  size_t add_attribute(const std::string& name, bool output = true);
+  bool attribute_output(size_t slot) const { return output_[slot]; }
   /// Slot of an attribute, or -1 when no stage added it.
   long find_attribute(const std::string& name) const;
   std::vector<double>& attribute(size_t slot) { return extra_[slot].second; }
@@ -51,6 +53,7 @@ class Particles {
 
  private:
   std::vector<std::pair<std::string, std::vector<double>>> extra_;
+  std::vector<bool> output_;
 };
 
 }  // namespace ghostflip

@@ -402,8 +402,9 @@ Scene load_scene(const std::string& file, const std::vector<std::string>& overri
     if (!a) r.fail("effects", "an array of effect names (\"thin_sheets\", \"ghost_mass\")", e);
     for (const auto& el : *a) {
       const auto v = el.value<std::string>();
-      if (!v || (*v != "thin_sheets" && *v != "ghost_mass" && *v != "moving_solids"))
-        r.fail("effects", "effect names among \"thin_sheets\", \"ghost_mass\", \"moving_solids\"", &el);
+      if (!v || (*v != "thin_sheets" && *v != "ghost_mass" && *v != "moving_solids" && *v != "surface"))
+        r.fail("effects", "effect names among \"thin_sheets\", \"ghost_mass\", \"moving_solids\", \"surface\"",
+               &el);
       s.effects.push_back(*v);
     }
   }
@@ -411,6 +412,7 @@ Scene load_scene(const std::string& file, const std::vector<std::string>& overri
   s.thin_sheets = has("thin_sheets");
   s.ghost_mass = has("ghost_mass");
   s.moving_solids = has("moving_solids");
+  s.surface = has("surface");
   bool any_moving = false;
   for (const auto& [key, moves] : moving_keys) {
     if (moves && !s.moving_solids)
@@ -434,6 +436,19 @@ Scene load_scene(const std::string& file, const std::vector<std::string>& overri
     q.alpha7 = r.number(*t, "sheets", "alpha7", q.alpha7, 0, q.alpha3, true);
     q.removal_both = r.string(*t, "sheets", "removal", "either", {"either", "both"}) == "both";
     q.max_particles = r.integer(*t, "sheets", "max_particles", 0, 0, (1LL << 40));
+  }
+  if (const toml::table* t = r.table(root, "", "surface")) {
+    if (!s.surface) r.fail("surface", "only with effects = [\"surface\", ...]");
+    SurfaceParams& q = s.surface_params;
+    q.factor = static_cast<int>(r.integer(*t, "surface", "factor", q.factor, 1, 8));
+    q.kernel_radius = r.number(*t, "surface", "kernel_radius", q.kernel_radius, 0.5, 8, true);
+    q.radius = r.number(*t, "surface", "radius", q.radius, 0, q.kernel_radius, false);
+    q.anisotropic = r.boolean(*t, "surface", "anisotropic", q.anisotropic);
+    q.max_stretch = r.number(*t, "surface", "max_stretch", q.max_stretch, 1, 100, false);
+    q.write_level_set = r.boolean(*t, "surface", "write_level_set", q.write_level_set);
+    if (q.anisotropic && !s.thin_sheets)
+      r.fail("surface.anisotropic", "false, or effect \"thin_sheets\" in effects (effect \"surface\" with "
+                                    "anisotropic kernels reuses the covariance of the sheet stage)", t->get("anisotropic"));
   }
   // [output]
   s.output_folder = "out/" + s.name;
@@ -487,8 +502,8 @@ std::string scene_keys_help() {
                    or keyframes = [{time, offset, angle (degrees)}, ...] about axis (default [0,1,0])
                    a solid box; it moves only with effect "moving_solids"
   [[solid.sphere]] center, radius, velocity   a solid sphere; moves only with "moving_solids"
-  effects                stages to run: "thin_sheets", "ghost_mass" (needs thin_sheets), "moving_solids"
-                         (default none)
+  effects                stages to run: "thin_sheets", "ghost_mass" (needs thin_sheets), "moving_solids",
+                         "surface" (default none)
   profile                name of a [profiles.<name>] table whose keys replace the scene's (default none);
                          e.g. profile=paper on the command line for the paper's Table 2 sizes
   [sheets]  alpha1       W_smooth radius of covariance and density, units of d0 (default 4.0)
@@ -499,6 +514,13 @@ std::string scene_keys_help() {
             alpha7       removal distance, units of d0, < alpha3 (default 0.2)
             removal      "either" (Eq. 13 or Eq. 14) or "both" (default either)
             max_particles  particle budget, 0 = none (default 0)
+  [surface] factor       surface cells per FLIP cell and axis, 1..8 (default 2)
+            kernel_radius  R of the Zhu-Bridson averaging kernel, units of d0, (0.5, 8] (default 2.0)
+            radius       particle radius r, units of d0; 0 = calibrated so that a flat block of seeded
+                         particles has its surface on its face (default 0)
+            anisotropic  kernels shaped by the sheet stage's covariance, needs "thin_sheets" (default false)
+            max_stretch  k_r, the largest eigenvalue ratio an anisotropic kernel follows (default 4)
+            write_level_set  the surface-grid level set into the HDF5 frames (default false)
   [output]  folder       output folder (default out/<name>)
             frames       write HDF5 + XDMF frames (default true)
             grid         grid fields per frame: any of "pressure", "divergence", "liquid"

@@ -55,6 +55,18 @@ struct SheetParams {
   long long max_particles = 0;  ///< particle budget, 0 = none
 };
 
+/// Surface reconstruction (effect "surface", paper section 4 step 7): a
+/// particle level set after Zhu & Bridson (2005) on a grid `factor` times finer
+/// than the FLIP grid, and its isosurface.
+struct SurfaceParams {
+  int factor = 2;                ///< surface cells per FLIP cell and axis (the paper: 256^3 over 128^3)
+  double kernel_radius = 2.0;    ///< R of the averaging kernel, units of d0
+  double radius = 0;             ///< particle radius r, units of d0; 0: calibrated so a flat block's surface lies on its face
+  bool anisotropic = false;      ///< kernels shaped by the sheet stage's covariance (Yu & Turk style; needs thin_sheets)
+  double max_stretch = 4.0;      ///< k_r: largest ratio of covariance eigenvalues the kernel follows
+  bool write_level_set = false;  ///< the surface-grid level set into the HDF5 frames
+};
+
 /// P2G kernel: trilinear hat, or the paper's W_sharp (Eq. 12).
 enum class Kernel { Trilinear, Sharp };
 
@@ -87,7 +99,9 @@ struct Scene {
   bool thin_sheets = false;     ///< effect "thin_sheets" (paper section 3.1)
   bool ghost_mass = false;      ///< effect "ghost_mass" (paper section 3.2): mass mode ghost, else split
   bool moving_solids = false;   ///< effect "moving_solids": solids move as their velocity keys say
+  bool surface = false;         ///< effect "surface": level set and mesh per frame
   SheetParams sheets;
+  SurfaceParams surface_params;
 
   /// Initial particle spacing d0 = dx / particles_per_axis.
   double d0() const { return grid.dx / particles_per_axis; }

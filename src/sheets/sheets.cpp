@@ -248,6 +248,8 @@ void SheetStage::anisotropy(Particles& p, const Neighbours& nb, bool exact_ratio
     }
   }
   std::vector<char> need(p.size(), 0);
+  if (cov_slot_ >= 0 && exact_ratio)
+    for (int q = 0; q < 6; ++q) std::fill(p.attribute(cov_slot_ + q).begin(), p.attribute(cov_slot_ + q).end(), 0.0);
   for (size_t i = 0; i < p.size(); ++i) {
     const long long c = cell_index(p.position[i]);
     if (inserted[i] == 0 && c >= 0 && interior[c]) {
@@ -355,6 +357,11 @@ void SheetStage::anisotropy(Particles& p, const Neighbours& nb, bool exact_ratio
         r = stretch_ratio(mo);
       }
       density_[i] = mo.rho;
+      if (cov_slot_ >= 0 && exact_ratio && mo.ws > 0) {
+        const Eigen::Matrix3d C = covariance(mo);
+        const double c6[6] = {C(0, 0), C(1, 1), C(2, 2), C(0, 1), C(0, 2), C(1, 2)};
+        for (int q = 0; q < 6; ++q) p.attribute(cov_slot_ + q)[i] = c6[q];
+      }
       ratio[i] = r;
       thin[i] = ratio[i] <= prm_.alpha2 ? 1.0 : 0.0;
     }
@@ -656,6 +663,15 @@ long long SheetStage::insert(Particles& p, const Neighbours& nb, const std::vect
     if (auto it = local.find(sid); it != local.end()) p.mass[it->second] = m;
   next_id_ += static_cast<std::int64_t>(chosen.size());
   return static_cast<long long>(chosen.size());
+}
+
+size_t SheetStage::keep_covariance(Particles& p) {
+  if (cov_slot_ >= 0) return static_cast<size_t>(cov_slot_);
+  const size_t first = p.add_attribute("covariance_xx", false);
+  for (const char* n : {"covariance_yy", "covariance_zz", "covariance_xy", "covariance_xz", "covariance_yz"})
+    p.add_attribute(n, false);
+  cov_slot_ = static_cast<long>(first);
+  return first;
 }
 
 SheetReport SheetStage::run(Particles& p, bool exact_ratio) {

@@ -61,6 +61,11 @@ class SheetStage {
   /// paper section 3.2) instead of the stored mass, which stays the split
   /// bookkeeping.
   void set_density_mass(size_t slot) { density_slot_ = static_cast<long>(slot); }
+  /// Keeps each particle's covariance (Eq. 1-2) of the last exact run in six
+  /// non-output attributes covariance_xx, _yy, _zz, _xy, _xz, _yz (in that
+  /// slot order; returns the first slot), zero where the stage skipped the
+  /// particle as bulk interior. The surface stage shapes its kernels by it.
+  size_t keep_covariance(Particles& p);
 
  private:
   struct Neighbours;  // own + halo particles and one grid over them, shared by the passes of a run
@@ -81,6 +86,7 @@ class SheetStage {
   std::vector<Insertion> last_;
   std::function<bool(const Vec3&)> valid_position_;
   long density_slot_ = -1;
+  long cov_slot_ = -1;
 };
 
 }  // namespace ghostflip

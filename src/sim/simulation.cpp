@@ -66,7 +66,22 @@ Simulation::Simulation(const Scene& scene, const Decomposition& dec)
     ghost_ = std::make_unique<GhostMass>(scene, dec, particles_);
     sheets_->set_density_mass(ghost_->slot());
   }
+  if (scene.surface) {
+    // Anisotropic kernels reuse the sheet stage's covariance (the loader
+    // guarantees thin_sheets).
+    const long cov = scene.surface_params.anisotropic ? static_cast<long>(sheets_->keep_covariance(particles_)) : -1;
+    surface_ = std::make_unique<SurfaceStage>(scene, dec, cov);
+  }
   update_liquid();  // frame 0 shows the liquid cells too
+}
+
+void Simulation::reconstruct_surface() {
+  if (!surface_) return;
+  // Anisotropic kernels read the covariance the sheet stage stored in the
+  // last substep (the one before a written frame computes it exactly). Frame
+  // 0 comes before any sheet pass: its covariance is zero, its kernels
+  // isotropic.
+  surface_->reconstruct(particles_);
 }
 
 std::string Simulation::pipeline() const {
@@ -93,7 +108,9 @@ std::string Simulation::pipeline() const {
                 "prefix pressure_), extrapolate, G2P (flip %g), RK2 advect, migrate]",
                 scene_.kernel == Kernel::Sharp ? "sharp" : "trilinear", scene_.sharp_radius, ghost_ ? "m_G" : "m",
                 scene_.flip_ratio);
-  return out + b;
+  out += b;
+  if (surface_) out += "; " + surface_->describe();
+  return out;
 }
 
 const std::vector<double>& Simulation::p2g_mass() const {
@@ -105,6 +122,8 @@ std::vector<std::string> Simulation::stage_stat_names() const {
   if (sheets_) n = {"thin", "inserted", "removed", "budget_reached", "inserted_mass_min", "inserted_mass_mean"};
   if (ghost_)
     for (const char* c : {"ghost_mass_sum", "ghost_mass_min", "ghost_mass_max"}) n.emplace_back(c);
+  if (surface_)
+    for (const char* c : {"surface_triangles", "surface_area", "surface_volume"}) n.emplace_back(c);
   return n;
 }
 
@@ -137,6 +156,10 @@ std::vector<double> Simulation::take_stage_stats() {
   if (ghost_) {
     const GhostReport g = ghost_->report(particles_);
     v.insert(v.end(), {g.sum, g.min, g.max});
+  }
+  if (surface_) {
+    const SurfaceMeasures& m = surface_->measures();
+    v.insert(v.end(), {static_cast<double>(m.triangles), m.area, m.volume});
   }
   return v;
 }

@@ -12,6 +12,7 @@
 #include "src/sheets/ghost_mass.hpp"
 #include "src/sheets/sheets.hpp"
 #include "src/solids/solids.hpp"
+#include "src/surface/surface.hpp"
 #include "src/transfer/transfer.hpp"
 
 namespace ghostflip {
@@ -67,6 +68,11 @@ class Simulation {
   long long steps() const { return steps_; }
   /// The stages a substep runs, in order, with their parameters (one line).
   std::string pipeline() const;
+  /// The surface stage (effect "surface"), or null.
+  const SurfaceStage* surface() const { return surface_.get(); }
+  /// Level set and mesh of the current particles (once per written frame).
+  /// Collective; does nothing without the surface stage.
+  void reconstruct_surface();
   /// The mass P2G uses (Eq. 10): m_G with the ghost-mass stage, else the stored mass.
   const std::vector<double>& p2g_mass() const;
 
@@ -94,6 +100,7 @@ class Simulation {
   int extrapolation_layers_ = 3;
   std::unique_ptr<SheetStage> sheets_;
   std::unique_ptr<GhostMass> ghost_;
+  std::unique_ptr<SurfaceStage> surface_;
   long long frame_inserted_ = 0, frame_removed_ = 0;
   bool frame_budget_ = false;
 };

@@ -1,0 +1,65 @@
+#include "decomposition/node_grid.hpp"
+
+#include <stdexcept>
+
+#include "src/core/petsc_check.hpp"
+
+namespace ghostflip {
+
+NodeGrid::NodeGrid(const Decomposition& dec, int factor) : dec_(dec), factor_(factor) {
+  if (factor < 1) throw std::invalid_argument("node grid factor must be at least 1");
+  const GridGeometry& g = dec.geometry();
+  h_ = g.dx / factor;
+  const Index3& P = dec.process_grid();
+  std::array<std::vector<PetscInt>, 3> lr;
+  Index3 my{dec.rank() % P[0], (dec.rank() / P[0]) % P[1], dec.rank() / (P[0] * P[1])};
+  for (int a = 0; a < 3; ++a) {
+    cells_[a] = g.cells[a] * factor;
+    const auto& st = dec.cell_starts(a);
+    for (int r = 0; r < P[a]; ++r) lr[a].push_back(static_cast<PetscInt>(st[r + 1] - st[r]) * factor);
+    lr[a].back() += 1;  // the closing node plane
+    owned_.lo[a] = st[my[a]] * factor;
+    owned_.hi[a] = st[my[a] + 1] * factor + (my[a] == P[a] - 1 ? 1 : 0);
+  }
+  if (dec.size() == 1) {
+    ghosted_ = owned_;
+    return;
+  }
+  GF_PETSC(DMDACreate3d(dec.comm(), DM_BOUNDARY_NONE, DM_BOUNDARY_NONE, DM_BOUNDARY_NONE, DMDA_STENCIL_BOX,
+                        cells_[0] + 1, cells_[1] + 1, cells_[2] + 1, P[0], P[1], P[2], 1, 1, lr[0].data(),
+                        lr[1].data(), lr[2].data(), &dm_));
+  GF_PETSC(DMSetUp(dm_));
+  PetscInt xs, ys, zs, xm, ym, zm;
+  GF_PETSC(DMDAGetCorners(dm_, &xs, &ys, &zs, &xm, &ym, &zm));
+  const Box3i check{{int(xs), int(ys), int(zs)}, {int(xs + xm), int(ys + ym), int(zs + zm)}};
+  for (int a = 0; a < 3; ++a)
+    if (check.lo[a] != owned_.lo[a] || check.hi[a] != owned_.hi[a])
+      throw std::logic_error("node grid: DMDA ownership differs from the cell decomposition");
+  GF_PETSC(DMDAGetGhostCorners(dm_, &xs, &ys, &zs, &xm, &ym, &zm));
+  ghosted_ = Box3i{{int(xs), int(ys), int(zs)}, {int(xs + xm), int(ys + ym), int(zs + zm)}};
+}
+
+NodeGrid::~NodeGrid() {
+  if (dm_) DMDestroy(&dm_);
+}
+
+Box3i NodeGrid::cells_owned() const {
+  Box3i b = owned_;
+  for (int a = 0; a < 3; ++a) b.hi[a] = std::min(b.hi[a], cells_[a]);
+  return b;
+}
+
+void NodeGrid::fill_halo(Field& f) const {
+  if (!dm_) return;
+  Vec local, global;
+  GF_PETSC(DMGetLocalVector(dm_, &local));
+  GF_PETSC(DMGetGlobalVector(dm_, &global));
+  GF_PETSC(VecPlaceArray(local, f.data()));
+  GF_PETSC(DMLocalToGlobal(dm_, local, INSERT_VALUES, global));
+  GF_PETSC(DMGlobalToLocal(dm_, global, INSERT_VALUES, local));
+  GF_PETSC(VecResetArray(local));
+  GF_PETSC(DMRestoreLocalVector(dm_, &local));
+  GF_PETSC(DMRestoreGlobalVector(dm_, &global));
+}
+
+}  // namespace ghostflip

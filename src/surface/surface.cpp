@@ -1,0 +1,337 @@
+#include "src/surface/surface.hpp"
+
+#include <vtkCellArray.h>
+#include <vtkDoubleArray.h>
+#include <vtkFlyingEdges3D.h>
+#include <vtkIdList.h>
+#include <vtkImageData.h>
+#include <vtkNew.h>
+#include <vtkPointData.h>
+#include <vtkPoints.h>
+#include <vtkPolyData.h>
+
+#include <Eigen/Dense>
+#include <cmath>
+#include <cstdio>
+
+#include "src/core/events.hpp"
+
+namespace ghostflip {
+
+double calibrated_radius(double R) {
+  // Units of d0. The block's face is the plane z = 0, its particle layers lie
+  // at z = -(k + 1/2); the evaluation point sits on the face at one of 4 x 4
+  // lateral offsets against the lattice columns.
+  const int n = static_cast<int>(std::ceil(R)) + 1;
+  double sum = 0;
+  int count = 0;
+  for (int oy = 0; oy < 4; ++oy)
+    for (int ox = 0; ox < 4; ++ox) {
+      double sw = 0, s[3] = {0, 0, 0};
+      for (int k = 0; k <= n; ++k)
+        for (int j = -n; j <= n; ++j)
+          for (int i = -n; i <= n; ++i) {
+            const double p[3] = {i + 0.5 - ox / 4.0, j + 0.5 - oy / 4.0, -(k + 0.5)};
+            const double s2 = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]) / (R * R);
+            if (s2 >= 1) continue;
+            const double w = (1 - s2) * (1 - s2) * (1 - s2);
+            sw += w;
+            for (int a = 0; a < 3; ++a) s[a] += w * p[a];
+          }
+      sum += std::sqrt(s[0] * s[0] + s[1] * s[1] + s[2] * s[2]) / sw;
+      ++count;
+    }
+  return sum / count;
+}
+
+double anisotropic_metric(const double* c, double k_r, double* m) {
+  Eigen::Matrix3d C;
+  C << c[0], c[3], c[4], c[3], c[1], c[5], c[4], c[5], c[2];
+  const double scale = C.trace();
+  if (!(scale > 0)) {
+    m[0] = m[1] = m[2] = 1;
+    m[3] = m[4] = m[5] = 0;
+    return 1;
+  }
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es;
+  es.computeDirect(C);  // eigenvalues ascending
+  const double s1 = es.eigenvalues()(2);
+  double s[3];
+  for (int k = 0; k < 3; ++k) s[k] = std::max(es.eigenvalues()(k), s1 / k_r);
+  Eigen::Matrix3d M = Eigen::Matrix3d::Zero();
+  for (int k = 0; k < 3; ++k) {
+    const Eigen::Vector3d e = es.eigenvectors().col(k);
+    M += e * e.transpose() / std::sqrt(s[k] / s[0]);  // s[0]: the clamped smallest
+  }
+  m[0] = M(0, 0); m[1] = M(1, 1); m[2] = M(2, 2); m[3] = M(0, 1); m[4] = M(0, 2); m[5] = M(1, 2);
+  return std::sqrt(s[2] / s[0]);
+}
+
+SurfaceStage::SurfaceStage(const Scene& scene, const Decomposition& dec, long covariance_slot)
+    : scene_(scene), dec_(dec), grid_(dec, scene.surface_params.factor), cov_slot_(covariance_slot),
+      phi_(grid_.make_field(0.0)), mesh_(vtkSmartPointer<vtkPolyData>::New()) {
+  const SurfaceParams& q = scene.surface_params;
+  const double d0 = scene.d0();
+  R_ = q.kernel_radius * d0;
+  r_ = (q.radius > 0 ? q.radius : calibrated_radius(q.kernel_radius)) * d0;
+  max_axis_ = cov_slot_ >= 0 ? std::sqrt(q.max_stretch) : 1.0;
+  Events::get();
+}
+
+SurfaceStage::~SurfaceStage() = default;
+
+std::string SurfaceStage::describe() const {
+  char b[256];
+  const double d0 = scene_.d0();
+  std::snprintf(b, sizeof b, "surface per frame (factor %d, h %.4g m, R %.3g d0, r %.3g d0, %s)", grid_.factor(),
+                grid_.spacing(), R_ / d0, r_ / d0,
+                anisotropic() ? ("anisotropic k_r " + std::to_string(scene_.surface_params.max_stretch)).c_str()
+                              : "isotropic");
+  return b;
+}
+
+void SurfaceStage::reconstruct(const Particles& p) {
+  const Events& ev = Events::get();
+  {
+    Phase ph(ev.surface_level_set);
+    // Every owned node needs the particles within the largest kernel reach.
+    const Particles halo = dec_.gather_halo_particles(p, R_ * max_axis_);
+    level_set(p, halo);
+    grid_.fill_halo(phi_);
+  }
+  Phase ph(ev.surface_mesh);
+  extract();
+}
+
+namespace {
+
+/// Zhu & Bridson sums of one node: sum w, sum w (x_i - node), and for
+/// anisotropic kernels sum w M_i.
+template <bool Aniso>
+struct Splat {
+  static constexpr int width = Aniso ? 10 : 4;
+};
+
+/// Adds one particle (at x, metric m) to the sums of the nodes within reach.
+template <bool Aniso>
+inline void splat(const Vec3& x, const double* m, double reach, const Box3i& ob, double h, double inv_R2,
+                  std::vector<double>& acc) {
+  constexpr int W = Splat<Aniso>::width;
+  const long long nx = ob.extent(0), nxy = nx * ob.extent(1);
+  int lo[3], hi[3];
+  for (int a = 0; a < 3; ++a) {
+    lo[a] = std::max(ob.lo[a], static_cast<int>(std::ceil((x[a] - reach) / h)));
+    hi[a] = std::min(ob.hi[a] - 1, static_cast<int>(std::floor((x[a] + reach) / h)));
+    if (lo[a] > hi[a]) return;
+  }
+  for (int k = lo[2]; k <= hi[2]; ++k) {
+    const double dz = x.z - k * h;
+    for (int j = lo[1]; j <= hi[1]; ++j) {
+      const double dy = x.y - j * h;
+      const long long row = (j - ob.lo[1]) * nx + (k - ob.lo[2]) * nxy - ob.lo[0];
+      for (int i = lo[0]; i <= hi[0]; ++i) {
+        const double dx = x.x - i * h;
+        double s2;
+        if constexpr (Aniso) {
+          const double qx = m[0] * dx + m[3] * dy + m[4] * dz;
+          const double qy = m[3] * dx + m[1] * dy + m[5] * dz;
+          const double qz = m[4] * dx + m[5] * dy + m[2] * dz;
+          s2 = (qx * qx + qy * qy + qz * qz) * inv_R2;
+        } else {
+          s2 = (dx * dx + dy * dy + dz * dz) * inv_R2;
+        }
+        if (s2 >= 1) continue;
+        const double t = 1 - s2, w = t * t * t;  // Zhu & Bridson's kernel (1 - s^2)^3
+        double* a = acc.data() + W * (row + i);
+        a[0] += w;
+        a[1] += w * dx;
+        a[2] += w * dy;
+        a[3] += w * dz;
+        if constexpr (Aniso)
+          for (int q = 0; q < 6; ++q) a[4 + q] += w * m[q];
+      }
+    }
+  }
+}
+
+/// Every particle, and its mirror images in the domain walls it lies within
+/// reach of: a wall is not a free surface, so the level set must not close
+/// there. With the images the liquid continues through the wall, phi stays
+/// negative on it and the mesh ends open at the wall, perpendicular to it.
+template <bool Aniso>
+void splat_particles(const Particles& p, long cov_slot, double k_r, const Box3i& ob, double h, double R,
+                     double max_axis, const Vec3& L, std::vector<double>& acc) {
+  const double inv_R2 = 1.0 / (R * R);
+  double m[6] = {1, 1, 1, 0, 0, 0};
+  for (size_t n = 0; n < p.size(); ++n) {
+    const Vec3& x = p.position[n];
+    double axis = 1;
+    if constexpr (Aniso) {
+      double c[6];
+      for (int q = 0; q < 6; ++q) c[q] = p.attribute(cov_slot + q)[n];
+      axis = anisotropic_metric(c, k_r, m);
+    }
+    const double reach = R * std::min(axis, max_axis);
+    splat<Aniso>(x, m, reach, ob, h, inv_R2, acc);
+    // Mirror planes within reach, per axis (none when the particle is far).
+    double plane[3] = {0, 0, 0};
+    int near_mask = 0;
+    for (int a = 0; a < 3; ++a) {
+      if (x[a] < reach) plane[a] = 0, near_mask |= 1 << a;
+      else if (L[a] - x[a] < reach) plane[a] = L[a], near_mask |= 1 << a;
+    }
+    for (int sub = near_mask; sub > 0; sub = (sub - 1) & near_mask) {
+      Vec3 y = x;
+      double mm[6] = {m[0], m[1], m[2], m[3], m[4], m[5]};
+      for (int a = 0; a < 3; ++a)
+        if (sub & (1 << a)) y[a] = 2 * plane[a] - x[a];
+      if constexpr (Aniso) {
+        // The reflected metric P M P (P flips the mirrored axes): off-diagonal
+        // entries change sign when exactly one of their two axes is flipped.
+        const bool f0 = sub & 1, f1 = sub & 2, f2 = sub & 4;
+        if (f0 != f1) mm[3] = -mm[3];
+        if (f0 != f2) mm[4] = -mm[4];
+        if (f1 != f2) mm[5] = -mm[5];
+      }
+      splat<Aniso>(y, mm, reach, ob, h, inv_R2, acc);
+    }
+  }
+}
+
+}  // namespace
+
+void SurfaceStage::level_set(const Particles& own, const Particles& halo) {
+  // phi(x) = |x - xbar| - rbar with xbar, rbar the kernel-weighted averages of
+  // the particle positions and radii (Zhu & Bridson 2005, one radius r for
+  // all). Anisotropic kernels measure the distance in the weighted average
+  // metric Mbar: phi = |Mbar (x - xbar)| - r, so a sheet keeps thickness 2r
+  // across it while the kernels reach farther along it. Particles splat
+  // into the owned nodes within their reach (scatter: no neighbour search).
+  const Box3i ob = grid_.owned();
+  const bool an = anisotropic();
+  const int W = an ? Splat<true>::width : Splat<false>::width;
+  std::vector<double> acc(static_cast<size_t>(ob.volume()) * W, 0.0);
+  const double h = grid_.spacing(), k_r = scene_.surface_params.max_stretch;
+  const Vec3 L = dec_.geometry().size();
+  for (const Particles* p : {&own, &halo}) {
+    if (an) splat_particles<true>(*p, cov_slot_, k_r, ob, h, R_, max_axis_, L, acc);
+    else splat_particles<false>(*p, cov_slot_, k_r, ob, h, R_, max_axis_, L, acc);
+  }
+  // Nodes no kernel reaches are outside, at the largest value the weighted
+  // distance can take near a particle (R - r), so no spurious crossing.
+  const double far = R_ * max_axis_;
+  long long n = 0;
+  for_each(ob, [&](int i, int j, int k) {
+    const double* a = acc.data() + W * n++;
+    double v = far;
+    if (a[0] > 0) {
+      const double ex = a[1] / a[0], ey = a[2] / a[0], ez = a[3] / a[0];  // xbar - node
+      if (an) {
+        const double* m = a + 4;
+        const double qx = (m[0] * ex + m[3] * ey + m[4] * ez) / a[0];
+        const double qy = (m[3] * ex + m[1] * ey + m[5] * ez) / a[0];
+        const double qz = (m[4] * ex + m[5] * ey + m[2] * ez) / a[0];
+        v = std::sqrt(qx * qx + qy * qy + qz * qz) - r_;
+      } else {
+        v = std::sqrt(ex * ex + ey * ey + ez * ez) - r_;
+      }
+    }
+    phi_(i, j, k) = v;
+  });
+}
+
+void SurfaceStage::extract() {
+  // This rank's fine cells: nodes from its first owned one to the neighbour's
+  // first (a ghost node), or to the domain's last node.
+  const Box3i ob = grid_.owned();
+  const Index3& nc = grid_.cells();
+  int ext[6];
+  for (int a = 0; a < 3; ++a) {
+    ext[2 * a] = ob.lo[a];
+    ext[2 * a + 1] = std::min(ob.hi[a], nc[a]);
+  }
+  vtkNew<vtkImageData> img;
+  img->SetExtent(ext);
+  img->SetOrigin(0, 0, 0);  // one origin and global indices: shared nodes get equal coordinates
+  const double h = grid_.spacing();
+  img->SetSpacing(h, h, h);
+  // Flying edges orients its triangles towards decreasing values: fed -phi
+  // (positive inside) they face out of the liquid.
+  vtkNew<vtkDoubleArray> s;
+  s->SetName("phi");
+  s->SetNumberOfTuples(img->GetNumberOfPoints());
+  vtkIdType n = 0;
+  for (int k = ext[4]; k <= ext[5]; ++k)
+    for (int j = ext[2]; j <= ext[3]; ++j)
+      for (int i = ext[0]; i <= ext[1]; ++i) s->SetValue(n++, -phi_(i, j, k));  // -phi: outward triangles
+  img->GetPointData()->SetScalars(s);
+  vtkNew<vtkFlyingEdges3D> fe;
+  fe->SetInputData(img);
+  fe->SetValue(0, 0.0);
+  fe->ComputeNormalsOff();
+  fe->ComputeGradientsOff();
+  fe->ComputeScalarsOff();
+  fe->Update();
+  mesh_ = vtkSmartPointer<vtkPolyData>::New();
+  mesh_->ShallowCopy(fe->GetOutput());
+
+  // Area and the divergence-theorem volume (1/3 of the integral of x.n).
+  // Where the liquid touches a wall at x_a = L_a the mesh is open; the patch
+  // of wall it leaves (phi < 0 there) closes it and adds L_a/3 times its
+  // area. Walls at x_a = 0 add nothing (x.n = 0 on them).
+  double sums[2] = {0, 0};
+  vtkCellArray* polys = mesh_->GetPolys();
+  vtkNew<vtkIdList> ids;
+  long long tris = 0;
+  for (polys->InitTraversal(); polys->GetNextCell(ids);) {
+    if (ids->GetNumberOfIds() != 3) continue;
+    Vec3 v[3];
+    for (int c = 0; c < 3; ++c) {
+      double q[3];
+      mesh_->GetPoint(ids->GetId(c), q);
+      v[c] = {q[0], q[1], q[2]};
+    }
+    ++tris;
+    sums[0] += 0.5 * norm(cross(v[1] - v[0], v[2] - v[0]));
+    sums[1] += dot(v[0], cross(v[1], v[2])) / 6.0;
+  }
+  const Box3i cells = grid_.cells_owned();
+  for (int a = 0; a < 3; ++a) {
+    if (ob.hi[a] != nc[a] + 1) continue;  // this rank does not hold the wall x_a = L_a
+    const int b = (a + 1) % 3, c = (a + 2) % 3;
+    for (int v = cells.lo[c]; v < cells.hi[c]; ++v)
+      for (int u = cells.lo[b]; u < cells.hi[b]; ++u) {
+        // The square's corners in order, and the part with phi < 0 cut out by
+        // linear interpolation along its edges (as the mesh's rim is).
+        double f[4], pu[4] = {0, 1, 1, 0}, pv[4] = {0, 0, 1, 1};
+        for (int q = 0; q < 4; ++q) {
+          Index3 node;
+          node[a] = nc[a];
+          node[b] = u + static_cast<int>(pu[q]);
+          node[c] = v + static_cast<int>(pv[q]);
+          f[q] = phi_(node[0], node[1], node[2]);
+        }
+        double poly[8][2];
+        int m = 0;
+        for (int q = 0; q < 4; ++q) {
+          const int r = (q + 1) % 4;
+          if (f[q] < 0) poly[m][0] = pu[q], poly[m][1] = pv[q], ++m;
+          if ((f[q] < 0) != (f[r] < 0)) {
+            const double t = f[q] / (f[q] - f[r]);
+            poly[m][0] = pu[q] + t * (pu[r] - pu[q]);
+            poly[m][1] = pv[q] + t * (pv[r] - pv[q]);
+            ++m;
+          }
+        }
+        double area2 = 0;
+        for (int q = 0; q < m; ++q) area2 += poly[q][0] * poly[(q + 1) % m][1] - poly[(q + 1) % m][0] * poly[q][1];
+        sums[1] += nc[a] * h / 3.0 * 0.5 * std::abs(area2) * h * h;
+      }
+  }
+  dec_.sum(sums, 2);
+  measures_.triangles = dec_.sum(tris);
+  measures_.area = sums[0];
+  measures_.volume = sums[1];
+}
+
+}  // namespace ghostflip
