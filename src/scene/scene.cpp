@@ -437,6 +437,9 @@ Scene load_scene(const std::string& file, const std::vector<std::string>& overri
     q.removal_both = r.string(*t, "sheets", "removal", "either", {"either", "both"}) == "both";
     q.max_particles = r.integer(*t, "sheets", "max_particles", 0, 0, (1LL << 40));
   }
+  // Anisotropic surface kernels reuse the sheet stage's covariance: by
+  // default whenever that stage runs.
+  s.surface_params.anisotropic = s.thin_sheets;
   if (const toml::table* t = r.table(root, "", "surface")) {
     if (!s.surface) r.fail("surface", "only with effects = [\"surface\", ...]");
     SurfaceParams& q = s.surface_params;
@@ -518,7 +521,8 @@ std::string scene_keys_help() {
             kernel_radius  R of the Zhu-Bridson averaging kernel, units of d0, (0.5, 8] (default 2.0)
             radius       particle radius r, units of d0; 0 = calibrated so that a flat block of seeded
                          particles has its surface on its face (default 0)
-            anisotropic  kernels shaped by the sheet stage's covariance, needs "thin_sheets" (default false)
+            anisotropic  kernels shaped by the sheet stage's covariance, needs "thin_sheets"
+                         (default: true when "thin_sheets" runs)
             max_stretch  k_r, the largest eigenvalue ratio an anisotropic kernel follows (default 4)
             write_level_set  the surface-grid level set into the HDF5 frames (default false)
   [output]  folder       output folder (default out/<name>)

@@ -62,7 +62,7 @@ struct SurfaceParams {
   int factor = 2;                ///< surface cells per FLIP cell and axis (the paper: 256^3 over 128^3)
   double kernel_radius = 2.0;    ///< R of the averaging kernel, units of d0
   double radius = 0;             ///< particle radius r, units of d0; 0: calibrated so a flat block's surface lies on its face
-  bool anisotropic = false;      ///< kernels shaped by the sheet stage's covariance (Yu & Turk style; needs thin_sheets)
+  bool anisotropic = false;      ///< kernels shaped by the sheet stage's covariance (Yu & Turk style; needs thin_sheets; default: whether thin_sheets runs)
   double max_stretch = 4.0;      ///< k_r: largest ratio of covariance eigenvalues the kernel follows
   bool write_level_set = false;  ///< the surface-grid level set into the HDF5 frames
 };

@@ -40,7 +40,7 @@ case("missing_domain", scene_file("nodomain", "name = \"x\"\n[[fluid.block]]\nmi
 # A fluid block entirely inside a solid box gives no particle and no liquid cell.
 case("zero_liquid", base, ["solid.box=[{min=[0.0,0.0,0.0],max=[0.5,0.75,1.0]}]"], ["key 'fluid'", "zero liquid cells"])
 case("unknown_effect", base, ['effects=["foam"]'], ["key 'effects'", "\"thin_sheets\""])
-case("sheets_without_effect", base, ["sheets.alpha2=0.3"], ["key 'sheets'", "thin_sheets"])
+case("sheets_without_effect", base, ["effects=[]", "sheets.alpha2=0.3"], ["key 'sheets'", "thin_sheets"])
 case("moving_without_effect", base, ['solid.box=[{min=[0.5,0.0,0.4],max=[0.6,0.3,0.6],angular_velocity=[0.0,1.0,0.0]}]'],
      ["key 'solid.box[0]'", "moving_solids"])
 case("moving_effect_nothing_moves", base, ['effects=["moving_solids"]'], ["key 'effects'", "no solid that moves"])
@@ -50,7 +50,7 @@ case("keyframes_out_of_order", base, ['effects=["moving_solids"]',
 case("unknown_profile", base, ["profile=huge"], ["key 'profile'", "[profiles.huge]"])
 case("anisotropic_surface_without_sheets", base, ['effects=["surface"]', "surface.anisotropic=true"],
      ["key 'surface.anisotropic'", "\"thin_sheets\""])
-case("surface_table_without_effect", base, ["surface.factor=2"], ["key 'surface'", "effects = [\"surface\""])
+case("surface_table_without_effect", base, ["effects=[]", "surface.factor=2"], ["key 'surface'", "effects = [\"surface\""])
 case("surface_factor_range", base, ['effects=["surface"]', "surface.factor=0"], ["key 'surface.factor'", "[1, 8]"])
 case("ghost_without_sheets", base, ['effects=["ghost_mass"]'], ["key 'effects'", "\"ghost_mass\" needs effect \"thin_sheets\""])
 case("sheet_alpha_range", base, ['effects=["thin_sheets"]', "sheets.alpha7=0.9"], ["key 'sheets.alpha7'"])

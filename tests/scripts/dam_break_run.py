@@ -7,7 +7,7 @@ import gftest
 args = gftest.parse_args()
 out = gftest.fresh_dir(os.path.join(args.work, f"dam_break_np_{args.ranks}"))
 gftest.run(args, args.ranks, os.path.join(args.scenes, "dam_break.toml"),
-           [f"output.folder={out}", "domain.cells=[24,24,24]", "time.end=0.1", "time.fps=50"],
+           [f"output.folder={out}", "effects=[]", "domain.cells=[24,24,24]", "time.end=0.1", "time.fps=50"],
            ["-pressure_ksp_rtol", "1e-10"])
 rows = gftest.read_stats(out)
 c = gftest.Checks()

@@ -13,7 +13,7 @@ out = gftest.fresh_dir(os.path.join(args.work, "diverged"))
 scene = os.path.join(args.scenes, "dam_break.toml")
 # One CG iteration cannot reach rtol 1e-12: the first solve ends DIVERGED_ITS,
 # after frame 0 (the initial state) was written.
-r = gftest.run(args, 2, scene, [f"output.folder={out}", "domain.cells=[16,16,16]", "time.end=0.2", "time.fps=100"],
+r = gftest.run(args, 2, scene, [f"output.folder={out}", "effects=[]", "domain.cells=[16,16,16]", "time.end=0.2", "time.fps=100"],
                ["-pressure_ksp_max_it", "1", "-pressure_ksp_rtol", "1e-12"], check=False)
 c = gftest.Checks()
 c.check(r.returncode == 3, f"exit status 3 (got {r.returncode})")

@@ -1,8 +1,10 @@
 """A stage the scene does not name costs nothing: the 24^3 dam break for 0.1 s
-on 1 rank without effects and with effects = ["thin_sheets", "ghost_mass"].
-Without them, -log_view has no sheet or ghost-mass event, the frames no such
-field, and the peak resident memory per particle (from /usr/bin/time) is
-lower; with them all three are there."""
+on 1 rank without effects and with effects = ["thin_sheets", "ghost_mass",
+"surface"]. Without them, -log_view has no sheet, ghost-mass or surface
+event, the frames no such field, the folder no surface file, and the peak
+resident memory per particle (from /usr/bin/time) is lower; with them all are
+there (and the sheet stage's covariance, kept for the surface, stays out of
+the frames)."""
 import glob
 import os
 import subprocess
@@ -15,7 +17,7 @@ args = gftest.parse_args()
 c = gftest.Checks()
 scene = os.path.join(args.scenes, "dam_break.toml")
 result = {}
-for label, effects in (("plain", "[]"), ("effects", '["thin_sheets","ghost_mass"]')):
+for label, effects in (("plain", "[]"), ("effects", '["thin_sheets","ghost_mass","surface"]')):
     out = gftest.fresh_dir(os.path.join(args.work, "effects_cost_" + label))
     log = os.path.join(out + ".log_view")
     mem = os.path.join(out + ".rss")
@@ -31,10 +33,14 @@ for label, effects in (("plain", "[]"), ("effects", '["thin_sheets","ghost_mass"
         fields = set(h["particles"].keys())
         n = h["particles/id"].shape[0]
     rss = int(open(mem).read().split()[-1]) * 1024
+    c.check(os.path.exists(os.path.join(out, "surface.pvd")) == (label == "effects"),
+            f"{label}: surface.pvd {'written' if label == 'effects' else 'absent'}")
+    c.check(not any(f.startswith("covariance") for f in fields), f"{label}: no covariance fields in the frames")
     result[label] = (events, fields, rss / n)
 if len(result) == 2:
     (ev0, f0, b0), (ev1, f1, b1) = result["plain"], result["effects"]
-    stage_events = {"gfSheetCovariance", "gfSheetCandidates", "gfSheetRemoval", "gfGhostMass"}
+    stage_events = {"gfSheetCovariance", "gfSheetCandidates", "gfSheetRemoval", "gfGhostMass", "gfSurfaceLevelSet",
+                    "gfSurfaceMesh", "gfSurfaceWrite"}
     stage_fields = {"thin", "sigma_ratio", "inserted", "source_a", "source_b", "share_a", "ghost_mass"}
     c.check(not (ev0 & stage_events), f"plain: no stage events in -log_view ({sorted(ev0 & stage_events)})")
     c.check(stage_events <= ev1, f"effects: the stage events are logged ({sorted(stage_events - ev1)} missing)")

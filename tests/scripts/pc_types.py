@@ -12,7 +12,7 @@ c = gftest.Checks()
 ke = {}
 for pc in ("bjacobi", "jacobi", "gamg", "hypre", "mg"):
     out = gftest.fresh_dir(os.path.join(args.work, f"pc_{pc}"))
-    r = gftest.run(args, 2, scene, [f"output.folder={out}", "domain.cells=[16,16,16]", "time.end=0.1", "time.fps=10",
+    r = gftest.run(args, 2, scene, [f"output.folder={out}", "effects=[]", "domain.cells=[16,16,16]", "time.end=0.1", "time.fps=10",
                                     "output.frames=false"],
                    ["-pressure_pc_type", pc, "-pressure_ksp_rtol", "1e-9", "-pressure_ksp_max_it", "5000"], check=False)
     c.check(r.returncode == 0, f"{pc}: exit status {r.returncode}")
