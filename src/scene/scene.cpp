@@ -376,6 +376,9 @@ Scene load_scene(const std::string& file, const std::vector<std::string>& overri
         if (key.time < 0) r.fail(q + ".time", "is required (a time >= 0, s)");
         key.offset = r.vec3(*k, q, "offset", &zero, -1e3, 1e3);
         key.angle = r.number(*k, q, "angle", 0.0, -1e6, 1e6, false) * M_PI / 180;  // degrees in the file
+        key.axis = r.vec3(*k, q, "axis", &sb.axis, -1e3, 1e3);
+        if (norm(key.axis) <= 0) r.fail(q + ".axis", "a non-zero vector", k->get("axis"));
+        key.axis = (1.0 / norm(key.axis)) * key.axis;
         if (!sb.keyframes.empty() && !(key.time > sb.keyframes.back().time))
           r.fail(q + ".time", "later than the keyframe before", k->get("time"));
         sb.keyframes.push_back(key);
@@ -502,7 +505,9 @@ std::string scene_keys_help() {
   [[fluid.block]]  min, max, velocity   a box of liquid
   [[fluid.sphere]] center, radius, velocity   a ball of liquid
   [[solid.box]]    min, max, velocity, angular_velocity (rad/s), pivot (default the centre),
-                   or keyframes = [{time, offset, angle (degrees)}, ...] about axis (default [0,1,0])
+                   or keyframes = [{time, offset, angle (degrees), axis}, ...]; a keyframe's axis
+                   defaults to the box's axis (default [0,1,0]); between keyframes of different
+                   axes the orientation turns the shortest way at a constant rate
                    a solid box; it moves only with effect "moving_solids"
   [[solid.sphere]] center, radius, velocity   a solid sphere; moves only with "moving_solids"
   effects                stages to run: "thin_sheets", "ghost_mass" (needs thin_sheets), "moving_solids",

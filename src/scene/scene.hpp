@@ -25,14 +25,17 @@ struct FluidSphere { Vec3 center; double radius = 0; Vec3 velocity; };
 struct SolidKeyframe {
   double time = 0;
   Vec3 offset;        ///< translation from the t = 0 placement (m)
-  double angle = 0;   ///< rotation about the box's `axis` through its pivot (radians)
+  double angle = 0;   ///< rotation about `axis` through the box's pivot (radians)
+  Vec3 axis{0, 1, 0}; ///< unit vector; default the box's `axis`
 };
 struct SolidBox {
   Vec3 lo, hi;
   Vec3 velocity, angular_velocity, pivot;
-  /// Instead of velocity/angular_velocity: a keyframed path, linear between
-  /// keyframes (held before the first and after the last), rotating about
-  /// `axis` (unit vector).
+  /// Instead of velocity/angular_velocity: a keyframed path (held before the
+  /// first and after the last keyframe): the offset linear between keyframes;
+  /// the orientation, R(axis, angle) of each keyframe, linear in the angle
+  /// where two keyframes share an axis (several turns possible), else the
+  /// shortest rotation between them at constant rate (slerp).
   std::vector<SolidKeyframe> keyframes;
   Vec3 axis{0, 1, 0};
 };

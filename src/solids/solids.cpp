@@ -31,6 +31,31 @@ Vec3 rotate(const Vec3& v, const Vec3& k, double angle) {
   const double c = std::cos(angle), s = std::sin(angle);
   return c * v + s * cross(k, v) + (1 - c) * dot(k, v) * k;
 }
+
+/// Unit quaternions (w, v) for keyframe orientations.
+struct Quat {
+  double w = 1;
+  Vec3 v;
+  static Quat axis_angle(const Vec3& k, double a) { return {std::cos(a / 2), std::sin(a / 2) * k}; }
+  Quat conj() const { return {w, -1.0 * v}; }
+  Quat operator*(const Quat& b) const { return {w * b.w - dot(v, b.v), w * b.v + b.w * v + cross(v, b.v)}; }
+  /// The rotation as (unit axis, angle in [0, 2 pi)).
+  std::pair<Vec3, double> to_axis_angle() const {
+    const double s = norm(v);
+    if (s < 1e-300) return {Vec3{0, 1, 0}, 0.0};
+    return {(1.0 / s) * v, 2 * std::atan2(s, w)};
+  }
+};
+
+/// Rotation taking keyframe f0's orientation to f1's, the shortest way:
+/// world axis and angle in [0, pi].
+std::pair<Vec3, double> relative_rotation(const SolidKeyframe& f0, const SolidKeyframe& f1) {
+  Quat r = Quat::axis_angle(f1.axis, f1.angle) * Quat::axis_angle(f0.axis, f0.angle).conj();
+  if (r.w < 0) r = {-r.w, -1.0 * r.v};
+  return r.to_axis_angle();
+}
+
+bool same_axis(const SolidKeyframe& a, const SolidKeyframe& b) { return norm(a.axis - b.axis) < 1e-12; }
 }  // namespace
 
 SolidGeometry::Motion SolidGeometry::motion(const SolidBox& b, double t) {
@@ -38,21 +63,29 @@ SolidGeometry::Motion SolidGeometry::motion(const SolidBox& b, double t) {
   Motion m;
   if (!b.keyframes.empty()) {
     const auto& f = b.keyframes;
-    m.axis = b.axis;
-    if (t <= f.front().time || f.size() == 1) {
-      m.translation = f.front().offset;
-      m.angle = f.front().angle;
-    } else if (t >= f.back().time) {
-      m.translation = f.back().offset;
-      m.angle = f.back().angle;
-    } else {
-      size_t i = 1;
-      while (f[i].time < t) ++i;
-      const double span = f[i].time - f[i - 1].time, s = (t - f[i - 1].time) / span;
-      m.translation = f[i - 1].offset + s * (f[i].offset - f[i - 1].offset);
-      m.angle = f[i - 1].angle + s * (f[i].angle - f[i - 1].angle);
-      m.velocity = (1.0 / span) * (f[i].offset - f[i - 1].offset);
-      m.angular_velocity = ((f[i].angle - f[i - 1].angle) / span) * b.axis;
+    if (t <= f.front().time || f.size() == 1 || t >= f.back().time) {
+      const SolidKeyframe& k = t >= f.back().time ? f.back() : f.front();
+      m.translation = k.offset;
+      m.axis = k.axis;
+      m.angle = k.angle;
+      return m;
+    }
+    size_t i = 1;
+    while (f[i].time < t) ++i;
+    const SolidKeyframe &f0 = f[i - 1], &f1 = f[i];
+    const double span = f1.time - f0.time, s = (t - f0.time) / span;
+    m.translation = f0.offset + s * (f1.offset - f0.offset);
+    m.velocity = (1.0 / span) * (f1.offset - f0.offset);
+    if (same_axis(f0, f1)) {  // linear in the angle: turns of any size
+      m.axis = f0.axis;
+      m.angle = f0.angle + s * (f1.angle - f0.angle);
+      m.angular_velocity = ((f1.angle - f0.angle) / span) * f0.axis;
+    } else {  // slerp: q(t) = R(u, s theta) q0, angular velocity theta / span about u
+      const auto [u, theta] = relative_rotation(f0, f1);
+      const auto [k, a] = (Quat::axis_angle(u, s * theta) * Quat::axis_angle(f0.axis, f0.angle)).to_axis_angle();
+      m.axis = k;
+      m.angle = a;
+      m.angular_velocity = (theta / span) * u;
     }
     return m;
   }
@@ -200,7 +233,8 @@ double SolidGeometry::max_speed() const {
     for (size_t i = 1; i < b.keyframes.size(); ++i) {  // the fastest keyframe segment
       const auto &f0 = b.keyframes[i - 1], &f1 = b.keyframes[i];
       const double span = f1.time - f0.time;
-      vmax = std::max(vmax, norm(f1.offset - f0.offset) / span + std::abs(f1.angle - f0.angle) / span * r);
+      const double turn = same_axis(f0, f1) ? std::abs(f1.angle - f0.angle) : relative_rotation(f0, f1).second;
+      vmax = std::max(vmax, norm(f1.offset - f0.offset) / span + turn / span * r);
     }
   }
   for (const auto& s : spheres_) vmax = std::max(vmax, norm(s.velocity));

@@ -81,12 +81,11 @@ SurfaceStage::SurfaceStage(const Scene& scene, const Decomposition& dec, long co
 SurfaceStage::~SurfaceStage() = default;
 
 std::string SurfaceStage::describe() const {
-  char b[256];
+  char b[256], kind[64] = "isotropic";
+  if (anisotropic()) std::snprintf(kind, sizeof kind, "anisotropic k_r %g", scene_.surface_params.max_stretch);
   const double d0 = scene_.d0();
   std::snprintf(b, sizeof b, "surface per frame (factor %d, h %.4g m, R %.3g d0, r %.3g d0, %s)", grid_.factor(),
-                grid_.spacing(), R_ / d0, r_ / d0,
-                anisotropic() ? ("anisotropic k_r " + std::to_string(scene_.surface_params.max_stretch)).c_str()
-                              : "isotropic");
+                grid_.spacing(), R_ / d0, r_ / d0, kind);
   return b;
 }
 

@@ -190,6 +190,41 @@ TEST(MovingSolidBoundary, SolidVelocityDrivesTheFlow) {
   PetscOptionsClearValue(nullptr, "-pressure_ksp_rtol");
 }
 
+TEST(Solids, KeyframesOfDifferentAxesTurnTheShortestWay) {
+  // A bar 0.2 m long in x, keyframed from R(z, 90 deg) (lying along y) to
+  // R(x, 90 deg) (along x) in 1 s. The rotation between them, R(x, 90)
+  // R(z, -90), is 120 deg about (1, 1, -1)/sqrt(3) (unit quaternions
+  // (1 + i)/sqrt2 (1 - k)/sqrt2 = (1 + i + j - k)/2, as ik = -j): the angular velocity is
+  // constant, 2 pi/3 rad/s about that axis, and the bar ends along x.
+  const Scene s = test::scene_from_text(test::box_scene_text(
+      "keys", 16, "[1.0, 0.25, 1.0]", "effects = [\"moving_solids\"]",
+      "[[solid.box]]\nmin = [0.4, 0.475, 0.475]\nmax = [0.6, 0.525, 0.525]\n"
+      "keyframes = [{time = 0.0, angle = 90.0, axis = [0.0, 0.0, 1.0]}, "
+      "{time = 1.0, angle = 90.0, axis = [1.0, 0.0, 0.0]}]\n"));
+  SolidGeometry g(s);
+  const Vec3 c{0.5, 0.5, 0.5};
+  const double r3 = 1 / std::sqrt(3.0), w = 2 * M_PI / 3;
+  const Vec3 u{r3, r3, -r3};
+  g.set_time(0.0);
+  EXPECT_LT(g.solid_distance(c + Vec3{0, 0.09, 0}), 0);  // along y at the start
+  EXPECT_GT(g.solid_distance(c + Vec3{0.09, 0, 0}), 0);
+  for (double t : {0.25, 0.5, 0.75}) {
+    g.set_time(t);
+    // v = omega x (x - c): from two probes, omega (the pivot does not move).
+    const double d = 0.01;
+    const Vec3 vx = g.velocity(c + Vec3{d, 0, 0}), vy = g.velocity(c + Vec3{0, d, 0});
+    // omega x e_x = (0, w_z, -w_y), omega x e_y = (-w_z, 0, w_x)
+    const Vec3 om{vy.z / d, -vx.z / d, vx.y / d};
+    EXPECT_NEAR(om.x, w * u.x, 1e-12) << "t " << t;
+    EXPECT_NEAR(om.y, w * u.y, 1e-12) << "t " << t;
+    EXPECT_NEAR(om.z, w * u.z, 1e-12) << "t " << t;
+  }
+  g.set_time(1.0);
+  EXPECT_LT(g.solid_distance(c + Vec3{0.09, 0, 0}), 0);  // along x at the end
+  EXPECT_GT(g.solid_distance(c + Vec3{0, 0.09, 0}), 0);
+  EXPECT_GT(g.solid_distance(c + Vec3{0, 0, 0.09}), 0);
+}
+
 TEST(Solids, KeyframedBoxFollowsItsPath) {
   // A 0.2 m cube keyframed from rest to 0.2 m along x and 90 degrees about y
   // in 1 s: halfway it is 0.1 m on and turned 45 degrees, moving at 0.2 m/s
