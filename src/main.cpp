@@ -27,8 +27,10 @@ namespace {
 const char* kUsage =
     "usage: mpirun -n N ghostflip SCENE.toml [key=value ...] [PETSc options]\n"
     "\n"
-    "Runs the FLIP simulation of SCENE.toml and writes frames (HDF5 + XDMF for ParaView)\n"
-    "and stats.csv to the scene's output folder (default out/<name>).\n"
+    "Runs the FLIP simulation of SCENE.toml and writes frames (HDF5 + XDMF for ParaView),\n"
+    "with effect \"surface\" the liquid's surface meshes (surface.pvd, VTK), and stats.csv\n"
+    "to the scene's output folder (default out/<name>). The scene's effects pick the stages:\n"
+    "effects=[\"thin_sheets\",\"ghost_mass\",\"moving_solids\",\"surface\"] (see --help-scene).\n"
     "\n"
     "  key=value        override a scene key by its dotted path, e.g. time.end=0.5\n"
     "                   domain.cells=[64,64,64] flip.kernel=sharp (values are TOML;\n"
@@ -95,7 +97,7 @@ int run(const Args& args, int rank) {
     std::printf("  output: %s\n", scene.output_folder.c_str());
     std::fflush(stdout);
   }
-  std::unique_ptr<FrameWriter> writer = std::make_unique<FrameWriter>(scene, dec, sim.stage_stat_names());
+  std::unique_ptr<FrameWriter> writer = std::make_unique<FrameWriter>(scene, dec, sim.stage_stat_names(), sim.pipeline());
 
   const int frames = std::max(1, static_cast<int>(std::ceil(scene.end_time * scene.fps - 1e-9)));
   const auto t_start = std::chrono::steady_clock::now();
@@ -112,7 +114,7 @@ int run(const Args& args, int rank) {
     return r;
   };
   std::unique_ptr<SurfaceWriter> surface_writer;
-  if (sim.surface() && scene.write_frames) surface_writer = std::make_unique<SurfaceWriter>(scene, dec);
+  if (sim.surface() && scene.write_frames) surface_writer = std::make_unique<SurfaceWriter>(scene, dec, sim.pipeline());
   // A written frame: the surface first (its level set may go into the HDF5 file).
   auto write_frame = [&](int frame, double t) {
     if (!scene.write_frames) return;

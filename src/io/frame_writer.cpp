@@ -104,8 +104,9 @@ const char* FrameWriter::stats_header() {
          "wall_seconds";
 }
 
-FrameWriter::FrameWriter(const Scene& scene, const Decomposition& dec, const std::vector<std::string>& extra_columns)
-    : scene_(scene), dec_(dec), folder_(scene.output_folder) {
+FrameWriter::FrameWriter(const Scene& scene, const Decomposition& dec, const std::vector<std::string>& extra_columns,
+                         const std::string& pipeline)
+    : scene_(scene), dec_(dec), folder_(scene.output_folder), pipeline_(pipeline) {
   int ok = 1;
   std::string err;
   if (dec.rank() == 0) {
@@ -118,6 +119,7 @@ FrameWriter::FrameWriter(const Scene& scene, const Decomposition& dec, const std
         if (ours) fs::remove(e.path());
       }
       std::ofstream csv(folder_ + "/stats.csv");
+      if (!pipeline.empty()) csv << "# " << scene.name << ": pipeline: " << pipeline << "\n";
       csv << stats_header();
       for (const auto& c : extra_columns) csv << "," << c;
       csv << "\n";

@@ -23,8 +23,10 @@ class FrameWriter {
  public:
   /// Collective. Prepares the output folder: creates it, removes the files of
   /// an earlier run of this writer there (frame_*.h5, *.xmf, stats.csv).
-  /// extra_columns: stats.csv columns of the stages, after the core ones.
-  FrameWriter(const Scene& scene, const Decomposition& dec, const std::vector<std::string>& extra_columns = {});
+  /// extra_columns: stats.csv columns of the stages, after the core ones;
+  /// pipeline: Simulation::pipeline(), the first line of stats.csv (a '#' comment).
+  FrameWriter(const Scene& scene, const Decomposition& dec, const std::vector<std::string>& extra_columns = {},
+              const std::string& pipeline = "");
 
   /// Writes frame `frame` at time t. Collective.
   void write(const Simulation& sim, int frame, double t);

@@ -1,6 +1,9 @@
 #include "src/io/surface_writer.hpp"
 
+#include <vtkFieldData.h>
+#include <vtkNew.h>
 #include <vtkPolyData.h>
+#include <vtkStringArray.h>
 #include <vtkSmartPointer.h>
 #include <vtkXMLPolyDataWriter.h>
 
@@ -30,8 +33,10 @@ void write_atomically(const std::string& path, const std::string& text) {
 
 }  // namespace
 
-SurfaceWriter::SurfaceWriter(const Scene& scene, const Decomposition& dec)
-    : dec_(dec), folder_(scene.output_folder) {
+SurfaceWriter::SurfaceWriter(const Scene& scene, const Decomposition& dec, const std::string& pipeline)
+    : dec_(dec), folder_(scene.output_folder), pipeline_(pipeline) {
+  // As an XML comment: "--" may not appear inside one.
+  for (size_t at = pipeline_.find("--"); at != std::string::npos; at = pipeline_.find("--")) pipeline_.replace(at, 2, "- ");
   int ok = 1;
   std::string err;
   if (dec.rank() == 0) {
@@ -60,8 +65,18 @@ void SurfaceWriter::write(const SurfaceStage& surface, int frame, double t) {
     std::snprintf(b, sizeof b, "surface/%s_%d.vtp", base, r);
     return std::string(b);
   };
+  // The piece with the pipeline as field data (a shallow copy: the stage's
+  // mesh stays as it is).
+  vtkNew<vtkPolyData> piece;
+  piece->ShallowCopy(surface.mesh());
+  vtkNew<vtkFieldData> fd;
+  vtkNew<vtkStringArray> pipe;
+  pipe->SetName("pipeline");
+  pipe->InsertNextValue(pipeline_);
+  fd->AddArray(pipe);
+  piece->SetFieldData(fd);
   vtkNew<vtkXMLPolyDataWriter> w;
-  w->SetInputData(surface.mesh());
+  w->SetInputData(piece);
   w->SetFileName((folder_ + "/" + piece_name(dec_.rank())).c_str());
   w->SetDataModeToAppended();
   w->EncodeAppendedDataOff();  // raw binary, zlib-compressed (VTK's default compressor)
@@ -76,7 +91,8 @@ void SurfaceWriter::write(const SurfaceStage& surface, int frame, double t) {
   if (dec_.rank() == 0) {
     try {
       std::ostringstream x;
-      x << "<?xml version=\"1.0\"?>\n<VTKFile type=\"PPolyData\" version=\"0.1\" byte_order=\"LittleEndian\">\n"
+      x << "<?xml version=\"1.0\"?>\n<!-- pipeline: " << pipeline_ << " -->\n"
+        << "<VTKFile type=\"PPolyData\" version=\"0.1\" byte_order=\"LittleEndian\">\n"
         << "  <PPolyData GhostLevel=\"0\">\n    <PPoints>\n"
         << "      <PDataArray type=\"Float32\" Name=\"Points\" NumberOfComponents=\"3\"/>\n    </PPoints>\n";
       for (int r = 0; r < dec_.size(); ++r) x << "    <Piece Source=\"" << piece_name(r) << "\"/>\n";
@@ -85,7 +101,8 @@ void SurfaceWriter::write(const SurfaceStage& surface, int frame, double t) {
       frames_.emplace_back(t, pvtp);
       std::ostringstream s;
       s.precision(17);
-      s << "<?xml version=\"1.0\"?>\n<VTKFile type=\"Collection\" version=\"0.1\">\n  <Collection>\n";
+      s << "<?xml version=\"1.0\"?>\n<!-- pipeline: " << pipeline_ << " -->\n"
+        << "<VTKFile type=\"Collection\" version=\"0.1\">\n  <Collection>\n";
       for (const auto& [time, file] : frames_)
         s << "    <DataSet timestep=\"" << time << "\" part=\"0\" file=\"" << file << "\"/>\n";
       s << "  </Collection>\n</VTKFile>\n";

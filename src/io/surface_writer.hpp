@@ -16,13 +16,14 @@ namespace ghostflip {
 class SurfaceWriter {
  public:
   /// Collective. Removes the surface files of an earlier run in the folder.
-  SurfaceWriter(const Scene& scene, const Decomposition& dec);
+  /// pipeline: Simulation::pipeline(), stored in every surface file.
+  SurfaceWriter(const Scene& scene, const Decomposition& dec, const std::string& pipeline);
   /// Writes the stage's last mesh as frame `frame` at time t. Collective.
   void write(const SurfaceStage& surface, int frame, double t);
 
  private:
   const Decomposition& dec_;
-  std::string folder_;
+  std::string folder_, pipeline_;
   std::vector<std::pair<double, std::string>> frames_;  ///< (time, .pvtp name)
 };
 

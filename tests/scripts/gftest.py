@@ -39,8 +39,9 @@ def fresh_dir(path):
 
 
 def read_stats(folder):
+    """The rows; the '#' line before the header (the pipeline) is skipped."""
     with open(os.path.join(folder, "stats.csv")) as f:
-        return list(csv.DictReader(f))
+        return list(csv.DictReader(l for l in f if not l.startswith("#")))
 
 
 class Checks:

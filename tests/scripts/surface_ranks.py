@@ -12,6 +12,8 @@ effects = ["surface"] and the level set written, on 1 and 4 ranks.
   so the measures differ by far less (printed)."""
 import os
 import re
+import shutil
+import subprocess
 
 import h5py
 import numpy as np
@@ -33,6 +35,11 @@ c.check(len(rows[1]) == 7, f"7 stats rows (frames 0..6), got {len(rows[1])}")
 
 for n, folder in out.items():
     pvd = open(os.path.join(folder, "surface.pvd")).read()
+    first = open(os.path.join(folder, "stats.csv")).readline()
+    piece = open(os.path.join(folder, "surface", "surface_00000_0.vtp"), "rb").read(4096)
+    c.check(first.startswith("# sphere_drop: pipeline: [") and "surface per frame" in first and
+            "<!-- pipeline: [" in pvd and b'Name="pipeline"' in piece,
+            f"np {n}: the pipeline is in stats.csv, surface.pvd and the pieces' field data")
     files = re.findall(r'file="([^"]+)"', pvd)
     c.check(len(files) == len(rows[n]), f"np {n}: surface.pvd lists {len(files)} frames")
     for f in files:
@@ -63,4 +70,30 @@ for a, b in zip(rows[1], rows[4]):
         worst = max(worst, rel)
         c.check(rel <= 1e-3, f"frame {a['frame']}: {k} {x:.6g} (1 rank) vs {y:.6g} (4 ranks), rel {rel:.1e} <= 1e-3")
 print(f"largest relative difference of area or volume, 1 vs 4 ranks: {worst:.2e}")
+
+# ParaView, where installed, opens the series and the last frame has the
+# triangles stats.csv counts (4 pieces assembled).
+probe = """
+import sys
+from paraview.simple import PVDReader, MergeBlocks, servermanager
+r = PVDReader(FileName=sys.argv[1])
+r.UpdatePipelineInformation()
+m = MergeBlocks(Input=r)
+m.UpdatePipeline(float(sys.argv[2]))
+print('CELLS', servermanager.Fetch(m).GetNumberOfCells())
+"""
+if shutil.which("pvbatch") and subprocess.run(["pvbatch", "-c", "import paraview.simple"], capture_output=True,
+                                              timeout=120).returncode == 0:
+    script = os.path.join(args.work, "pv_surface_probe.py")
+    with open(script, "w") as f:
+        f.write(probe)
+    last = rows[4][-1]
+    r = subprocess.run(["pvbatch", script, os.path.abspath(os.path.join(out[4], "surface.pvd")), last["time"]],
+                       capture_output=True, text=True, timeout=300)
+    cells = [l for l in r.stdout.splitlines() if l.startswith("CELLS")]
+    c.check(bool(cells) and int(cells[-1].split()[1]) == int(float(last["surface_triangles"])),
+            f"ParaView reads the last surface frame: {cells[-1] if cells else r.stderr[-300:]} "
+            f"(stats: {last['surface_triangles']})")
+else:
+    print("note: ParaView (pvbatch) not installed; the ParaView check was skipped")
 c.finish()
