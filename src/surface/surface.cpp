@@ -158,11 +158,11 @@ inline void splat(const Vec3& x, const double* m, double reach, const Box3i& ob,
 /// there. With the images the liquid continues through the wall, phi stays
 /// negative on it and the mesh ends open at the wall, perpendicular to it.
 template <bool Aniso>
-void splat_particles(const Particles& p, long cov_slot, double k_r, const Box3i& ob, double h, double R,
-                     double max_axis, const Vec3& L, std::vector<double>& acc) {
+void splat_particles(const Particles& p, const std::vector<unsigned>& which, long cov_slot, double k_r,
+                     const Box3i& ob, double h, double R, double max_axis, const Vec3& L, std::vector<double>& acc) {
   const double inv_R2 = 1.0 / (R * R);
   double m[6] = {1, 1, 1, 0, 0, 0};
-  for (size_t n = 0; n < p.size(); ++n) {
+  for (const unsigned n : which) {
     const Vec3& x = p.position[n];
     double axis = 1;
     if constexpr (Aniso) {
@@ -206,37 +206,69 @@ void SurfaceStage::level_set(const Particles& own, const Particles& halo) {
   // metric Mbar: phi = |Mbar (x - xbar)| - r, so a sheet keeps thickness 2r
   // across it while the kernels reach farther along it. Particles splat
   // into the owned nodes within their reach (scatter: no neighbour search).
+  //
+  // The sums take 4 doubles per node (10 anisotropic); they are made slab by
+  // slab of kSlab node planes, so they never take more than a slab's worth
+  // (the rank's whole block would need 5 to 10 times the level set itself).
+  // Each particle is binned once to the slabs its reach (and that of its
+  // image in a z wall) overlaps; one touching two slabs is splatted twice,
+  // each time clipped to the slab.
+  constexpr int kSlab = 32;
   const Box3i ob = grid_.owned();
   const bool an = anisotropic();
   const int W = an ? Splat<true>::width : Splat<false>::width;
-  std::vector<double> acc(static_cast<size_t>(ob.volume()) * W, 0.0);
   const double h = grid_.spacing(), k_r = scene_.surface_params.max_stretch;
   const Vec3 L = dec_.geometry().size();
-  for (const Particles* p : {&own, &halo}) {
-    if (an) splat_particles<true>(*p, cov_slot_, k_r, ob, h, R_, max_axis_, L, acc);
-    else splat_particles<false>(*p, cov_slot_, k_r, ob, h, R_, max_axis_, L, acc);
+  const double reach = R_ * max_axis_;
+  const int slabs = (ob.extent(2) + kSlab - 1) / kSlab;
+  const Particles* sets[2] = {&own, &halo};
+  std::vector<std::vector<unsigned>> bins[2];
+  for (int q = 0; q < 2; ++q) {
+    bins[q].resize(slabs);
+    const Particles& p = *sets[q];
+    for (size_t n = 0; n < p.size(); ++n) {
+      const double z = p.position[n].z;
+      double lo = z - reach, hi = z + reach;
+      if (z < reach) lo = -z - reach;                    // its image in z = 0
+      if (L.z - z < reach) hi = 2 * L.z - z + reach;     // in z = L
+      const int k0 = std::max(ob.lo[2], static_cast<int>(std::ceil(lo / h)));
+      const int k1 = std::min(ob.hi[2] - 1, static_cast<int>(std::floor(hi / h)));
+      for (int b = (k0 - ob.lo[2]) / kSlab; k0 <= k1 && b <= (k1 - ob.lo[2]) / kSlab; ++b)
+        bins[q][b].push_back(static_cast<unsigned>(n));
+    }
   }
   // Nodes no kernel reaches are outside, at the largest value the weighted
   // distance can take near a particle (R - r), so no spurious crossing.
   const double far = R_ * max_axis_;
-  long long n = 0;
-  for_each(ob, [&](int i, int j, int k) {
-    const double* a = acc.data() + W * n++;
-    double v = far;
-    if (a[0] > 0) {
-      const double ex = a[1] / a[0], ey = a[2] / a[0], ez = a[3] / a[0];  // xbar - node
-      if (an) {
-        const double* m = a + 4;
-        const double qx = (m[0] * ex + m[3] * ey + m[4] * ez) / a[0];
-        const double qy = (m[3] * ex + m[1] * ey + m[5] * ez) / a[0];
-        const double qz = (m[4] * ex + m[5] * ey + m[2] * ez) / a[0];
-        v = std::sqrt(qx * qx + qy * qy + qz * qz) - r_;
-      } else {
-        v = std::sqrt(ex * ex + ey * ey + ez * ez) - r_;
-      }
+  std::vector<double> acc;
+  for (int b = 0; b < slabs; ++b) {
+    Box3i box = ob;
+    box.lo[2] = ob.lo[2] + b * kSlab;
+    box.hi[2] = std::min(ob.hi[2], box.lo[2] + kSlab);
+    acc.assign(static_cast<size_t>(box.volume()) * W, 0.0);
+    for (int q = 0; q < 2; ++q) {
+      if (an) splat_particles<true>(*sets[q], bins[q][b], cov_slot_, k_r, box, h, R_, max_axis_, L, acc);
+      else splat_particles<false>(*sets[q], bins[q][b], cov_slot_, k_r, box, h, R_, max_axis_, L, acc);
     }
-    phi_(i, j, k) = v;
-  });
+    long long n = 0;
+    for_each(box, [&](int i, int j, int k) {
+      const double* a = acc.data() + W * n++;
+      double v = far;
+      if (a[0] > 0) {
+        const double ex = a[1] / a[0], ey = a[2] / a[0], ez = a[3] / a[0];  // xbar - node
+        if (an) {
+          const double* m = a + 4;
+          const double qx = (m[0] * ex + m[3] * ey + m[4] * ez) / a[0];
+          const double qy = (m[3] * ex + m[1] * ey + m[5] * ez) / a[0];
+          const double qz = (m[4] * ex + m[5] * ey + m[2] * ez) / a[0];
+          v = std::sqrt(qx * qx + qy * qy + qz * qz) - r_;
+        } else {
+          v = std::sqrt(ex * ex + ey * ey + ez * ez) - r_;
+        }
+      }
+      phi_(i, j, k) = v;
+    });
+  }
 }
 
 void SurfaceStage::extract() {
