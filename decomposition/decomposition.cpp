@@ -125,12 +125,15 @@ struct PlacedLocal {
 };
 }  // namespace
 
-void Decomposition::fill_halo(Field& f) const {
-  if (size_ == 1) return;  // one rank: the ghosted box is the owned box (no periodicity)
-  DM d = dm(f.stagger());
-  PlacedLocal v(d, f.data());
+void Decomposition::fill_halo(DM d, double* local) {
+  PlacedLocal v(d, local);
   GF_PETSC(DMLocalToGlobal(d, v.local, INSERT_VALUES, v.global));
   GF_PETSC(DMGlobalToLocal(d, v.global, INSERT_VALUES, v.local));
+}
+
+void Decomposition::fill_halo(Field& f) const {
+  if (size_ == 1) return;  // one rank: the ghosted box is the owned box (no periodicity)
+  fill_halo(dm(f.stagger()), f.data());
 }
 
 void Decomposition::sum_halo(Field& f) const {

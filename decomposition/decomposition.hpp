@@ -1,5 +1,4 @@
 #pragma once
-#include <algorithm>
 // Everything that knows about ranks: the grid layout over processes (a PETSc
 // DMDA per MAC stagger), halo exchange of grid fields, particle migration,
 // halo particles and global reductions. Physics modules in src/ call these and
@@ -7,6 +6,7 @@
 #include <mpi.h>
 #include <petscdmda.h>
 
+#include <algorithm>
 #include <array>
 #include <vector>
 
@@ -45,8 +45,9 @@ class Decomposition {
   int size() const { return size_; }
   int halo() const { return halo_; }
   const GridGeometry& geometry() const { return geometry_; }
-  /// Process grid (ranks per axis).
+  /// Process grid (ranks per axis), and this rank's place in it.
   const Index3& process_grid() const { return procs_; }
+  const Index3& process_coord() const { return my_coord_; }
 
   /// Indices this rank owns / holds (owned + ghost, clipped to the domain).
   Box3i owned(Stagger s) const { return owned_[static_cast<int>(s)]; }
@@ -85,6 +86,9 @@ class Decomposition {
 
   /// Owner to ghost (insert): ghost values become the owners' values. Collective.
   void fill_halo(Field& f) const;
+  /// The same for data in the local-vector layout of any DMDA d (such as the
+  /// surface grid's, NodeGrid). Collective over d's communicator.
+  static void fill_halo(DM d, double* local);
   /// Ghost to owner (add): each owned value gains the deposits other ranks made
   /// into their ghost copy of it, then ghosts are refreshed. Collective.
   void sum_halo(Field& f) const;

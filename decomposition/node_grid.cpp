@@ -6,13 +6,13 @@
 
 namespace ghostflip {
 
-NodeGrid::NodeGrid(const Decomposition& dec, int factor) : dec_(dec), factor_(factor) {
+NodeGrid::NodeGrid(const Decomposition& dec, int factor) : factor_(factor) {
   if (factor < 1) throw std::invalid_argument("node grid factor must be at least 1");
   const GridGeometry& g = dec.geometry();
   h_ = g.dx / factor;
   const Index3& P = dec.process_grid();
   std::array<std::vector<PetscInt>, 3> lr;
-  Index3 my{dec.rank() % P[0], (dec.rank() / P[0]) % P[1], dec.rank() / (P[0] * P[1])};
+  const Index3& my = dec.process_coord();
   for (int a = 0; a < 3; ++a) {
     cells_[a] = g.cells[a] * factor;
     const auto& st = dec.cell_starts(a);
@@ -50,16 +50,7 @@ Box3i NodeGrid::cells_owned() const {
 }
 
 void NodeGrid::fill_halo(Field& f) const {
-  if (!dm_) return;
-  Vec local, global;
-  GF_PETSC(DMGetLocalVector(dm_, &local));
-  GF_PETSC(DMGetGlobalVector(dm_, &global));
-  GF_PETSC(VecPlaceArray(local, f.data()));
-  GF_PETSC(DMLocalToGlobal(dm_, local, INSERT_VALUES, global));
-  GF_PETSC(DMGlobalToLocal(dm_, global, INSERT_VALUES, local));
-  GF_PETSC(VecResetArray(local));
-  GF_PETSC(DMRestoreLocalVector(dm_, &local));
-  GF_PETSC(DMRestoreGlobalVector(dm_, &global));
+  if (dm_) Decomposition::fill_halo(dm_, f.data());  // one rank: no ghosts
 }
 
 }  // namespace ghostflip

@@ -35,7 +35,6 @@ class NodeGrid {
   void fill_halo(Field& f) const;
 
  private:
-  const Decomposition& dec_;
   int factor_ = 1;
   double h_ = 0;
   Index3 cells_{0, 0, 0};

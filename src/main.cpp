@@ -86,6 +86,8 @@ int run(const Args& args, int rank) {
   if (st.particles == 0)
     throw SceneError(scene.file + ": key 'fluid': the fluid regions contain no particle (zero liquid cells); "
                      "expected blocks or spheres larger than a cell and outside the solids");
+  const std::string pipeline = sim.pipeline();
+  const std::vector<std::string> stat_names = sim.stage_stat_names();
   if (rank == 0) {
     const Index3& pg = dec.process_grid();
     std::printf("ghostflip: scene %s (%s)\n  grid %dx%dx%d, dx %.5g m, %d ranks as %dx%dx%d, halo %d\n"
@@ -93,11 +95,11 @@ int run(const Args& args, int rank) {
                 "  pipeline: seed -> %s\n",
                 scene.name.c_str(), scene.file.c_str(), g.cells[0], g.cells[1], g.cells[2], g.dx, dec.size(), pg[0],
                 pg[1], pg[2], halo, st.particles, st.total_mass, scene.end_time, scene.fps, scene.cfl, scene.max_dt,
-                sim.pipeline().c_str());
+                pipeline.c_str());
     std::printf("  output: %s\n", scene.output_folder.c_str());
     std::fflush(stdout);
   }
-  std::unique_ptr<FrameWriter> writer = std::make_unique<FrameWriter>(scene, dec, sim.stage_stat_names(), sim.pipeline());
+  std::unique_ptr<FrameWriter> writer = std::make_unique<FrameWriter>(scene, dec, stat_names, pipeline);
 
   const int frames = std::max(1, static_cast<int>(std::ceil(scene.end_time * scene.fps - 1e-9)));
   const auto t_start = std::chrono::steady_clock::now();
@@ -114,7 +116,7 @@ int run(const Args& args, int rank) {
     return r;
   };
   std::unique_ptr<SurfaceWriter> surface_writer;
-  if (sim.surface() && scene.write_frames) surface_writer = std::make_unique<SurfaceWriter>(scene, dec, sim.pipeline());
+  if (sim.surface() && scene.write_frames) surface_writer = std::make_unique<SurfaceWriter>(scene, dec, pipeline);
   // A written frame: the surface first (its level set may go into the HDF5 file).
   auto write_frame = [&](int frame, double t) {
     if (!scene.write_frames) return;
@@ -122,7 +124,6 @@ int run(const Args& args, int rank) {
     writer->write(sim, frame, t);
     if (surface_writer) surface_writer->write(*sim.surface(), frame, t);
   };
-  const std::vector<std::string> stat_names = sim.stage_stat_names();
   auto column = [&](const char* name) -> long {
     const auto at = std::find(stat_names.begin(), stat_names.end(), name);
     return at == stat_names.end() ? -1 : static_cast<long>(at - stat_names.begin());

@@ -26,6 +26,7 @@ const Events& Events::get() {
     PetscLogEventRegister("gfSurfaceLevelSet", cid, &ev.surface_level_set);
     PetscLogEventRegister("gfSurfaceMesh", cid, &ev.surface_mesh);
     PetscLogEventRegister("gfSurfaceWrite", cid, &ev.surface_write);
+    PetscLogEventRegister("gfSolids", cid, &ev.solids);
     return ev;
   }();
   return e;

@@ -119,7 +119,7 @@ FrameWriter::FrameWriter(const Scene& scene, const Decomposition& dec, const std
         if (ours) fs::remove(e.path());
       }
       std::ofstream csv(folder_ + "/stats.csv");
-      if (!pipeline.empty()) csv << "# " << scene.name << ": pipeline: " << pipeline << "\n";
+      csv << "# " << scene.name << ": pipeline: " << pipeline << "\n";
       csv << stats_header();
       for (const auto& c : extra_columns) csv << "," << c;
       csv << "\n";
@@ -156,7 +156,7 @@ void FrameWriter::write(const Simulation& sim, int frame, double t) {
   write_attr_double(file, "time", t);
   write_attr_double(file, "frame", frame);
   write_attr_string(file, "scene", scene_.resolved);
-  write_attr_string(file, "pipeline", sim.pipeline());
+  write_attr_string(file, "pipeline", pipeline_);
 
   const long long count = static_cast<long long>(p.size());
   const long long offset = dec_.exscan(count), total = dec_.sum(count);
@@ -228,7 +228,6 @@ void FrameWriter::write(const Simulation& sim, int frame, double t) {
   attributes_.clear();
   for (size_t a = 0; a < p.attribute_count(); ++a)
     if (p.attribute_output(a)) attributes_.push_back(p.attribute_name(a));
-  pipeline_ = sim.pipeline();
   if (dec_.rank() == 0) write_xdmf();
 }
 

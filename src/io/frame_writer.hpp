@@ -24,9 +24,10 @@ class FrameWriter {
   /// Collective. Prepares the output folder: creates it, removes the files of
   /// an earlier run of this writer there (frame_*.h5, *.xmf, stats.csv).
   /// extra_columns: stats.csv columns of the stages, after the core ones;
-  /// pipeline: Simulation::pipeline(), the first line of stats.csv (a '#' comment).
-  FrameWriter(const Scene& scene, const Decomposition& dec, const std::vector<std::string>& extra_columns = {},
-              const std::string& pipeline = "");
+  /// pipeline: Simulation::pipeline(), stored in every file (stats.csv's
+  /// first line, a '#' comment; an HDF5 attribute; XDMF Information).
+  FrameWriter(const Scene& scene, const Decomposition& dec, const std::vector<std::string>& extra_columns,
+              const std::string& pipeline);
 
   /// Writes frame `frame` at time t. Collective.
   void write(const Simulation& sim, int frame, double t);
@@ -43,7 +44,7 @@ class FrameWriter {
   const Decomposition& dec_;
   std::string folder_;
   std::vector<FrameRecord> frames_;
-  std::string pipeline_;  ///< Simulation::pipeline(), into the XDMF files too
+  std::string pipeline_;  ///< Simulation::pipeline(), fixed for the run
   std::vector<std::string> attributes_;  ///< stage attributes of the particles
   Index3 surface_nodes_{0, 0, 0};  ///< surface grid cells (level set output)
   double surface_h_ = 0;

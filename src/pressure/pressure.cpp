@@ -93,14 +93,14 @@ PressureSolver::~PressureSolver() {
 }
 
 namespace {
-/// Ghost-fluid fraction: where between a liquid centre and an air centre the
-/// surface lies, from the air cell's interface distance d (section 4 of the
-/// paper: the surface is d from the air centre, so theta = 1 - d/dx),
-/// clamped away from 0 to keep the matrix well conditioned.
 /// The flux (per unit area) through a face with open fraction w: the
 /// fluid's over the open part, the solid's (u_solid . n) over the rest.
 inline double face_flux(double w, double u, double u_solid) { return w * u + (1 - w) * u_solid; }
 
+/// Ghost-fluid fraction: where between a liquid centre and an air centre the
+/// surface lies, from the air cell's interface distance d (section 4 of the
+/// paper: the surface is d from the air centre, so theta = 1 - d/dx),
+/// clamped away from 0 to keep the matrix well conditioned.
 inline double theta(double d_air, double dx, double theta_min) {
   return std::clamp(1.0 - d_air / dx, theta_min, 1.0);
 }

@@ -260,6 +260,7 @@ void Simulation::update_moving_solids() {
   // The geometry at the start of the substep: face weights and the solid's
   // velocity on every face (its normal component), the boundary condition
   // u . n = u_solid . n of the projection. The container walls stay at rest.
+  Phase ph(Events::get().solids);
   solids_.set_time(time_);
   weights_ = compute_face_weights(solids_, dec_);
   const double dx = scene_.grid.dx;

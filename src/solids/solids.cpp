@@ -25,10 +25,10 @@ void SolidGeometry::set_time(double t) {
 }
 
 namespace {
-/// v rotated by angle about the unit vector k (Rodrigues' formula).
-Vec3 rotate(const Vec3& v, const Vec3& k, double angle) {
-  if (angle == 0) return v;
-  const double c = std::cos(angle), s = std::sin(angle);
+/// v rotated about the unit vector k by the angle whose cosine and sine are
+/// c and s (Rodrigues' formula).
+Vec3 rotate(const Vec3& v, const Vec3& k, double c, double s) {
+  if (s == 0 && c == 1) return v;
   return c * v + s * cross(k, v) + (1 - c) * dot(k, v) * k;
 }
 
@@ -59,6 +59,15 @@ bool same_axis(const SolidKeyframe& a, const SolidKeyframe& b) { return norm(a.a
 }  // namespace
 
 SolidGeometry::Motion SolidGeometry::motion(const SolidBox& b, double t) {
+  // The rotation's cosine and sine once per placement: every distance query
+  // (per particle, per grid node) then only multiplies.
+  Motion m = placement(b, t);
+  m.cos_angle = std::cos(m.angle);
+  m.sin_angle = std::sin(m.angle);
+  return m;
+}
+
+SolidGeometry::Motion SolidGeometry::placement(const SolidBox& b, double t) {
   // x(t) = pivot + T(t) + R(k, angle(t)) (x(0) - pivot)
   Motion m;
   if (!b.keyframes.empty()) {
@@ -99,11 +108,11 @@ SolidGeometry::Motion SolidGeometry::motion(const SolidBox& b, double t) {
 }
 
 Vec3 SolidGeometry::to_body(const SolidBox& b, const Motion& m, const Vec3& x) {
-  return b.pivot + rotate(x - b.pivot - m.translation, m.axis, -m.angle);
+  return b.pivot + rotate(x - b.pivot - m.translation, m.axis, m.cos_angle, -m.sin_angle);
 }
 
 Vec3 SolidGeometry::from_body(const SolidBox& b, const Motion& m, const Vec3& xb) {
-  return b.pivot + m.translation + rotate(xb - b.pivot, m.axis, m.angle);
+  return b.pivot + m.translation + rotate(xb - b.pivot, m.axis, m.cos_angle, m.sin_angle);
 }
 
 double SolidGeometry::box_body_distance(const SolidBox& b, const Vec3& xb) {
@@ -321,13 +330,27 @@ double fraction_inside(double bl, double br, double tr, double tl) {
 FaceWeights compute_face_weights(const SolidGeometry& solids, const Decomposition& dec) {
   FaceWeights result(dec.geometry().cells);
   if (!solids.has_solids()) return result;
-  std::array<BasicField<float>, 3> w;
   const double dx = dec.geometry().dx;
   const Index3& n = dec.geometry().cells;
+  // The solid distance at every grid node that is a corner of a held face,
+  // once: each node is a corner of twelve faces (four per axis). With moving
+  // solids this runs every substep.
+  Box3i nodes = dec.ghosted(face_stagger(0));
+  for (int a = 0; a < 3; ++a) {
+    const Box3i g = dec.ghosted(face_stagger(a));
+    for (int d = 0; d < 3; ++d) {
+      nodes.lo[d] = std::min(nodes.lo[d], g.lo[d]);
+      nodes.hi[d] = std::max(nodes.hi[d], g.hi[d] + 1);
+    }
+  }
+  BasicField<double> dist(Stagger::Cell, nodes, nodes);  // indexed by node (the Stagger is unused)
+  for_each(nodes, [&](int i, int j, int k) { dist(i, j, k) = solids.solid_distance({i * dx, j * dx, k * dx}); });
+  std::array<BasicField<float>, 3> w;
   for (int a = 0; a < 3; ++a) {
     const Stagger s = face_stagger(a);
     w[a] = dec.make_field<float>(s, 1.0f);
     const int b = (a + 1) % 3, c = (a + 2) % 3;
+    const long long db = dist.stride(b), dc = dist.stride(c);
     for_each(w[a].ghosted(), [&](int i, int j, int k) {
       const Index3 idx{i, j, k};
       if (idx[a] == 0 || idx[a] == n[a]) {  // container walls
@@ -335,13 +358,8 @@ FaceWeights compute_face_weights(const SolidGeometry& solids, const Decompositio
         return;
       }
       // Corners of the face, counter-clockwise in the (b, c) plane.
-      auto corner = [&](int db, int dc) {
-        Vec3 x{idx[0] * dx, idx[1] * dx, idx[2] * dx};
-        x[b] += db * dx;
-        x[c] += dc * dx;
-        return solids.solid_distance(x);
-      };
-      const double solid = fraction_inside(corner(0, 0), corner(1, 0), corner(1, 1), corner(0, 1));
+      const double* d = dist.data() + dist.at(i, j, k);
+      const double solid = fraction_inside(d[0], d[db], d[db + dc], d[dc]);
       w[a](i, j, k) = static_cast<float>(std::clamp(1.0 - solid, 0.0, 1.0));
     });
   }

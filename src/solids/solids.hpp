@@ -46,9 +46,11 @@ class SolidGeometry {
   /// angle) (x(0) - pivot), and its velocity (linear, angular).
   struct Motion {
     Vec3 translation, axis{0, 1, 0}, velocity, angular_velocity;
-    double angle = 0;
+    double angle = 0, cos_angle = 1, sin_angle = 0;
   };
+  /// The motion at t, its cosine and sine included; placement() without them.
   static Motion motion(const SolidBox& b, double t);
+  static Motion placement(const SolidBox& b, double t);
   /// x in the frame of box b at t = 0 (its motion m undone), and back.
   static Vec3 to_body(const SolidBox& b, const Motion& m, const Vec3& x);
   static Vec3 from_body(const SolidBox& b, const Motion& m, const Vec3& xb);
@@ -89,8 +91,8 @@ class FaceWeights {
 FaceWeights compute_face_weights(const SolidGeometry& solids, const Decomposition& dec);
 
 /// Fraction of a unit square inside (phi <= 0: the surface counts as solid),
-/// from the signed distance at its
-/// corners (counter-clockwise), by linear interpolation along the edges.
+/// from the signed distance at its corners (counter-clockwise), by linear
+/// interpolation along the edges.
 double fraction_inside(double bl, double br, double tr, double tl);
 
 }  // namespace ghostflip

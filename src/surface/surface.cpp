@@ -104,18 +104,15 @@ void SurfaceStage::reconstruct(const Particles& p) {
 
 namespace {
 
-/// Zhu & Bridson sums of one node: sum w, sum w (x_i - node), and for
-/// anisotropic kernels sum w M_i.
-template <bool Aniso>
-struct Splat {
-  static constexpr int width = Aniso ? 10 : 4;
-};
+/// Doubles of the Zhu & Bridson sums per node: sum w, sum w (x_i - node),
+/// and for anisotropic kernels sum w M_i.
+constexpr int sums_per_node(bool aniso) { return aniso ? 10 : 4; }
 
 /// Adds one particle (at x, metric m) to the sums of the nodes within reach.
 template <bool Aniso>
 inline void splat(const Vec3& x, const double* m, double reach, const Box3i& ob, double h, double inv_R2,
                   std::vector<double>& acc) {
-  constexpr int W = Splat<Aniso>::width;
+  constexpr int W = sums_per_node(Aniso);
   const long long nx = ob.extent(0), nxy = nx * ob.extent(1);
   int lo[3], hi[3];
   for (int a = 0; a < 3; ++a) {
@@ -157,20 +154,20 @@ inline void splat(const Vec3& x, const double* m, double reach, const Box3i& ob,
 /// reach of: a wall is not a free surface, so the level set must not close
 /// there. With the images the liquid continues through the wall, phi stays
 /// negative on it and the mesh ends open at the wall, perpendicular to it.
+/// A particle's kernel metric (xx, yy, zz, xy, xz, yz) and its longest axis.
+struct Metric {
+  double m[6] = {1, 1, 1, 0, 0, 0}, axis = 1;
+};
+
 template <bool Aniso>
-void splat_particles(const Particles& p, const std::vector<unsigned>& which, long cov_slot, double k_r,
+void splat_particles(const Particles& p, const std::vector<Metric>& metric, const std::vector<unsigned>& which,
                      const Box3i& ob, double h, double R, double max_axis, const Vec3& L, std::vector<double>& acc) {
   const double inv_R2 = 1.0 / (R * R);
-  double m[6] = {1, 1, 1, 0, 0, 0};
+  const Metric iso;
   for (const unsigned n : which) {
     const Vec3& x = p.position[n];
-    double axis = 1;
-    if constexpr (Aniso) {
-      double c[6];
-      for (int q = 0; q < 6; ++q) c[q] = p.attribute(cov_slot + q)[n];
-      axis = anisotropic_metric(c, k_r, m);
-    }
-    const double reach = R * std::min(axis, max_axis);
+    const double* m = Aniso ? metric[n].m : iso.m;
+    const double reach = R * std::min(Aniso ? metric[n].axis : 1.0, max_axis);
     splat<Aniso>(x, m, reach, ob, h, inv_R2, acc);
     // Mirror planes within reach, per axis (none when the particle is far).
     double plane[3] = {0, 0, 0};
@@ -212,20 +209,29 @@ void SurfaceStage::level_set(const Particles& own, const Particles& halo) {
   // (the rank's whole block would need 5 to 10 times the level set itself).
   // Each particle is binned once to the slabs its reach (and that of its
   // image in a z wall) overlaps; one touching two slabs is splatted twice,
-  // each time clipped to the slab.
+  // each time clipped to the slab. Its kernel metric is computed once.
   constexpr int kSlab = 32;
   const Box3i ob = grid_.owned();
   const bool an = anisotropic();
-  const int W = an ? Splat<true>::width : Splat<false>::width;
+  const int W = sums_per_node(an);
   const double h = grid_.spacing(), k_r = scene_.surface_params.max_stretch;
   const Vec3 L = dec_.geometry().size();
   const double reach = R_ * max_axis_;
   const int slabs = (ob.extent(2) + kSlab - 1) / kSlab;
   const Particles* sets[2] = {&own, &halo};
   std::vector<std::vector<unsigned>> bins[2];
+  std::vector<Metric> metric[2];
   for (int q = 0; q < 2; ++q) {
     bins[q].resize(slabs);
     const Particles& p = *sets[q];
+    if (an) {
+      metric[q].resize(p.size());
+      for (size_t n = 0; n < p.size(); ++n) {
+        double c[6];
+        for (int e = 0; e < 6; ++e) c[e] = p.attribute(cov_slot_ + e)[n];
+        metric[q][n].axis = anisotropic_metric(c, k_r, metric[q][n].m);
+      }
+    }
     for (size_t n = 0; n < p.size(); ++n) {
       const double z = p.position[n].z;
       double lo = z - reach, hi = z + reach;
@@ -237,9 +243,6 @@ void SurfaceStage::level_set(const Particles& own, const Particles& halo) {
         bins[q][b].push_back(static_cast<unsigned>(n));
     }
   }
-  // Nodes no kernel reaches are outside, at the largest value the weighted
-  // distance can take near a particle (R - r), so no spurious crossing.
-  const double far = R_ * max_axis_;
   std::vector<double> acc;
   for (int b = 0; b < slabs; ++b) {
     Box3i box = ob;
@@ -247,13 +250,15 @@ void SurfaceStage::level_set(const Particles& own, const Particles& halo) {
     box.hi[2] = std::min(ob.hi[2], box.lo[2] + kSlab);
     acc.assign(static_cast<size_t>(box.volume()) * W, 0.0);
     for (int q = 0; q < 2; ++q) {
-      if (an) splat_particles<true>(*sets[q], bins[q][b], cov_slot_, k_r, box, h, R_, max_axis_, L, acc);
-      else splat_particles<false>(*sets[q], bins[q][b], cov_slot_, k_r, box, h, R_, max_axis_, L, acc);
+      if (an) splat_particles<true>(*sets[q], metric[q], bins[q][b], box, h, R_, max_axis_, L, acc);
+      else splat_particles<false>(*sets[q], metric[q], bins[q][b], box, h, R_, max_axis_, L, acc);
     }
     long long n = 0;
     for_each(box, [&](int i, int j, int k) {
+      // Nodes no kernel reaches are outside, at the largest reach (beyond any
+      // value phi takes near a particle), so no spurious crossing.
       const double* a = acc.data() + W * n++;
-      double v = far;
+      double v = reach;
       if (a[0] > 0) {
         const double ex = a[1] / a[0], ey = a[2] / a[0], ez = a[3] / a[0];  // xbar - node
         if (an) {

@@ -98,21 +98,18 @@ TEST(MovingSolids, ThinFastPaddleLeaksNothing) {
   Decomposition dec(PETSC_COMM_WORLD, s.grid, required_halo(s));
   Simulation sim(s, dec);
   SolidGeometry paddle(s);
-  auto side = [&](const Vec3& x, double t, int& out) {  // -1/+1 beside the blade, 0 elsewhere
+  auto side = [&](const Vec3& x, double t) {  // -1/+1 beside the blade, 0 elsewhere
     const Vec3 b = body_frame(x, pivot, omega, t);
     const bool blade = std::abs(b.x - 0.5) < 0.3 - 2 * dx && b.y < 0.55 && std::abs(b.z - 0.5) < 3 * dx;
-    out = blade ? (b.z > 0.5 ? 1 : -1) : 0;
+    return blade ? (b.z > 0.5 ? 1 : -1) : 0;
   };
   long long inside = 0, crossed = 0, checked = 0;
   double worst_move = 0;
   while (sim.time() < 0.25) {
     const Particles& p = sim.particles();
     std::map<std::int64_t, int> before;
-    for (size_t i = 0; i < p.size(); ++i) {
-      int sd;
-      side(p.position[i], sim.time(), sd);
-      if (sd != 0) before[p.id[i]] = sd;
-    }
+    for (size_t i = 0; i < p.size(); ++i)
+      if (const int sd = side(p.position[i], sim.time()); sd != 0) before[p.id[i]] = sd;
     const double dt = sim.stable_dt();
     // The blade's fastest point moves at most one cell per substep (what
     // keeps a two-cell wall from being jumped).
@@ -121,8 +118,7 @@ TEST(MovingSolids, ThinFastPaddleLeaksNothing) {
     paddle.set_time(sim.time());
     for (size_t i = 0; i < p.size(); ++i) {
       inside += paddle.solid_distance(p.position[i]) <= 0;
-      int sd;
-      side(p.position[i], sim.time(), sd);
+      const int sd = side(p.position[i], sim.time());
       const auto it = before.find(p.id[i]);
       if (sd == 0 || it == before.end()) continue;
       ++checked;
