@@ -1,9 +1,4 @@
-find_package(GTest REQUIRED)
-# The scripts need h5py and numpy: Debian's interpreter has them (python3-h5py).
-if(EXISTS /usr/bin/python3 AND NOT Python3_EXECUTABLE)
-  set(Python3_EXECUTABLE /usr/bin/python3)
-endif()
-find_package(Python3 REQUIRED COMPONENTS Interpreter)
+# GTest, the Python interpreter and its modules: cmake/GhostflipDependencies.cmake.
 
 add_library(ghostflip_test_main OBJECT common/mpi_main.cpp)
 target_link_libraries(ghostflip_test_main PUBLIC GTest::gtest ghostflip_core)

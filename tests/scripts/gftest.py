@@ -61,3 +61,19 @@ class Checks:
     def finish(self):
         print(f"{self.passed} passed, {self.failed} failed")
         sys.exit(1 if self.failed else 0)
+
+
+def pvbatch(args, name, probe, argv, timeout=300):
+    """Runs the ParaView script `probe` under pvbatch with `argv`; returns its stdout.
+
+    ParaView is a build dependency (python3-paraview, whose modules ParaView's VTK
+    config references), so a missing pvbatch is a failure of the set-up, not a skip."""
+    if not shutil.which("pvbatch"):
+        sys.exit("pvbatch not found: install python3-paraview (scripts/setup-deps installs it)")
+    script = os.path.join(args.work, name)
+    with open(script, "w") as f:
+        f.write(probe)
+    r = subprocess.run(["pvbatch", script] + [str(a) for a in argv], capture_output=True, text=True, timeout=timeout)
+    if r.returncode != 0:
+        print(r.stderr[-2000:])
+    return r.stdout

@@ -2,8 +2,6 @@
 writer) and checks them against the run's stats.csv; parses the XDMF series;
 where ParaView's Python is installed, opens the series as ParaView would."""
 import os
-import shutil
-import subprocess
 import xml.etree.ElementTree as ET
 
 import h5py
@@ -62,7 +60,7 @@ for g in grids:
     with h5py.File(os.path.join(out, fname), "r") as h:
         c.check(h[dset].shape[0] == n, f"XDMF {fname}: {n} points, dataset {dset} matches")
 
-# ParaView, if installed: Debian's /usr/bin/python3 with python3-paraview, or pvbatch.
+# ParaView opens the series and reads the last frame's particles.
 probe = """
 import sys
 from paraview.simple import XDMFReader, servermanager
@@ -71,19 +69,9 @@ r.UpdatePipeline(float(sys.argv[2]))
 d = servermanager.Fetch(r)
 print('POINTS', d.GetNumberOfPoints())
 """
-pv = None
-if shutil.which("pvbatch") and subprocess.run(["pvbatch", "-c", "import paraview.simple"], capture_output=True,
-                                              timeout=120).returncode == 0:
-    pv = ["pvbatch"]
-if pv:
-    script = os.path.join(args.work, "pv_probe.py")
-    with open(script, "w") as f:
-        f.write(probe)
-    last = rows[-1]
-    r = subprocess.run(pv + [script, os.path.abspath(xmf), last["time"]], capture_output=True, text=True, timeout=300)
-    pts = [l for l in r.stdout.splitlines() if l.startswith("POINTS")]
-    c.check(bool(pts) and int(pts[-1].split()[1]) == int(last["particles"]),
-            f"ParaView reads the last frame: {pts[-1] if pts else r.stderr[-300:]}")
-else:
-    print("note: ParaView (pvbatch with paraview.simple) not installed; the ParaView check was skipped")
+last = rows[-1]
+out = gftest.pvbatch(args, "pv_probe.py", probe, [os.path.abspath(xmf), last["time"]])
+pts = [l for l in out.splitlines() if l.startswith("POINTS")]
+c.check(bool(pts) and int(pts[-1].split()[1]) == int(last["particles"]),
+        f"ParaView reads the last frame: {pts[-1] if pts else 'no POINTS line'}")
 c.finish()

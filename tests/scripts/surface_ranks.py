@@ -12,8 +12,6 @@ effects = ["surface"] and the level set written, on 1 and 4 ranks.
   so the measures differ by far less (printed)."""
 import os
 import re
-import shutil
-import subprocess
 
 import h5py
 import numpy as np
@@ -71,7 +69,7 @@ for a, b in zip(rows[1], rows[4]):
         c.check(rel <= 1e-3, f"frame {a['frame']}: {k} {x:.6g} (1 rank) vs {y:.6g} (4 ranks), rel {rel:.1e} <= 1e-3")
 print(f"largest relative difference of area or volume, 1 vs 4 ranks: {worst:.2e}")
 
-# ParaView, where installed, opens the series and the last frame has the
+# ParaView opens the series and the last frame has the
 # triangles stats.csv counts (4 pieces assembled).
 probe = """
 import sys
@@ -82,18 +80,11 @@ m = MergeBlocks(Input=r)
 m.UpdatePipeline(float(sys.argv[2]))
 print('CELLS', servermanager.Fetch(m).GetNumberOfCells())
 """
-if shutil.which("pvbatch") and subprocess.run(["pvbatch", "-c", "import paraview.simple"], capture_output=True,
-                                              timeout=120).returncode == 0:
-    script = os.path.join(args.work, "pv_surface_probe.py")
-    with open(script, "w") as f:
-        f.write(probe)
-    last = rows[4][-1]
-    r = subprocess.run(["pvbatch", script, os.path.abspath(os.path.join(out[4], "surface.pvd")), last["time"]],
-                       capture_output=True, text=True, timeout=300)
-    cells = [l for l in r.stdout.splitlines() if l.startswith("CELLS")]
-    c.check(bool(cells) and int(cells[-1].split()[1]) == int(float(last["surface_triangles"])),
-            f"ParaView reads the last surface frame: {cells[-1] if cells else r.stderr[-300:]} "
-            f"(stats: {last['surface_triangles']})")
-else:
-    print("note: ParaView (pvbatch) not installed; the ParaView check was skipped")
+last = rows[4][-1]
+pv_out = gftest.pvbatch(args, "pv_surface_probe.py", probe,
+                        [os.path.abspath(os.path.join(out[4], "surface.pvd")), last["time"]])
+cells = [l for l in pv_out.splitlines() if l.startswith("CELLS")]
+c.check(bool(cells) and int(cells[-1].split()[1]) == int(float(last["surface_triangles"])),
+        f"ParaView reads the last surface frame: {cells[-1] if cells else 'no CELLS line'} "
+        f"(stats: {last['surface_triangles']})")
 c.finish()
