@@ -16,13 +16,12 @@ Decomposition::Decomposition(MPI_Comm comm, const GridGeometry& geometry, int ha
   if (halo < 1) throw std::invalid_argument("halo width must be at least 1");
 
   DM cell = nullptr;
-  GF_PETSC(DMDACreate3d(comm_, DM_BOUNDARY_NONE, DM_BOUNDARY_NONE, DM_BOUNDARY_NONE,
-                        DMDA_STENCIL_BOX, n[0], n[1], n[2], PETSC_DECIDE, PETSC_DECIDE,
-                        PETSC_DECIDE, 1, halo, nullptr, nullptr, nullptr, &cell));
+  GF_PETSC(DMDACreate3d(comm_, DM_BOUNDARY_NONE, DM_BOUNDARY_NONE, DM_BOUNDARY_NONE, DMDA_STENCIL_BOX, n[0], n[1], n[2],
+                        PETSC_DECIDE, PETSC_DECIDE, PETSC_DECIDE, 1, halo, nullptr, nullptr, nullptr, &cell));
   GF_PETSC(DMSetUp(cell));
   PetscInt m, nn, p;
-  GF_PETSC(DMDAGetInfo(cell, nullptr, nullptr, nullptr, nullptr, &m, &nn, &p, nullptr, nullptr,
-                       nullptr, nullptr, nullptr, nullptr));
+  GF_PETSC(DMDAGetInfo(cell, nullptr, nullptr, nullptr, nullptr, &m, &nn, &p, nullptr, nullptr, nullptr, nullptr,
+                       nullptr, nullptr));
   procs_ = {static_cast<int>(m), static_cast<int>(nn), static_cast<int>(p)};
   const PetscInt* ranges[3];
   GF_PETSC(DMDAGetOwnershipRanges(cell, &ranges[0], &ranges[1], &ranges[2]));
@@ -32,9 +31,8 @@ Decomposition::Decomposition(MPI_Comm comm, const GridGeometry& geometry, int ha
     lr[a].assign(ranges[a], ranges[a] + procs_[a]);
     for (int r = 0; r < procs_[a]; ++r) {
       if (lr[a][r] < halo)
-        throw std::runtime_error("decomposition: a rank owns " + std::to_string(lr[a][r]) +
-                                 " cells along axis " + std::to_string(a) +
-                                 ", fewer than the halo width " + std::to_string(halo) +
+        throw std::runtime_error("decomposition: a rank owns " + std::to_string(lr[a][r]) + " cells along axis " +
+                                 std::to_string(a) + ", fewer than the halo width " + std::to_string(halo) +
                                  "; use fewer ranks or more cells");
       cell_starts_[a][r + 1] = cell_starts_[a][r] + static_cast<int>(lr[a][r]);
     }
@@ -50,9 +48,8 @@ Decomposition::Decomposition(MPI_Comm comm, const GridGeometry& geometry, int ha
     PetscInt M[3] = {n[0], n[1], n[2]};
     M[a] += 1;
     DM face = nullptr;
-    GF_PETSC(DMDACreate3d(comm_, DM_BOUNDARY_NONE, DM_BOUNDARY_NONE, DM_BOUNDARY_NONE,
-                          DMDA_STENCIL_BOX, M[0], M[1], M[2], m, nn, p, 1, halo,
-                          fr[0].data(), fr[1].data(), fr[2].data(), &face));
+    GF_PETSC(DMDACreate3d(comm_, DM_BOUNDARY_NONE, DM_BOUNDARY_NONE, DM_BOUNDARY_NONE, DMDA_STENCIL_BOX, M[0], M[1],
+                          M[2], m, nn, p, 1, halo, fr[0].data(), fr[1].data(), fr[2].data(), &face));
     GF_PETSC(DMSetUp(face));
     dm_[a + 1] = face;
   }

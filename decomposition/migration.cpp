@@ -13,8 +13,7 @@
 
 namespace ghostflip {
 
-void Decomposition::exchange(const std::vector<std::vector<char>>& send,
-                             std::vector<std::vector<char>>& recv) const {
+void Decomposition::exchange(const std::vector<std::vector<char>>& send, std::vector<std::vector<char>>& recv) const {
   const int n = static_cast<int>(neighbours_.size());
   recv.assign(n, {});
   if (n == 0) return;
@@ -49,9 +48,9 @@ void Decomposition::migrate(Particles& p) const {
     if (dest == rank_) continue;
     const auto it = std::find(neighbours_.begin(), neighbours_.end(), dest);
     if (it == neighbours_.end())
-      throw std::runtime_error("migration: particle " + std::to_string(p.id[i]) + " on rank " +
-                               std::to_string(rank_) + " moved past the neighbouring subdomains to rank " +
-                               std::to_string(dest) + " (time step too large for the decomposition)");
+      throw std::runtime_error("migration: particle " + std::to_string(p.id[i]) + " on rank " + std::to_string(rank_) +
+                               " moved past the neighbouring subdomains to rank " + std::to_string(dest) +
+                               " (time step too large for the decomposition)");
     auto& buf = send[it - neighbours_.begin()];
     const size_t off = buf.size();
     buf.resize(off + rec);

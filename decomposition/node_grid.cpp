@@ -26,8 +26,8 @@ NodeGrid::NodeGrid(const Decomposition& dec, int factor) : factor_(factor) {
     return;
   }
   GF_PETSC(DMDACreate3d(dec.comm(), DM_BOUNDARY_NONE, DM_BOUNDARY_NONE, DM_BOUNDARY_NONE, DMDA_STENCIL_BOX,
-                        cells_[0] + 1, cells_[1] + 1, cells_[2] + 1, P[0], P[1], P[2], 1, 1, lr[0].data(),
-                        lr[1].data(), lr[2].data(), &dm_));
+                        cells_[0] + 1, cells_[1] + 1, cells_[2] + 1, P[0], P[1], P[2], 1, 1, lr[0].data(), lr[1].data(),
+                        lr[2].data(), &dm_));
   GF_PETSC(DMSetUp(dm_));
   PetscInt xs, ys, zs, xm, ym, zm;
   GF_PETSC(DMDAGetCorners(dm_, &xs, &ys, &zs, &xm, &ym, &zm));

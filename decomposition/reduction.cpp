@@ -54,6 +54,8 @@ int Decomposition::broadcast(int v) const {
   MPI_Bcast(&v, 1, MPI_INT, 0, comm_);
   return v;
 }
-void Decomposition::barrier() const { MPI_Barrier(comm_); }
+void Decomposition::barrier() const {
+  MPI_Barrier(comm_);
+}
 
 }  // namespace ghostflip

@@ -5,8 +5,8 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
-#include <cstdlib>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <iostream>
 #include <memory>
@@ -56,11 +56,23 @@ Args split_args(int argc, char** argv) {
   bool petsc_started = false;
   for (int i = 1; i < argc; ++i) {
     const std::string s = argv[i];
-    if (s == "--help" || s == "-h") { a.help = true; continue; }
-    if (s == "--help-scene") { a.help_scene = true; continue; }
+    if (s == "--help" || s == "-h") {
+      a.help = true;
+      continue;
+    }
+    if (s == "--help-scene") {
+      a.help_scene = true;
+      continue;
+    }
     if (!s.empty() && s[0] == '-') petsc_started = true;
-    if (s[0] != '-' && s.find('=') != std::string::npos) { a.overrides.push_back(s); continue; }
-    if (!petsc_started && a.scene.empty()) { a.scene = s; continue; }
+    if (s[0] != '-' && s.find('=') != std::string::npos) {
+      a.overrides.push_back(s);
+      continue;
+    }
+    if (!petsc_started && a.scene.empty()) {
+      a.scene = s;
+      continue;
+    }
     if (!petsc_started && a.error.empty())
       a.error = "unexpected argument '" + s + "': expected key=value (scene overrides) or PETSc options (-name value)";
     a.petsc.push_back(argv[i]);
@@ -71,8 +83,10 @@ Args split_args(int argc, char** argv) {
 
 std::string format_seconds(double s) {
   char b[32];
-  if (s < 120) std::snprintf(b, sizeof b, "%.0fs", s);
-  else std::snprintf(b, sizeof b, "%dm%02ds", int(s) / 60, int(s) % 60);
+  if (s < 120)
+    std::snprintf(b, sizeof b, "%.0fs", s);
+  else
+    std::snprintf(b, sizeof b, "%dm%02ds", int(s) / 60, int(s) % 60);
   return b;
 }
 
@@ -84,18 +98,19 @@ int run(const Args& args, int rank) {
   Simulation sim(scene, dec);
   StepStats st = sim.stats();
   if (st.particles == 0)
-    throw SceneError(scene.file + ": key 'fluid': the fluid regions contain no particle (zero liquid cells); "
+    throw SceneError(scene.file +
+                     ": key 'fluid': the fluid regions contain no particle (zero liquid cells); "
                      "expected blocks or spheres larger than a cell and outside the solids");
   const std::string pipeline = sim.pipeline();
   const std::vector<std::string> stat_names = sim.stage_stat_names();
   if (rank == 0) {
     const Index3& pg = dec.process_grid();
-    std::printf("ghostflip: scene %s (%s)\n  grid %dx%dx%d, dx %.5g m, %d ranks as %dx%dx%d, halo %d\n"
-                "  %lld particles, mass %.6g kg, end %.4g s at %.4g fps, cfl %.3g, max_dt %.4g s\n"
-                "  pipeline: seed -> %s\n",
-                scene.name.c_str(), scene.file.c_str(), g.cells[0], g.cells[1], g.cells[2], g.dx, dec.size(), pg[0],
-                pg[1], pg[2], halo, st.particles, st.total_mass, scene.end_time, scene.fps, scene.cfl, scene.max_dt,
-                pipeline.c_str());
+    std::printf(
+        "ghostflip: scene %s (%s)\n  grid %dx%dx%d, dx %.5g m, %d ranks as %dx%dx%d, halo %d\n"
+        "  %lld particles, mass %.6g kg, end %.4g s at %.4g fps, cfl %.3g, max_dt %.4g s\n"
+        "  pipeline: seed -> %s\n",
+        scene.name.c_str(), scene.file.c_str(), g.cells[0], g.cells[1], g.cells[2], g.dx, dec.size(), pg[0], pg[1],
+        pg[2], halo, st.particles, st.total_mass, scene.end_time, scene.fps, scene.cfl, scene.max_dt, pipeline.c_str());
     std::printf("  output: %s\n", scene.output_folder.c_str());
     std::fflush(stdout);
   }
@@ -158,10 +173,11 @@ int run(const Args& args, int rank) {
     if (rank == 0) {
       const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
       const double eta = elapsed / frame * (frames - frame);
-      std::printf("frame %4d/%d  t=%.4f  substeps=%lld  particles=%lld  mass=%.9g  KE=%.5g  com=(%.4f,%.4f,%.4f)  "
-                  "max_speed=%.4g  its/solve=%.1f  wall=%.2fs  ETA %s\n",
-                  frame, frames, t, substeps, st.particles, st.total_mass, st.kinetic_energy, st.com.x, st.com.y,
-                  st.com.z, st.max_speed, mean_its, wall, format_seconds(eta).c_str());
+      std::printf(
+          "frame %4d/%d  t=%.4f  substeps=%lld  particles=%lld  mass=%.9g  KE=%.5g  com=(%.4f,%.4f,%.4f)  "
+          "max_speed=%.4g  its/solve=%.1f  wall=%.2fs  ETA %s\n",
+          frame, frames, t, substeps, st.particles, st.total_mass, st.kinetic_energy, st.com.x, st.com.y, st.com.z,
+          st.max_speed, mean_its, wall, format_seconds(eta).c_str());
       if (c_thin >= 0) {
         const double* e = extra.data() + c_thin;
         std::printf("           sheets: thin=%.0f inserted=%.0f removed=%.0f%s\n", e[0], e[1], e[2],
@@ -191,8 +207,10 @@ int main(int argc, char** argv) {
   Args args = split_args(argc, argv);
   if (args.help || args.help_scene || args.scene.empty()) {
     if (first_process()) {
-      if (args.help_scene) std::cout << scene_keys_help();
-      else std::cout << kUsage;
+      if (args.help_scene)
+        std::cout << scene_keys_help();
+      else
+        std::cout << kUsage;
     }
     if (args.scene.empty() && !args.help && !args.help_scene) {
       if (first_process()) std::cerr << "ghostflip: error: no scene file given\n";

@@ -6,9 +6,9 @@
 namespace ghostflip {
 
 struct Events {
-  PetscLogEvent advect, migrate, halo, liquid, p2g, extrapolate, forces, pressure_build, pressure_solve, g2p,
-      output, sheet_covariance, sheet_candidates, sheet_insertion, sheet_removal, ghost_mass,
-      surface_level_set, surface_mesh, surface_write, solids;
+  PetscLogEvent advect, migrate, halo, liquid, p2g, extrapolate, forces, pressure_build, pressure_solve, g2p, output,
+      sheet_covariance, sheet_candidates, sheet_insertion, sheet_removal, ghost_mass, surface_level_set, surface_mesh,
+      surface_write, solids;
   /// Registers the events on first use (after PetscInitialize).
   static const Events& get();
 };

@@ -16,8 +16,11 @@ class BasicField {
  public:
   BasicField() = default;
   BasicField(Stagger stagger, Box3i ghosted, Box3i owned, T value = T{})
-      : stagger_(stagger), ghosted_(ghosted), owned_(owned),
-        nx_(ghosted.extent(0)), nxy_(static_cast<long long>(ghosted.extent(0)) * ghosted.extent(1)),
+      : stagger_(stagger),
+        ghosted_(ghosted),
+        owned_(owned),
+        nx_(ghosted.extent(0)),
+        nxy_(static_cast<long long>(ghosted.extent(0)) * ghosted.extent(1)),
         data_(static_cast<size_t>(ghosted.volume()), value) {}
 
   Stagger stagger() const { return stagger_; }

@@ -5,8 +5,7 @@
 
 namespace ghostflip {
 
-void liquid_distance(const Particles& own, const Particles& halo, double radius, const Decomposition& dec,
-                     Field& phi) {
+void liquid_distance(const Particles& own, const Particles& halo, double radius, const Decomposition& dec, Field& phi) {
   const double dx = dec.geometry().dx;
   const Box3i owned = dec.owned(Stagger::Cell);
   // Cells of the owned box grown by one, bucketed by a counting sort.
@@ -22,13 +21,16 @@ void liquid_distance(const Particles& own, const Particles& halo, double radius,
       c[a] = floor_int(x[a] / dx);
       if (c[a] < box.lo[a] || c[a] >= box.hi[a]) return -1;
     }
-    return (c[0] - box.lo[0]) + static_cast<long long>(nx) * ((c[1] - box.lo[1]) + static_cast<long long>(ny) * (c[2] - box.lo[2]));
+    return (c[0] - box.lo[0]) +
+           static_cast<long long>(nx) * ((c[1] - box.lo[1]) + static_cast<long long>(ny) * (c[2] - box.lo[2]));
   };
   // Counting sort of particle indices (4 bytes each: this runs at the
   // memory peak of a step) by bucket.
   std::vector<int> start(static_cast<size_t>(box.volume()) + 1, 0);
   const size_t total = own.size() + halo.size();
-  auto position = [&](size_t n) -> const Vec3& { return n < own.size() ? own.position[n] : halo.position[n - own.size()]; };
+  auto position = [&](size_t n) -> const Vec3& {
+    return n < own.size() ? own.position[n] : halo.position[n - own.size()];
+  };
   for (size_t n = 0; n < total; ++n) {
     const long long b = bucket_of(position(n));
     if (b >= 0) ++start[b + 1];
@@ -46,7 +48,8 @@ void liquid_distance(const Particles& own, const Particles& halo, double radius,
   phi.fill(1.5 * dx);
   for_each(owned, [&](int i, int j, int k) {
     auto bucket = [&](int ii, int jj, int kk) {
-      return (ii - box.lo[0]) + static_cast<long long>(nx) * ((jj - box.lo[1]) + static_cast<long long>(ny) * (kk - box.lo[2]));
+      return (ii - box.lo[0]) +
+             static_cast<long long>(nx) * ((jj - box.lo[1]) + static_cast<long long>(ny) * (kk - box.lo[2]));
     };
     const long long self = bucket(i, j, k);
     if (start[self + 1] > start[self]) {  // a cell holding a particle is liquid

@@ -10,7 +10,6 @@ namespace ghostflip {
 /// paper's d = min_x (|x - x_air| - r) over the particles of the six
 /// cells across its faces, clamped to [0, 1.5 dx] (section 4). The halo particles
 /// must cover one cell around the owned region. Halos filled. Collective.
-void liquid_distance(const Particles& own, const Particles& halo, double radius, const Decomposition& dec,
-                     Field& phi);
+void liquid_distance(const Particles& own, const Particles& halo, double radius, const Decomposition& dec, Field& phi);
 
 }  // namespace ghostflip

@@ -31,8 +31,14 @@ inline double interpolate(const Field& f, const Vec3& x, double inv_dx) {
     const double gx = x[a] * inv_dx - sample_offset(s, a);
     int i = floor_int(gx);
     double t = gx - i;
-    if (i < g.lo[a]) { i = g.lo[a]; t = 0; }
-    if (i >= g.hi[a] - 1) { i = g.hi[a] - 2; t = (gx >= g.hi[a] - 1) ? 1.0 : t; }
+    if (i < g.lo[a]) {
+      i = g.lo[a];
+      t = 0;
+    }
+    if (i >= g.hi[a] - 1) {
+      i = g.hi[a] - 2;
+      t = (gx >= g.hi[a] - 1) ? 1.0 : t;
+    }
     base[a] = i;
     w[a] = t;
   }

@@ -6,9 +6,13 @@ namespace ghostflip {
 enum class Stagger { Cell = 0, FaceX = 1, FaceY = 2, FaceZ = 3 };
 
 /// The face stagger normal to axis a (0, 1, 2).
-constexpr Stagger face_stagger(int a) { return static_cast<Stagger>(a + 1); }
+constexpr Stagger face_stagger(int a) {
+  return static_cast<Stagger>(a + 1);
+}
 /// The axis a face stagger is normal to; -1 for cells.
-constexpr int normal_axis(Stagger s) { return static_cast<int>(s) - 1; }
+constexpr int normal_axis(Stagger s) {
+  return static_cast<int>(s) - 1;
+}
 
 /// Offset (in cells) of a sample point of this stagger from the cell corner:
 /// cell centres are at (i+1/2)dx on every axis; an x-face at (i, j+1/2, k+1/2)dx.

@@ -3,9 +3,9 @@
 #include <hdf5.h>
 
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
-#include <cstring>
 #include <sstream>
 #include <stdexcept>
 
@@ -33,7 +33,8 @@ void write_rows(hid_t group, const char* name, hid_t type, const T* data, long l
   const int rank = width == 1 ? 1 : 2;
   hid_t fspace = h5id(H5Screate_simple(rank, dims, nullptr), "H5Screate_simple");
   hid_t dset = h5id(H5Dcreate2(group, name, type, fspace, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), name);
-  hsize_t start[2] = {static_cast<hsize_t>(offset), 0}, cnt[2] = {static_cast<hsize_t>(count), static_cast<hsize_t>(width)};
+  hsize_t start[2] = {static_cast<hsize_t>(offset), 0},
+          cnt[2] = {static_cast<hsize_t>(count), static_cast<hsize_t>(width)};
   hid_t mspace = h5id(H5Screate_simple(rank, cnt, nullptr), "H5Screate_simple");
   if (count > 0) {
     h5check(H5Sselect_hyperslab(fspace, H5S_SELECT_SET, start, nullptr, cnt, nullptr), "select");
@@ -162,10 +163,10 @@ void FrameWriter::write(const Simulation& sim, int frame, double t) {
   const long long offset = dec_.exscan(count), total = dec_.sum(count);
   hid_t g = h5id(H5Gcreate2(file, "particles", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), "particles");
   static_assert(sizeof(Vec3) == 3 * sizeof(double));
-  write_rows(g, "position", H5T_NATIVE_DOUBLE, reinterpret_cast<const double*>(p.position.data()), count, offset,
-             total, 3, xfer);
-  write_rows(g, "velocity", H5T_NATIVE_DOUBLE, reinterpret_cast<const double*>(p.velocity.data()), count, offset,
-             total, 3, xfer);
+  write_rows(g, "position", H5T_NATIVE_DOUBLE, reinterpret_cast<const double*>(p.position.data()), count, offset, total,
+             3, xfer);
+  write_rows(g, "velocity", H5T_NATIVE_DOUBLE, reinterpret_cast<const double*>(p.velocity.data()), count, offset, total,
+             3, xfer);
   write_rows(g, "mass", H5T_NATIVE_DOUBLE, p.mass.data(), count, offset, total, 1, xfer);
   write_rows(g, "id", H5T_NATIVE_INT64, p.id.data(), count, offset, total, 1, xfer);
   std::vector<int> owner(p.size(), dec_.rank());
@@ -173,7 +174,7 @@ void FrameWriter::write(const Simulation& sim, int frame, double t) {
   for (size_t a = 0; a < p.attribute_count(); ++a)
     if (p.attribute_output(a))
       write_rows(g, p.attribute_name(a).c_str(), H5T_NATIVE_DOUBLE, p.attribute(a).data(), count, offset, total, 1,
-               xfer);
+                 xfer);
   H5Gclose(g);
 
   const bool grid = scene_.grid_pressure || scene_.grid_divergence || scene_.grid_liquid;
@@ -242,12 +243,16 @@ void FrameWriter::write_xdmf() const {
     std::ostringstream x;
     x.precision(17);
     std::string pipe = pipeline_;  // as an XML attribute value
-    for (const auto& [c, e] : {std::pair<char, const char*>{'&', "&amp;"}, {'"', "&quot;"}, {'<', "&lt;"}, {'>', "&gt;"}})
+    for (const auto& [c, e] :
+         {std::pair<char, const char*>{'&', "&amp;"}, {'"', "&quot;"}, {'<', "&lt;"}, {'>', "&gt;"}})
       for (size_t at = pipe.find(c); at != std::string::npos; at = pipe.find(c, at + std::strlen(e)))
         pipe.replace(at, 1, e);
     x << "<?xml version=\"1.0\" ?>\n<Xdmf Version=\"3.0\">\n <Domain>\n"
       << "  <Information Name=\"pipeline\" Value=\"" << pipe << "\"/>\n"
-      << "  <Grid Name=\"" << scene_.name << (part == GridPart ? "_grid" : part == LevelSetPart ? "_level_set" : "_particles")
+      << "  <Grid Name=\"" << scene_.name
+      << (part == GridPart       ? "_grid"
+          : part == LevelSetPart ? "_level_set"
+                                 : "_particles")
       << "\" GridType=\"Collection\" CollectionType=\"Temporal\">\n";
     for (const auto& f : frames_) {
       if ((part == GridPart && !f.grid) || (part == LevelSetPart && !f.level_set)) continue;
@@ -264,8 +269,8 @@ void FrameWriter::write_xdmf() const {
         };
         x << "    <Topology TopologyType=\"Polyvertex\" NumberOfElements=\"" << np << "\"/>\n"
           << "    <Geometry GeometryType=\"XYZ\">" << item("position", "Float", 8, 3) << "</Geometry>\n"
-          << "    <Attribute Name=\"velocity\" AttributeType=\"Vector\" Center=\"Node\">" << item("velocity", "Float", 8, 3)
-          << "</Attribute>\n"
+          << "    <Attribute Name=\"velocity\" AttributeType=\"Vector\" Center=\"Node\">"
+          << item("velocity", "Float", 8, 3) << "</Attribute>\n"
           << "    <Attribute Name=\"mass\" AttributeType=\"Scalar\" Center=\"Node\">" << item("mass", "Float", 8, 1)
           << "</Attribute>\n"
           << "    <Attribute Name=\"id\" AttributeType=\"Scalar\" Center=\"Node\">" << item("id", "Int", 8, 1)

@@ -44,9 +44,9 @@ class FrameWriter {
   const Decomposition& dec_;
   std::string folder_;
   std::vector<FrameRecord> frames_;
-  std::string pipeline_;  ///< Simulation::pipeline(), fixed for the run
+  std::string pipeline_;                 ///< Simulation::pipeline(), fixed for the run
   std::vector<std::string> attributes_;  ///< stage attributes of the particles
-  Index3 surface_nodes_{0, 0, 0};  ///< surface grid cells (level set output)
+  Index3 surface_nodes_{0, 0, 0};        ///< surface grid cells (level set output)
   double surface_h_ = 0;
 };
 

@@ -3,8 +3,8 @@
 #include <vtkFieldData.h>
 #include <vtkNew.h>
 #include <vtkPolyData.h>
-#include <vtkStringArray.h>
 #include <vtkSmartPointer.h>
+#include <vtkStringArray.h>
 #include <vtkXMLPolyDataWriter.h>
 
 #include <cstdio>
@@ -36,7 +36,8 @@ void write_atomically(const std::string& path, const std::string& text) {
 SurfaceWriter::SurfaceWriter(const Scene& scene, const Decomposition& dec, const std::string& pipeline)
     : dec_(dec), folder_(scene.output_folder), pipeline_(pipeline) {
   // As an XML comment: "--" may not appear inside one.
-  for (size_t at = pipeline_.find("--"); at != std::string::npos; at = pipeline_.find("--")) pipeline_.replace(at, 2, "- ");
+  for (size_t at = pipeline_.find("--"); at != std::string::npos; at = pipeline_.find("--"))
+    pipeline_.replace(at, 2, "- ");
   int ok = 1;
   std::string err;
   if (dec.rank() == 0) {
@@ -82,8 +83,8 @@ void SurfaceWriter::write(const SurfaceStage& surface, int frame, double t) {
   w->EncodeAppendedDataOff();  // raw binary, zlib-compressed (VTK's default compressor)
   const long long failed = dec_.sum(static_cast<long long>(w->Write() == 1 ? 0 : 1));
   if (failed > 0)
-    throw std::runtime_error("cannot write the surface pieces of frame " + std::to_string(frame) + " in " +
-                             folder_ + "/surface (" + std::to_string(failed) + " ranks failed)");
+    throw std::runtime_error("cannot write the surface pieces of frame " + std::to_string(frame) + " in " + folder_ +
+                             "/surface (" + std::to_string(failed) + " ranks failed)");
   // Every piece is complete: rank 0 writes the summary, then the series.
   int ok = 1;
   std::string err;

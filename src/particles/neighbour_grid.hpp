@@ -153,8 +153,7 @@ class NeighbourGrid {
  private:
   size_t bucket(const Vec3& p) const {
     int c[3];
-    for (int a = 0; a < 3; ++a)
-      c[a] = std::min(n_[a] - 1, std::max(0, floor_int(p[a] / h_) - lo_[a]));
+    for (int a = 0; a < 3; ++a) c[a] = std::min(n_[a] - 1, std::max(0, floor_int(p[a] / h_) - lo_[a]));
     return c[0] + static_cast<size_t>(n_[0]) * (c[1] + static_cast<size_t>(n_[1]) * c[2]);
   }
   double h_;

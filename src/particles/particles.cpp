@@ -76,13 +76,19 @@ void Particles::permute(const std::vector<unsigned>& order) {
     for (auto& e : extra_) e.second[to] = e.second[from];
   };
   for (size_t start = 0; start < n; ++start) {
-    if (done[start] || order[start] == start) { done[start] = true; continue; }
+    if (done[start] || order[start] == start) {
+      done[start] = true;
+      continue;
+    }
     pack(start, saved.data());
     size_t to = start;
     for (;;) {
       const size_t from = order[to];
       done[to] = true;
-      if (from == start) { unpack(to, saved.data()); break; }
+      if (from == start) {
+        unpack(to, saved.data());
+        break;
+      }
       move(to, from);
       to = from;
     }
@@ -90,19 +96,33 @@ void Particles::permute(const std::vector<unsigned>& order) {
 }
 
 void Particles::pack(size_t i, char* out) const {
-  std::memcpy(out, &position[i], sizeof(Vec3)); out += sizeof(Vec3);
-  std::memcpy(out, &velocity[i], sizeof(Vec3)); out += sizeof(Vec3);
-  std::memcpy(out, &mass[i], sizeof(double)); out += sizeof(double);
-  std::memcpy(out, &id[i], sizeof(std::int64_t)); out += sizeof(std::int64_t);
-  for (const auto& e : extra_) { std::memcpy(out, &e.second[i], sizeof(double)); out += sizeof(double); }
+  std::memcpy(out, &position[i], sizeof(Vec3));
+  out += sizeof(Vec3);
+  std::memcpy(out, &velocity[i], sizeof(Vec3));
+  out += sizeof(Vec3);
+  std::memcpy(out, &mass[i], sizeof(double));
+  out += sizeof(double);
+  std::memcpy(out, &id[i], sizeof(std::int64_t));
+  out += sizeof(std::int64_t);
+  for (const auto& e : extra_) {
+    std::memcpy(out, &e.second[i], sizeof(double));
+    out += sizeof(double);
+  }
 }
 
 void Particles::unpack(size_t i, const char* in) {
-  std::memcpy(&position[i], in, sizeof(Vec3)); in += sizeof(Vec3);
-  std::memcpy(&velocity[i], in, sizeof(Vec3)); in += sizeof(Vec3);
-  std::memcpy(&mass[i], in, sizeof(double)); in += sizeof(double);
-  std::memcpy(&id[i], in, sizeof(std::int64_t)); in += sizeof(std::int64_t);
-  for (auto& e : extra_) { std::memcpy(&e.second[i], in, sizeof(double)); in += sizeof(double); }
+  std::memcpy(&position[i], in, sizeof(Vec3));
+  in += sizeof(Vec3);
+  std::memcpy(&velocity[i], in, sizeof(Vec3));
+  in += sizeof(Vec3);
+  std::memcpy(&mass[i], in, sizeof(double));
+  in += sizeof(double);
+  std::memcpy(&id[i], in, sizeof(std::int64_t));
+  in += sizeof(std::int64_t);
+  for (auto& e : extra_) {
+    std::memcpy(&e.second[i], in, sizeof(double));
+    in += sizeof(double);
+  }
 }
 
 void Particles::unpack_append(const char* in) {

@@ -44,7 +44,9 @@ class Particles {
   void permute(const std::vector<unsigned>& order);
 
   /// Bytes of one packed particle (for migration and halo buffers).
-  size_t packed_bytes() const { return sizeof(Vec3) * 2 + sizeof(double) + sizeof(std::int64_t) + sizeof(double) * extra_.size(); }
+  size_t packed_bytes() const {
+    return sizeof(Vec3) * 2 + sizeof(double) + sizeof(std::int64_t) + sizeof(double) * extra_.size();
+  }
   void pack(size_t i, char* out) const;
   /// Overwrites particle i with a packed record.
   void unpack(size_t i, const char* in);

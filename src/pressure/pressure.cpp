@@ -95,7 +95,9 @@ PressureSolver::~PressureSolver() {
 namespace {
 /// The flux (per unit area) through a face with open fraction w: the
 /// fluid's over the open part, the solid's (u_solid . n) over the rest.
-inline double face_flux(double w, double u, double u_solid) { return w * u + (1 - w) * u_solid; }
+inline double face_flux(double w, double u, double u_solid) {
+  return w * u + (1 - w) * u_solid;
+}
 
 /// Ghost-fluid fraction: where between a liquid centre and an air centre the
 /// surface lies, from the air cell's interface distance d (section 4 of the
@@ -107,7 +109,7 @@ inline double theta(double d_air, double dx, double theta_min) {
 }  // namespace
 
 ProjectionStats PressureSolver::project(MacField& u, const Field& phi, const FaceWeights& w, Field& q,
-                                       const MacField* u_solid) {
+                                        const MacField* u_solid) {
   const Box3i own = dec_.owned(Stagger::Cell);
   const Index3& n = dec_.geometry().cells;
   const double dx = dec_.geometry().dx;
@@ -189,7 +191,10 @@ ProjectionStats PressureSolver::project(MacField& u, const Field& phi, const Fac
       for_faces(i, j, k, [&](int a, const Index3& f, const Index3& nb, double) {
         if (w(a, f[0], f[1], f[2]) <= 0 || !in_domain(nb)) return;
         if (is_unknown(nb[0], nb[1], nb[2])) {
-          if (own.contains(nb[0], nb[1], nb[2])) ++d_nnz[r]; else ++o_nnz[r];
+          if (own.contains(nb[0], nb[1], nb[2]))
+            ++d_nnz[r];
+          else
+            ++o_nnz[r];
         } else {
           ++surface_faces;
         }

@@ -17,16 +17,15 @@ namespace ghostflip {
 /// A pressure solve that did not converge: the run must stop (exit status 3).
 class SolverDiverged : public std::runtime_error {
  public:
-  SolverDiverged(const std::string& what, int its, int why)
-      : std::runtime_error(what), iterations(its), reason(why) {}
+  SolverDiverged(const std::string& what, int its, int why) : std::runtime_error(what), iterations(its), reason(why) {}
   int iterations, reason;
 };
 
 struct ProjectionStats {
   int iterations = 0;
-  long long unknowns = 0;   ///< global liquid cells
+  long long unknowns = 0;  ///< global liquid cells
   double residual = 0;
-  bool singular = false;    ///< no free surface: constant null space removed
+  bool singular = false;  ///< no free surface: constant null space removed
 };
 
 class PressureSolver {

@@ -1,12 +1,12 @@
 #include "src/scene/scene.hpp"
 
-#include <cmath>
+#include <toml++/toml.h>
+
 #include <algorithm>
+#include <cmath>
 #include <fstream>
 #include <set>
 #include <sstream>
-
-#include <toml++/toml.h>
 
 namespace ghostflip {
 namespace {
@@ -44,8 +44,8 @@ class Reader {
     return t.get(key);
   }
 
-  double number(const toml::table& t, const std::string& prefix, const std::string& key, double def,
-                double lo, double hi, bool lo_open = false) {
+  double number(const toml::table& t, const std::string& prefix, const std::string& key, double def, double lo,
+                double hi, bool lo_open = false) {
     const std::string full = prefix.empty() ? key : prefix + "." + key;
     const toml::node* n = find(t, prefix, key);
     if (!n) return def;
@@ -78,8 +78,8 @@ class Reader {
     return n->value<bool>().value();
   }
 
-  std::string string(const toml::table& t, const std::string& prefix, const std::string& key,
-                     const std::string& def, const std::vector<std::string>& allowed = {}) {
+  std::string string(const toml::table& t, const std::string& prefix, const std::string& key, const std::string& def,
+                     const std::vector<std::string>& allowed = {}) {
     const std::string full = prefix.empty() ? key : prefix + "." + key;
     const toml::node* n = find(t, prefix, key);
     if (!n) return def;
@@ -118,8 +118,8 @@ class Reader {
     return v;
   }
 
-  Index3 index3(const toml::table& t, const std::string& prefix, const std::string& key, Index3 def,
-                long long lo, long long hi) {
+  Index3 index3(const toml::table& t, const std::string& prefix, const std::string& key, Index3 def, long long lo,
+                long long hi) {
     const std::string full = prefix.empty() ? key : prefix + "." + key;
     const toml::node* n = find(t, prefix, key);
     if (!n) return def;
@@ -180,8 +180,7 @@ class Reader {
 
 void apply_override(toml::table& root, const std::string& file, const std::string& arg) {
   const auto eq = arg.find('=');
-  if (eq == std::string::npos || eq == 0)
-    throw SceneError("command line: override '" + arg + "': expected key=value");
+  if (eq == std::string::npos || eq == 0) throw SceneError("command line: override '" + arg + "': expected key=value");
   const std::string key = arg.substr(0, eq);
   std::string value = arg.substr(eq + 1);
   toml::table parsed;
@@ -204,8 +203,7 @@ void apply_override(toml::table& root, const std::string& file, const std::strin
       t->insert(part, toml::table{});
       n = t->get(part);
     }
-    if (!n->is_table())
-      throw SceneError(file + ": override '" + arg + "': '" + part + "' is not a table in the scene");
+    if (!n->is_table()) throw SceneError(file + ": override '" + arg + "': '" + part + "' is not a table in the scene");
     t = n->as_table();
   }
   if (toml::node* existing = t->get(rest); existing && existing->is_table())
@@ -236,8 +234,8 @@ Scene load_scene(const std::string& file, const std::vector<std::string>& overri
     root = toml::parse_file(file);
   } catch (const toml::parse_error& e) {
     std::ostringstream s;
-    s << file << ":" << e.source().begin.line << ":" << e.source().begin.column << ": not valid TOML: "
-      << e.description();
+    s << file << ":" << e.source().begin.line << ":" << e.source().begin.column
+      << ": not valid TOML: " << e.description();
     throw SceneError(s.str());
   }
   // Profiles: profile = "<name>" (in the file or on the command line)
@@ -261,8 +259,8 @@ Scene load_scene(const std::string& file, const std::vector<std::string>& overri
         std::string names;
         if (all)
           for (auto&& [k, v] : *all) names += (names.empty() ? "" : ", ") + std::string(k.str());
-        throw SceneError(file + ": key 'profile': no table [profiles." + profile + "] in the scene (profiles: " +
-                         (names.empty() ? "none" : names) + ")");
+        throw SceneError(file + ": key 'profile': no table [profiles." + profile +
+                         "] in the scene (profiles: " + (names.empty() ? "none" : names) + ")");
       }
       const toml::table chosen = *pt;
       merge_tables(root, chosen);
@@ -320,7 +318,8 @@ Scene load_scene(const std::string& file, const std::vector<std::string>& overri
   auto inside_domain = [&](const std::string& key, const Vec3& lo, const Vec3& hi, const toml::table& t,
                            const char* lo_key, const char* hi_key) {
     for (int a = 0; a < 3; ++a) {
-      if (!(lo[a] < hi[a])) r.fail(key + "." + hi_key, std::string("greater than ") + lo_key + " on every axis", t.get(hi_key));
+      if (!(lo[a] < hi[a]))
+        r.fail(key + "." + hi_key, std::string("greater than ") + lo_key + " on every axis", t.get(hi_key));
       if (lo[a] < 0 || hi[a] > L[a])
         r.fail(key, "a region inside the domain [0, size]", t.get(lo[a] < 0 ? lo_key : hi_key));
     }
@@ -406,8 +405,7 @@ Scene load_scene(const std::string& file, const std::vector<std::string>& overri
     for (const auto& el : *a) {
       const auto v = el.value<std::string>();
       if (!v || (*v != "thin_sheets" && *v != "ghost_mass" && *v != "moving_solids" && *v != "surface"))
-        r.fail("effects", "effect names among \"thin_sheets\", \"ghost_mass\", \"moving_solids\", \"surface\"",
-               &el);
+        r.fail("effects", "effect names among \"thin_sheets\", \"ghost_mass\", \"moving_solids\", \"surface\"", &el);
       s.effects.push_back(*v);
     }
   }
@@ -423,11 +421,13 @@ Scene load_scene(const std::string& file, const std::vector<std::string>& overri
     any_moving = any_moving || moves;
   }
   if (s.moving_solids && !any_moving)
-    r.fail("effects", "effect \"moving_solids\" with no solid that moves (give a solid a velocity or "
-                      "angular_velocity)");
+    r.fail("effects",
+           "effect \"moving_solids\" with no solid that moves (give a solid a velocity or "
+           "angular_velocity)");
   if (s.ghost_mass && !s.thin_sheets)
-    r.fail("effects", "effect \"ghost_mass\" needs effect \"thin_sheets\" (it redistributes the mass of the "
-                      "particles the sheet stage inserts)");
+    r.fail("effects",
+           "effect \"ghost_mass\" needs effect \"thin_sheets\" (it redistributes the mass of the "
+           "particles the sheet stage inserts)");
   if (const toml::table* t = r.table(root, "", "sheets")) {
     if (!s.thin_sheets) r.fail("sheets", "only with effects = [\"thin_sheets\", ...]");
     SheetParams& q = s.sheets;
@@ -453,8 +453,10 @@ Scene load_scene(const std::string& file, const std::vector<std::string>& overri
     q.max_stretch = r.number(*t, "surface", "max_stretch", q.max_stretch, 1, 100, false);
     q.write_level_set = r.boolean(*t, "surface", "write_level_set", q.write_level_set);
     if (q.anisotropic && !s.thin_sheets)
-      r.fail("surface.anisotropic", "false, or effect \"thin_sheets\" in effects (effect \"surface\" with "
-                                    "anisotropic kernels reuses the covariance of the sheet stage)", t->get("anisotropic"));
+      r.fail("surface.anisotropic",
+             "false, or effect \"thin_sheets\" in effects (effect \"surface\" with "
+             "anisotropic kernels reuses the covariance of the sheet stage)",
+             t->get("anisotropic"));
   }
   // [output]
   s.output_folder = "out/" + s.name;
@@ -468,10 +470,14 @@ Scene load_scene(const std::string& file, const std::vector<std::string>& overri
       if (!a) r.fail("output.grid", "an array of field names (\"pressure\", \"divergence\", \"liquid\")", g);
       for (const auto& e : *a) {
         const auto v = e.value<std::string>();
-        if (v == "pressure") s.grid_pressure = true;
-        else if (v == "divergence") s.grid_divergence = true;
-        else if (v == "liquid") s.grid_liquid = true;
-        else r.fail("output.grid", "field names among \"pressure\", \"divergence\", \"liquid\"", &e);
+        if (v == "pressure")
+          s.grid_pressure = true;
+        else if (v == "divergence")
+          s.grid_divergence = true;
+        else if (v == "liquid")
+          s.grid_liquid = true;
+        else
+          r.fail("output.grid", "field names among \"pressure\", \"divergence\", \"liquid\"", &e);
       }
     }
   }

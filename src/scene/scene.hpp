@@ -17,16 +17,22 @@ class SceneError : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
-struct FluidBlock { Vec3 lo, hi, velocity; };
-struct FluidSphere { Vec3 center; double radius = 0; Vec3 velocity; };
+struct FluidBlock {
+  Vec3 lo, hi, velocity;
+};
+struct FluidSphere {
+  Vec3 center;
+  double radius = 0;
+  Vec3 velocity;
+};
 /// A solid box, axis-aligned at t = 0; with the effect moving_solids it
 /// translates with `velocity` and rotates with `angular_velocity` (rad/s,
 /// right-handed about its direction) about `pivot` (default: the centre).
 struct SolidKeyframe {
   double time = 0;
-  Vec3 offset;        ///< translation from the t = 0 placement (m)
-  double angle = 0;   ///< rotation about `axis` through the box's pivot (radians)
-  Vec3 axis{0, 1, 0}; ///< unit vector; default the box's `axis`
+  Vec3 offset;         ///< translation from the t = 0 placement (m)
+  double angle = 0;    ///< rotation about `axis` through the box's pivot (radians)
+  Vec3 axis{0, 1, 0};  ///< unit vector; default the box's `axis`
 };
 struct SolidBox {
   Vec3 lo, hi;
@@ -48,13 +54,13 @@ struct SolidSphere {
 
 /// Parameters of the thin-sheet stage (paper Table 1; lengths in units of d0).
 struct SheetParams {
-  double alpha1 = 4.0;  ///< W_smooth radius of covariance and density (Eq. 1-3, 11)
-  double alpha2 = 0.2;  ///< thin when sigma3 <= alpha2 * sigma1
-  double alpha3 = 0.8;  ///< minimum pair distance, empty radius around a candidate (Eq. 5, 6)
-  double alpha4 = 3.5;  ///< maximum pair distance (Eq. 5)
-  double alpha6 = 0.2;  ///< removal density threshold, times rho0 (Eq. 13)
-  double alpha7 = 0.2;  ///< removal distance (Eq. 14)
-  bool removal_both = false;  ///< remove only when Eq. 13 and Eq. 14 hold (default: either)
+  double alpha1 = 4.0;          ///< W_smooth radius of covariance and density (Eq. 1-3, 11)
+  double alpha2 = 0.2;          ///< thin when sigma3 <= alpha2 * sigma1
+  double alpha3 = 0.8;          ///< minimum pair distance, empty radius around a candidate (Eq. 5, 6)
+  double alpha4 = 3.5;          ///< maximum pair distance (Eq. 5)
+  double alpha6 = 0.2;          ///< removal density threshold, times rho0 (Eq. 13)
+  double alpha7 = 0.2;          ///< removal distance (Eq. 14)
+  bool removal_both = false;    ///< remove only when Eq. 13 and Eq. 14 hold (default: either)
   long long max_particles = 0;  ///< particle budget, 0 = none
 };
 
@@ -62,11 +68,12 @@ struct SheetParams {
 /// particle level set after Zhu & Bridson (2005) on a grid `factor` times finer
 /// than the FLIP grid, and its isosurface.
 struct SurfaceParams {
-  int factor = 2;                ///< surface cells per FLIP cell and axis (the paper: 256^3 over 128^3)
-  double kernel_radius = 2.0;    ///< R of the averaging kernel, units of d0
-  double radius = 0;             ///< particle radius r, units of d0; 0: calibrated so a flat block's surface lies on its face
-  bool anisotropic = false;      ///< kernels shaped by the sheet stage's covariance (Yu & Turk style; needs thin_sheets; default: whether thin_sheets runs)
-  double max_stretch = 4.0;      ///< k_r: largest ratio of covariance eigenvalues the kernel follows
+  int factor = 2;              ///< surface cells per FLIP cell and axis (the paper: 256^3 over 128^3)
+  double kernel_radius = 2.0;  ///< R of the averaging kernel, units of d0
+  double radius = 0;  ///< particle radius r, units of d0; 0: calibrated so a flat block's surface lies on its face
+  bool anisotropic = false;  ///< kernels shaped by the sheet stage's covariance (Yu & Turk style; needs thin_sheets;
+                             ///< default: whether thin_sheets runs)
+  double max_stretch = 4.0;  ///< k_r: largest ratio of covariance eigenvalues the kernel follows
   bool write_level_set = false;  ///< the surface-grid level set into the HDF5 frames
 };
 
@@ -74,35 +81,35 @@ struct SurfaceParams {
 enum class Kernel { Trilinear, Sharp };
 
 struct Scene {
-  std::string file;        ///< where it was read from
+  std::string file;  ///< where it was read from
   std::string name;
-  std::string profile;          ///< the [profiles.<name>] applied, empty for none
-  std::string resolved;    ///< the scene after overrides, as TOML (stored in outputs)
+  std::string profile;   ///< the [profiles.<name>] applied, empty for none
+  std::string resolved;  ///< the scene after overrides, as TOML (stored in outputs)
   GridGeometry grid;
   Vec3 gravity{0, -9.81, 0};
   double density = 1000;
   double end_time = 1, fps = 30, cfl = 1, max_dt = 0.006;
   double flip_ratio = 0.95;
   Kernel kernel = Kernel::Trilinear;
-  double sharp_radius = 1.0;    ///< alpha5: W_sharp radius in units of d0
-  double sharp_clamp = 0.1;     ///< W_sharp singularity clamp: |r| >= sharp_clamp * h
-  int particles_per_axis = 2;   ///< seeding per cell and axis (2 -> 8 per cell)
-  double jitter = 0.1;          ///< seed jitter, fraction of the particle spacing d0
+  double sharp_radius = 1.0;   ///< alpha5: W_sharp radius in units of d0
+  double sharp_clamp = 0.1;    ///< W_sharp singularity clamp: |r| >= sharp_clamp * h
+  int particles_per_axis = 2;  ///< seeding per cell and axis (2 -> 8 per cell)
+  double jitter = 0.1;         ///< seed jitter, fraction of the particle spacing d0
   long long seed = 1;
-  double particle_radius = 1.0; ///< r of the free-surface distance, in units of d0
+  double particle_radius = 1.0;  ///< r of the free-surface distance, in units of d0
   std::vector<FluidBlock> fluid_blocks;
   std::vector<FluidSphere> fluid_spheres;
   std::vector<SolidBox> solid_boxes;
   std::vector<SolidSphere> solid_spheres;
   std::string output_folder;
-  bool write_frames = true;     ///< HDF5 + XDMF per frame
+  bool write_frames = true;  ///< HDF5 + XDMF per frame
   bool grid_pressure = false, grid_divergence = false, grid_liquid = false;
-  long long max_steps = 0;      ///< stop after this many substeps (0: no limit)
+  long long max_steps = 0;           ///< stop after this many substeps (0: no limit)
   std::vector<std::string> effects;  ///< stages the scene asks for
-  bool thin_sheets = false;     ///< effect "thin_sheets" (paper section 3.1)
-  bool ghost_mass = false;      ///< effect "ghost_mass" (paper section 3.2): mass mode ghost, else split
-  bool moving_solids = false;   ///< effect "moving_solids": solids move as their velocity keys say
-  bool surface = false;         ///< effect "surface": level set and mesh per frame
+  bool thin_sheets = false;          ///< effect "thin_sheets" (paper section 3.1)
+  bool ghost_mass = false;           ///< effect "ghost_mass" (paper section 3.2): mass mode ghost, else split
+  bool moving_solids = false;        ///< effect "moving_solids": solids move as their velocity keys say
+  bool surface = false;              ///< effect "surface": level set and mesh per frame
   SheetParams sheets;
   SurfaceParams surface_params;
 

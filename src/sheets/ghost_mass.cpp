@@ -64,7 +64,9 @@ double GhostMass::run(Particles& p) {
     bool any = false;
     for (unsigned s = b0; s < b1 && !any; ++s) any = grid.index(s) < own;
     if (!any) continue;  // halo copies only: their own ranks sum them
-    gx.clear(); gy.clear(); gz.clear();
+    gx.clear();
+    gy.clear();
+    gz.clear();
     grid.near_bucket(c, near, [&](unsigned s0, unsigned s1) {
       gx.insert(gx.end(), X + s0, X + s1);
       gy.insert(gy.end(), Y + s0, Y + s1);

@@ -1,12 +1,11 @@
 #include "src/sheets/sheets.hpp"
 
 #include <Eigen/Eigenvalues>
-
 #include <algorithm>
 #include <cmath>
-#include <memory>
 #include <cstdint>
 #include <cstring>
+#include <memory>
 #include <numeric>
 #include <set>
 #include <stdexcept>
@@ -76,7 +75,10 @@ class IdSet {
   template <class It>
   IdSet(It first, It last) {
     for (It it = first; it != last; ++it)
-      if (*it >= 0) { lo_ = std::min(lo_, *it); hi_ = std::max(hi_, *it); }
+      if (*it >= 0) {
+        lo_ = std::min(lo_, *it);
+        hi_ = std::max(hi_, *it);
+      }
     if (lo_ <= hi_) {
       bits_.assign(static_cast<size_t>(hi_ - lo_ + 1), false);
       for (It it = first; it != last; ++it)
@@ -133,14 +135,27 @@ __attribute__((always_inline)) inline void accumulate_in(Moments& r, const T* X,
     const T w = std::max(T(0), T(1) - (dx * dx + dy * dy + dz * dz) * inv_h2);  // W_smooth (Eq. 3)
     ws += w;
     rho += M[k] * w;
-    sx += w * dx; sy += w * dy; sz += w * dz;
-    sxx += w * dx * dx; syy += w * dy * dy; szz += w * dz * dz;
-    sxy += w * dx * dy; sxz += w * dx * dz; syz += w * dy * dz;
+    sx += w * dx;
+    sy += w * dy;
+    sz += w * dz;
+    sxx += w * dx * dx;
+    syy += w * dy * dy;
+    szz += w * dz * dz;
+    sxy += w * dx * dy;
+    sxz += w * dx * dz;
+    syz += w * dy * dz;
   }
   r.ws += ws;
   r.rho += rho;
-  r.m1[0] += sx; r.m1[1] += sy; r.m1[2] += sz;
-  r.m2[0] += sxx; r.m2[1] += syy; r.m2[2] += szz; r.m2[3] += sxy; r.m2[4] += sxz; r.m2[5] += syz;
+  r.m1[0] += sx;
+  r.m1[1] += sy;
+  r.m1[2] += sz;
+  r.m2[0] += sxx;
+  r.m2[1] += syy;
+  r.m2[2] += szz;
+  r.m2[3] += sxy;
+  r.m2[4] += sxz;
+  r.m2[5] += syz;
 }
 GF_CLONES void accumulate(Moments& r, const double* X, const double* Y, const double* Z, const double* M, size_t n,
                           const Vec3& xi, double inv_h2) {
@@ -171,7 +186,9 @@ double stretch_ratio(const Eigen::Matrix3d& C) {
   const double s_max = es.eigenvalues()(2), s_min = std::max(0.0, es.eigenvalues()(0));
   return s_max > 0 ? s_min / s_max : 1.0;  // a lone particle is not a sheet
 }
-double stretch_ratio(const Moments& s) { return s.ws > 0 ? stretch_ratio(covariance(s)) : 1.0; }
+double stretch_ratio(const Moments& s) {
+  return s.ws > 0 ? stretch_ratio(covariance(s)) : 1.0;
+}
 
 /// A lower bound on sigma3/sigma1 without eigenvalues: with m = trace/3 and
 /// S = |C - m I|_F^2, every eigenvalue lies within sqrt(2 S / 3) of m (the
@@ -215,7 +232,10 @@ void SheetStage::anisotropy(Particles& p, const Neighbours& nb, bool exact_ratio
   const double dx = scene_.grid.dx;
   const int R = static_cast<int>(std::ceil(h / dx));
   Box3i box = dec_.owned(Stagger::Cell);
-  for (int a = 0; a < 3; ++a) { box.lo[a] -= R; box.hi[a] += R; }
+  for (int a = 0; a < 3; ++a) {
+    box.lo[a] -= R;
+    box.hi[a] += R;
+  }
   const long long ext[3] = {box.extent(0), box.extent(1), box.extent(2)};
   const long long stride[3] = {1, ext[0], ext[0] * ext[1]};
   auto cell_index = [&](const Vec3& x) -> long long {
@@ -320,7 +340,10 @@ void SheetStage::anisotropy(Particles& p, const Neighbours& nb, bool exact_ratio
     size_t n = 0;
     if (single) {
       for (const auto& [s0, s1] : runs) n += s1 - s0;
-      gx.resize(n); gy.resize(n); gz.resize(n); gm.resize(n);
+      gx.resize(n);
+      gy.resize(n);
+      gz.resize(n);
+      gm.resize(n);
       n = 0;
       for (const auto& [s0, s1] : runs) {
         std::copy(fx.begin() + s0, fx.begin() + s1, gx.begin() + n);
@@ -376,7 +399,10 @@ long long SheetStage::remove(Particles& p, const Neighbours& nb, std::vector<cha
   const Points& pts = nb.pts;
   dead.assign(pts.size(), 0);
   const double h7 = prm_.alpha7 * d0_;
-  struct Removal { std::int64_t id, a, b; double m, share; };
+  struct Removal {
+    std::int64_t id, a, b;
+    double m, share;
+  };
   std::vector<char> mine;
   for (size_t i = 0; i < p.size(); ++i) {
     if (inserted[i] == 0) continue;
@@ -451,7 +477,10 @@ long long SheetStage::insert(Particles& p, const Neighbours& nb, const std::vect
     // A pair whose midpoint this rank owns has both particles within
     // alpha4 d0 / 2 of the owned region: other halo particles cannot start one.
     auto [rlo, rhi] = dec_.owned_region(dec_.rank());
-    for (int a = 0; a < 3; ++a) { rlo[a] -= 0.5 * h4; rhi[a] += 0.5 * h4; }
+    for (int a = 0; a < 3; ++a) {
+      rlo[a] -= 0.5 * h4;
+      rhi[a] += 0.5 * h4;
+    }
     const auto& thin_own = p.attribute(a_thin_);
     const auto& thin_halo = halo.attribute(a_thin_);
     for (unsigned j = 0; j < pts.size(); ++j) {
@@ -621,7 +650,10 @@ long long SheetStage::insert(Particles& p, const Neighbours& nb, const std::vect
       size_t next = all.size();
       double best = 1e300;
       cgrid.query(all[cur].m, h4, [&](unsigned k, double d2) {
-        if (alive[k] && (d2 < best || (d2 == best && k < next))) { best = d2; next = k; }
+        if (alive[k] && (d2 < best || (d2 == best && k < next))) {
+          best = d2;
+          next = k;
+        }
       });
       if (next == all.size()) break;
       cur = next;

@@ -34,7 +34,8 @@ bool in_fluid(const Scene& s, const Vec3& x) {
 }
 Vec3 fluid_velocity(const Scene& s, const Vec3& x) {
   for (const auto& b : s.fluid_blocks)
-    if (x.x >= b.lo.x && x.x < b.hi.x && x.y >= b.lo.y && x.y < b.hi.y && x.z >= b.lo.z && x.z < b.hi.z) return b.velocity;
+    if (x.x >= b.lo.x && x.x < b.hi.x && x.y >= b.lo.y && x.y < b.hi.y && x.z >= b.lo.z && x.z < b.hi.z)
+      return b.velocity;
   for (const auto& sp : s.fluid_spheres)
     if (norm(x - sp.center) < sp.radius) return sp.velocity;
   return {};
@@ -43,14 +44,21 @@ Vec3 fluid_velocity(const Scene& s, const Vec3& x) {
 
 int required_halo(const Scene& scene) {
   int h = static_cast<int>(std::ceil(scene.cfl)) + 2;
-  if (scene.kernel == Kernel::Sharp) h = std::max(h, static_cast<int>(std::ceil(scene.sharp_radius * scene.d0() / scene.grid.dx)) + 1);
+  if (scene.kernel == Kernel::Sharp)
+    h = std::max(h, static_cast<int>(std::ceil(scene.sharp_radius * scene.d0() / scene.grid.dx)) + 1);
   return std::max(h, 3);
 }
 
 Simulation::Simulation(const Scene& scene, const Decomposition& dec)
-    : scene_(scene), dec_(dec), solids_(scene), weights_(compute_face_weights(solids_, dec)),
-      u_(MacField::make(dec)), u_old_(MacField::make(dec)), phi_(dec.make_field(Stagger::Cell, 1.0)),
-      q_(dec.make_field(Stagger::Cell, 0.0)), pressure_(dec) {
+    : scene_(scene),
+      dec_(dec),
+      solids_(scene),
+      weights_(compute_face_weights(solids_, dec)),
+      u_(MacField::make(dec)),
+      u_old_(MacField::make(dec)),
+      phi_(dec.make_field(Stagger::Cell, 1.0)),
+      q_(dec.make_field(Stagger::Cell, 0.0)),
+      pressure_(dec) {
   if (solids_.moving()) u_solid_ = MacField::make(dec);
   Events::get();
   kernel_.kind = scene.kernel;
@@ -148,8 +156,9 @@ std::vector<double> Simulation::take_stage_stats() {
     n_ins = dec_.sum(n_ins);
     const double ins_total = dec_.sum(ins_sum.value());
     ins_min = dec_.min(ins_min);
-    v = {static_cast<double>(dec_.sum(thin)), static_cast<double>(frame_inserted_), static_cast<double>(frame_removed_),
-         frame_budget_ ? 1.0 : 0.0, n_ins > 0 ? ins_min : 0.0, n_ins > 0 ? ins_total / static_cast<double>(n_ins) : 0.0};
+    v = {static_cast<double>(dec_.sum(thin)), static_cast<double>(frame_inserted_),
+         static_cast<double>(frame_removed_), frame_budget_ ? 1.0 : 0.0,
+         n_ins > 0 ? ins_min : 0.0,           n_ins > 0 ? ins_total / static_cast<double>(n_ins) : 0.0};
     frame_inserted_ = frame_removed_ = 0;
     frame_budget_ = false;
   }
@@ -184,26 +193,28 @@ void Simulation::seed() {
   // Two passes (count, then fill) so the arrays are allocated exactly once:
   // growth by doubling would leave up to half of them unused.
   for (int pass = 0; pass < 2; ++pass) {
-  size_t count = 0;
-  for_each(own, [&](int i, int j, int k) {
-    const long long cell = i + static_cast<long long>(n[0]) * (j + static_cast<long long>(n[1]) * k);
-    for (int c = 0; c < ppa; ++c)
-      for (int b = 0; b < ppa; ++b)
-        for (int a = 0; a < ppa; ++a) {
-          const std::int64_t id = cell * ppa * ppa * ppa + a + ppa * (b + ppa * c);
-          const int sub[3] = {a, b, c};
-          const int idx[3] = {i, j, k};
-          Vec3 x;
-          for (int ax = 0; ax < 3; ++ax) {
-            const double jit = scene_.jitter * (2 * uniform(scene_.seed, id, ax) - 1);
-            x[ax] = idx[ax] * dx + (sub[ax] + 0.5 + jit) * d0;
+    size_t count = 0;
+    for_each(own, [&](int i, int j, int k) {
+      const long long cell = i + static_cast<long long>(n[0]) * (j + static_cast<long long>(n[1]) * k);
+      for (int c = 0; c < ppa; ++c)
+        for (int b = 0; b < ppa; ++b)
+          for (int a = 0; a < ppa; ++a) {
+            const std::int64_t id = cell * ppa * ppa * ppa + a + ppa * (b + ppa * c);
+            const int sub[3] = {a, b, c};
+            const int idx[3] = {i, j, k};
+            Vec3 x;
+            for (int ax = 0; ax < 3; ++ax) {
+              const double jit = scene_.jitter * (2 * uniform(scene_.seed, id, ax) - 1);
+              x[ax] = idx[ax] * dx + (sub[ax] + 0.5 + jit) * d0;
+            }
+            if (!in_fluid(scene_, x) || solids_.distance(x) <= 0) continue;
+            if (pass == 0)
+              ++count;
+            else
+              particles_.push_back(x, fluid_velocity(scene_, x), m0, id);
           }
-          if (!in_fluid(scene_, x) || solids_.distance(x) <= 0) continue;
-          if (pass == 0) ++count;
-          else particles_.push_back(x, fluid_velocity(scene_, x), m0, id);
-        }
-  });
-  if (pass == 0) particles_.reserve(count);
+    });
+    if (pass == 0) particles_.reserve(count);
   }
 }
 
@@ -315,9 +326,9 @@ void Simulation::step(double dt, bool output_follows) {
     last_projection_ = pressure_.project(u_, phi_, weights_, q_, solids_.moving() ? &u_solid_ : nullptr);
     // (logs gfPressureBuild, gfPressureSolve)
   } catch (const SolverDiverged& e) {
-    throw SolverDiverged("step " + std::to_string(steps_ + 1) + " (t = " + std::to_string(time_ + dt) +
-                             " s): " + e.what(),
-                         e.iterations, e.reason);
+    throw SolverDiverged(
+        "step " + std::to_string(steps_ + 1) + " (t = " + std::to_string(time_ + dt) + " s): " + e.what(), e.iterations,
+        e.reason);
   }
   {
     Phase ph(ev.extrapolate);

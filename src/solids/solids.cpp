@@ -6,7 +6,10 @@
 namespace ghostflip {
 
 SolidGeometry::SolidGeometry(const Scene& scene)
-    : size_(scene.grid.size()), dx_(scene.grid.dx), boxes_(scene.solid_boxes), spheres_(scene.solid_spheres),
+    : size_(scene.grid.size()),
+      dx_(scene.grid.dx),
+      boxes_(scene.solid_boxes),
+      spheres_(scene.solid_spheres),
       moving_(scene.moving_solids) {
   if (!moving_)  // static scenes ignore the motion keys (the loader has rejected them)
     for (auto& b : boxes_) {
@@ -55,7 +58,9 @@ std::pair<Vec3, double> relative_rotation(const SolidKeyframe& f0, const SolidKe
   return r.to_axis_angle();
 }
 
-bool same_axis(const SolidKeyframe& a, const SolidKeyframe& b) { return norm(a.axis - b.axis) < 1e-12; }
+bool same_axis(const SolidKeyframe& a, const SolidKeyframe& b) {
+  return norm(a.axis - b.axis) < 1e-12;
+}
 }  // namespace
 
 SolidGeometry::Motion SolidGeometry::motion(const SolidBox& b, double t) {
@@ -302,8 +307,10 @@ double fraction_inside(double bl, double br, double tr, double tl) {
     for (int r = 0; r < 4 && !pred(); ++r) std::rotate(c, c + 1, c + 4);
   };
   switch (inside) {
-    case 4: return 1;
-    case 0: return 0;
+    case 4:
+      return 1;
+    case 0:
+      return 0;
     case 1: {  // one inside corner: a triangle
       rotate_until([&] { return c[0] <= 0; });
       return 0.5 * fraction_inside(c[0], c[1]) * fraction_inside(c[0], c[3]);

@@ -81,7 +81,10 @@ class FaceWeights {
     const int idx = a == 0 ? i : (a == 1 ? j : k);
     return idx == 0 || idx == cells_[a] ? 0.0f : 1.0f;
   }
-  void store(std::array<BasicField<float>, 3> w) { w_ = std::move(w); stored_ = true; }
+  void store(std::array<BasicField<float>, 3> w) {
+    w_ = std::move(w);
+    stored_ = true;
+  }
 
  private:
   Index3 cells_{0, 0, 0};

@@ -63,13 +63,22 @@ double anisotropic_metric(const double* c, double k_r, double* m) {
     const Eigen::Vector3d e = es.eigenvectors().col(k);
     M += e * e.transpose() / std::sqrt(s[k] / s[0]);  // s[0]: the clamped smallest
   }
-  m[0] = M(0, 0); m[1] = M(1, 1); m[2] = M(2, 2); m[3] = M(0, 1); m[4] = M(0, 2); m[5] = M(1, 2);
+  m[0] = M(0, 0);
+  m[1] = M(1, 1);
+  m[2] = M(2, 2);
+  m[3] = M(0, 1);
+  m[4] = M(0, 2);
+  m[5] = M(1, 2);
   return std::sqrt(s[2] / s[0]);
 }
 
 SurfaceStage::SurfaceStage(const Scene& scene, const Decomposition& dec, long covariance_slot)
-    : scene_(scene), dec_(dec), grid_(dec, scene.surface_params.factor), cov_slot_(covariance_slot),
-      phi_(grid_.make_field(0.0)), mesh_(vtkSmartPointer<vtkPolyData>::New()) {
+    : scene_(scene),
+      dec_(dec),
+      grid_(dec, scene.surface_params.factor),
+      cov_slot_(covariance_slot),
+      phi_(grid_.make_field(0.0)),
+      mesh_(vtkSmartPointer<vtkPolyData>::New()) {
   const SurfaceParams& q = scene.surface_params;
   const double d0 = scene.d0();
   R_ = q.kernel_radius * d0;
@@ -106,7 +115,9 @@ namespace {
 
 /// Doubles of the Zhu & Bridson sums per node: sum w, sum w (x_i - node),
 /// and for anisotropic kernels sum w M_i.
-constexpr int sums_per_node(bool aniso) { return aniso ? 10 : 4; }
+constexpr int sums_per_node(bool aniso) {
+  return aniso ? 10 : 4;
+}
 
 /// Adds one particle (at x, metric m) to the sums of the nodes within reach.
 template <bool Aniso>
@@ -173,8 +184,10 @@ void splat_particles(const Particles& p, const std::vector<Metric>& metric, cons
     double plane[3] = {0, 0, 0};
     int near_mask = 0;
     for (int a = 0; a < 3; ++a) {
-      if (x[a] < reach) plane[a] = 0, near_mask |= 1 << a;
-      else if (L[a] - x[a] < reach) plane[a] = L[a], near_mask |= 1 << a;
+      if (x[a] < reach)
+        plane[a] = 0, near_mask |= 1 << a;
+      else if (L[a] - x[a] < reach)
+        plane[a] = L[a], near_mask |= 1 << a;
     }
     for (int sub = near_mask; sub > 0; sub = (sub - 1) & near_mask) {
       Vec3 y = x;
@@ -235,8 +248,8 @@ void SurfaceStage::level_set(const Particles& own, const Particles& halo) {
     for (size_t n = 0; n < p.size(); ++n) {
       const double z = p.position[n].z;
       double lo = z - reach, hi = z + reach;
-      if (z < reach) lo = -z - reach;                    // its image in z = 0
-      if (L.z - z < reach) hi = 2 * L.z - z + reach;     // in z = L
+      if (z < reach) lo = -z - reach;                 // its image in z = 0
+      if (L.z - z < reach) hi = 2 * L.z - z + reach;  // in z = L
       const int k0 = std::max(ob.lo[2], static_cast<int>(std::ceil(lo / h)));
       const int k1 = std::min(ob.hi[2] - 1, static_cast<int>(std::floor(hi / h)));
       for (int b = (k0 - ob.lo[2]) / kSlab; k0 <= k1 && b <= (k1 - ob.lo[2]) / kSlab; ++b)
@@ -250,8 +263,10 @@ void SurfaceStage::level_set(const Particles& own, const Particles& halo) {
     box.hi[2] = std::min(ob.hi[2], box.lo[2] + kSlab);
     acc.assign(static_cast<size_t>(box.volume()) * W, 0.0);
     for (int q = 0; q < 2; ++q) {
-      if (an) splat_particles<true>(*sets[q], metric[q], bins[q][b], box, h, R_, max_axis_, L, acc);
-      else splat_particles<false>(*sets[q], metric[q], bins[q][b], box, h, R_, max_axis_, L, acc);
+      if (an)
+        splat_particles<true>(*sets[q], metric[q], bins[q][b], box, h, R_, max_axis_, L, acc);
+      else
+        splat_particles<false>(*sets[q], metric[q], bins[q][b], box, h, R_, max_axis_, L, acc);
     }
     long long n = 0;
     for_each(box, [&](int i, int j, int k) {

@@ -8,22 +8,21 @@
 // node's value is computed by its owner only and reaches the neighbours
 // through the node halo of decomposition/, and every rank places the nodes by
 // their global index on one origin.
-#include <memory>
-#include <string>
-
 #include <vtkPolyData.h>
 #include <vtkSmartPointer.h>
 
+#include <memory>
+#include <string>
+
 #include "decomposition/node_grid.hpp"
 #include "src/scene/scene.hpp"
-
 
 namespace ghostflip {
 
 /// Global size of the surface of the last reconstruction.
 struct SurfaceMeasures {
   long long triangles = 0;
-  double area = 0;    ///< m^2
+  double area = 0;  ///< m^2
   /// Enclosed volume in m^3: the divergence theorem over the mesh, closed
   /// on the domain walls by the patches its boundary cuts out of them.
   double volume = 0;

@@ -7,8 +7,8 @@ namespace ghostflip {
 
 namespace {
 
-void deposit_trilinear(const Particles& p, const std::vector<double>& mass, int a, double inv_dx,
-                       Field& mom, Field& wsum) {
+void deposit_trilinear(const Particles& p, const std::vector<double>& mass, int a, double inv_dx, Field& mom,
+                       Field& wsum) {
   const Box3i& g = mom.ghosted();
   const Stagger s = mom.stagger();
   const long long sy = mom.stride(1), sz = mom.stride(2);
@@ -140,7 +140,10 @@ void extrapolate(MacField& u, int layers, const Decomposition& dec) {
           for (int i = 0; i < nx; ++i, ++n) {
             if (!valid[n]) continue;
             auto push = [&](long long m) {
-              if (!valid[m] && !queued[m]) { queued[m] = 1; front.push_back(m); }
+              if (!valid[m] && !queued[m]) {
+                queued[m] = 1;
+                front.push_back(m);
+              }
             };
             if (i > 0) push(n - 1);
             if (i + 1 < nx) push(n + 1);
@@ -156,13 +159,26 @@ void extrapolate(MacField& u, int layers, const Decomposition& dec) {
       for (long long n : front) {
         double sum = 0;
         int cnt = 0;
-        for_neighbours(n, [&](long long m) { if (valid[m]) { sum += d[m]; ++cnt; } });
+        for_neighbours(n, [&](long long m) {
+          if (valid[m]) {
+            sum += d[m];
+            ++cnt;
+          }
+        });
         updates.emplace_back(n, sum / cnt);
       }
       std::vector<long long> next;
-      for (const auto& [n, v] : updates) { d[n] = v; valid[n] = 1; }
+      for (const auto& [n, v] : updates) {
+        d[n] = v;
+        valid[n] = 1;
+      }
       for (const auto& [n, v] : updates)
-        for_neighbours(n, [&](long long m) { if (!valid[m] && !queued[m]) { queued[m] = 1; next.push_back(m); } });
+        for_neighbours(n, [&](long long m) {
+          if (!valid[m] && !queued[m]) {
+            queued[m] = 1;
+            next.push_back(m);
+          }
+        });
       front.swap(next);
     }
     for (size_t n = 0; n < f.size(); ++n)

@@ -10,8 +10,8 @@ namespace ghostflip {
 /// Kernel parameters of P2G.
 struct P2GKernel {
   Kernel kind = Kernel::Trilinear;
-  double h = 0;      ///< W_sharp radius (alpha5 * d0)
-  double clamp = 0.1;///< W_sharp is evaluated at |r| >= clamp * h
+  double h = 0;        ///< W_sharp radius (alpha5 * d0)
+  double clamp = 0.1;  ///< W_sharp is evaluated at |r| >= clamp * h
 };
 
 /// W_sharp(r, h) = h^2/|r|^2 - 1 for |r| <= h (Eq. 12), with |r| clamped from

@@ -1,11 +1,11 @@
 #pragma once
 // Scenes built in code for tests (written to a temporary TOML file so they go
 // through the same loader as users' scenes).
+#include <unistd.h>
+
 #include <cstdio>
-#include <string>
 #include <fstream>
 #include <string>
-#include <unistd.h>
 #include <vector>
 
 #include "src/scene/scene.hpp"

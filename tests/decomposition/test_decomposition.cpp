@@ -13,8 +13,12 @@
 using namespace ghostflip;
 
 namespace {
-GridGeometry geometry() { return GridGeometry{{16, 12, 20}, 0.05}; }
-double value_of(Stagger s, int i, int j, int k) { return 1000.0 * int(s) + i + 100.0 * j + 10000.0 * k; }
+GridGeometry geometry() {
+  return GridGeometry{{16, 12, 20}, 0.05};
+}
+double value_of(Stagger s, int i, int j, int k) {
+  return 1000.0 * int(s) + i + 100.0 * j + 10000.0 * k;
+}
 }  // namespace
 
 TEST(Decomposition, FillHaloGivesOwnersValues) {
@@ -86,10 +90,17 @@ TEST(Decomposition, MigrationKeepsParticlesAndOwnership) {
   }
   // Ids: the set over all ranks is the original set.
   long long idsum = 0, idsq = 0;
-  for (auto id : p.id) { idsum += id; idsq += (id % 7919) * (id % 7919); }
+  for (auto id : p.id) {
+    idsum += id;
+    idsq += (id % 7919) * (id % 7919);
+  }
   long long e_sum = 0, e_sq = 0;
   for (int r = 0; r < dec.size(); ++r)
-    for (int q = 0; q < n; ++q) { const long long id = r * 1000000LL + q; e_sum += id; e_sq += (id % 7919) * (id % 7919); }
+    for (int q = 0; q < n; ++q) {
+      const long long id = r * 1000000LL + q;
+      e_sum += id;
+      e_sq += (id % 7919) * (id % 7919);
+    }
   EXPECT_EQ(dec.sum(idsum), e_sum);
   EXPECT_EQ(dec.sum(idsq), e_sq);
 }

@@ -75,7 +75,8 @@ TEST_P(Pressure, FreeSurfaceDivergenceAtSolverTolerance) {
   const double dx = s.grid.dx;
   Field phi = dec.make_field(Stagger::Cell, 0.0);
   for_each(phi.ghosted(), [&](int i, int j, int k) {
-    (void)i; (void)k;
+    (void)i;
+    (void)k;
     phi(i, j, k) = j < 8 ? -0.5 * dx : (j == 8 ? 0.3 * dx : 1.5 * dx);  // liquid below y = 8 dx
   });
   Field q = dec.make_field(Stagger::Cell, 0.0);
@@ -131,8 +132,8 @@ TEST(FaceWeights, GridAlignedSolidSurfaceIsClosed) {
           EXPECT_EQ(got, 1.0f) << i << " " << j << " " << k;  // above or beside: open
         }
       }
-  EXPECT_DOUBLE_EQ(fraction_inside(0, 0, 0, 0), 1.0);   // a face on the surface: solid
-  EXPECT_DOUBLE_EQ(fraction_inside(0, 0, 1, 1), 0.0);   // touching along an edge: open
+  EXPECT_DOUBLE_EQ(fraction_inside(0, 0, 0, 0), 1.0);    // a face on the surface: solid
+  EXPECT_DOUBLE_EQ(fraction_inside(0, 0, 1, 1), 0.0);    // touching along an edge: open
   EXPECT_DOUBLE_EQ(fraction_inside(-1, -1, 1, 1), 0.5);  // half
 }
 
@@ -196,11 +197,11 @@ TEST(Solids, KeyframesOfDifferentAxesTurnTheShortestWay) {
   // R(z, -90), is 120 deg about (1, 1, -1)/sqrt(3) (unit quaternions
   // (1 + i)/sqrt2 (1 - k)/sqrt2 = (1 + i + j - k)/2, as ik = -j): the angular velocity is
   // constant, 2 pi/3 rad/s about that axis, and the bar ends along x.
-  const Scene s = test::scene_from_text(test::box_scene_text(
-      "keys", 16, "[1.0, 0.25, 1.0]", "effects = [\"moving_solids\"]",
-      "[[solid.box]]\nmin = [0.4, 0.475, 0.475]\nmax = [0.6, 0.525, 0.525]\n"
-      "keyframes = [{time = 0.0, angle = 90.0, axis = [0.0, 0.0, 1.0]}, "
-      "{time = 1.0, angle = 90.0, axis = [1.0, 0.0, 0.0]}]\n"));
+  const Scene s =
+      test::scene_from_text(test::box_scene_text("keys", 16, "[1.0, 0.25, 1.0]", "effects = [\"moving_solids\"]",
+                                                 "[[solid.box]]\nmin = [0.4, 0.475, 0.475]\nmax = [0.6, 0.525, 0.525]\n"
+                                                 "keyframes = [{time = 0.0, angle = 90.0, axis = [0.0, 0.0, 1.0]}, "
+                                                 "{time = 1.0, angle = 90.0, axis = [1.0, 0.0, 0.0]}]\n"));
   SolidGeometry g(s);
   const Vec3 c{0.5, 0.5, 0.5};
   const double r3 = 1 / std::sqrt(3.0), w = 2 * M_PI / 3;
@@ -229,10 +230,10 @@ TEST(Solids, KeyframedBoxFollowsItsPath) {
   // A 0.2 m cube keyframed from rest to 0.2 m along x and 90 degrees about y
   // in 1 s: halfway it is 0.1 m on and turned 45 degrees, moving at 0.2 m/s
   // and pi/2 rad/s; after the last keyframe it holds still.
-  const Scene s = test::scene_from_text(test::box_scene_text(
-      "keys", 16, "[1.0, 0.25, 1.0]", "effects = [\"moving_solids\"]",
-      "[[solid.box]]\nmin = [0.4, 0.4, 0.4]\nmax = [0.6, 0.6, 0.6]\n"
-      "keyframes = [{time = 0.0}, {time = 1.0, offset = [0.2, 0.0, 0.0], angle = 90.0}]\n"));
+  const Scene s = test::scene_from_text(
+      test::box_scene_text("keys", 16, "[1.0, 0.25, 1.0]", "effects = [\"moving_solids\"]",
+                           "[[solid.box]]\nmin = [0.4, 0.4, 0.4]\nmax = [0.6, 0.6, 0.6]\n"
+                           "keyframes = [{time = 0.0}, {time = 1.0, offset = [0.2, 0.0, 0.0], angle = 90.0}]\n"));
   SolidGeometry g(s);
   ASSERT_TRUE(g.moving());
   const double c45 = std::sqrt(0.5), w = M_PI / 2;

@@ -1,7 +1,7 @@
 // Scene loading: keys, defaults, overrides and the error messages of bad input.
-#include <gtest/gtest.h>
-
 #include "tests/common/test_scene.hpp"
+
+#include <gtest/gtest.h>
 
 using namespace ghostflip;
 using ghostflip::test::scene_from_text;
@@ -56,9 +56,9 @@ TEST(Scene, ErrorsNameTheKey) {
   EXPECT_NE(error_of(kMinimal, {"flip.kernel=cubic"}).find("\"trilinear\""), std::string::npos);
   EXPECT_NE(error_of(kMinimal, {"flip.colour=1"}).find("unknown key 'flip.colour'"), std::string::npos);
   EXPECT_NE(error_of(kMinimal, {"domain.cells=[8,8,8]"}).find("cubic"), std::string::npos);
-  EXPECT_NE(error_of(std::string(kMinimal) + "[[fluid.sphere]]\ncenter=[0.5,0.25,0.5]\nradius=0.4\n")
-                .find("fluid.sphere[0]"),
-            std::string::npos);
+  EXPECT_NE(
+      error_of(std::string(kMinimal) + "[[fluid.sphere]]\ncenter=[0.5,0.25,0.5]\nradius=0.4\n").find("fluid.sphere[0]"),
+      std::string::npos);
   EXPECT_NE(error_of("name = \"x\"\n").find("key 'domain'"), std::string::npos);
   EXPECT_NE(error_of("name = \n").find("not valid TOML"), std::string::npos);
   EXPECT_NE(error_of(kMinimal, {"noequals"}).find("expected key=value"), std::string::npos);

@@ -86,9 +86,9 @@ TEST(GhostMass, HandComputedEq15To19) {
 
 namespace {
 struct SplitRun {
-  std::map<std::int64_t, double> ghost;  ///< m_G by id at the end
+  std::map<std::int64_t, double> ghost;                 ///< m_G by id at the end
   std::vector<double> min_split, min_ghost, mean_mass;  ///< per step: min stored mass, min m_G, sigma/N
-  double worst_sum = 0;                  ///< max |sum m_G - sigma| / sigma over the steps
+  double worst_sum = 0;                                 ///< max |sum m_G - sigma| / sigma over the steps
 };
 /// A disc sheet stretched radially (as in test_sheets), the sheet stage
 /// inserting into it every step and the ghost mass computed after it.

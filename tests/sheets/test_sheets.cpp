@@ -4,7 +4,6 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Eigenvalues>
-
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
@@ -58,7 +57,9 @@ AllParticles gather(const Particles& p, const Decomposition& dec) {
   return out;
 }
 
-double attr(const Particles& p, const char* name, size_t i) { return p.attribute(p.find_attribute(name))[i]; }
+double attr(const Particles& p, const char* name, size_t i) {
+  return p.attribute(p.find_attribute(name))[i];
+}
 }  // namespace
 
 TEST(Sheets, BlockAtRestHasNoThinInterior) {
@@ -74,7 +75,8 @@ TEST(Sheets, BlockAtRestHasNoThinInterior) {
   long long interior_thin = 0, interior = 0;
   for (size_t i = 0; i < p.size(); ++i) {
     double edge = 1e9;
-    for (int a = 0; a < 3; ++a) edge = std::min({edge, p.position[i][a] - lo[a], lo[a] + (n - 1) * d0 - p.position[i][a]});
+    for (int a = 0; a < 3; ++a)
+      edge = std::min({edge, p.position[i][a] - lo[a], lo[a] + (n - 1) * d0 - p.position[i][a]});
     if (edge < s.sheets.alpha1 * d0 - 1e-12) continue;
     ++interior;
     interior_thin += attr(p, "thin", i) != 0;
@@ -159,7 +161,10 @@ TEST(Sheets, FlagsMatchDirectEvaluation) {
     const double s1 = es.eigenvalues()(2);  // a lone drop (s1 = 0) is not a sheet: ratio 1
     const double ratio = s1 > 0 ? std::max(0.0, es.eigenvalues()(0)) / s1 : 1.0;
     // A ratio within round-off (1e-12) of alpha2 may go either way.
-    if (std::abs(ratio - s.sheets.alpha2) < 1e-12) { ++near_threshold; continue; }
+    if (std::abs(ratio - s.sheets.alpha2) < 1e-12) {
+      ++near_threshold;
+      continue;
+    }
     const bool t = ratio <= s.sheets.alpha2;
     ++compared;
     thin += t;
@@ -174,8 +179,8 @@ TEST(Sheets, FlagsMatchDirectEvaluation) {
       worst_ratio = std::max(worst_ratio, std::abs(got - ratio));
   }
   EXPECT_EQ(dec.sum(mismatched), 0);
-  EXPECT_GT(dec.sum(thin), 400);                                       // the sheet and the drops
-  EXPECT_LT(dec.sum(thin), dec.sum(compared) - 1000);                  // and not the block
+  EXPECT_GT(dec.sum(thin), 400);                       // the sheet and the drops
+  EXPECT_LT(dec.sum(thin), dec.sum(compared) - 1000);  // and not the block
   EXPECT_LT(dec.max(worst_ratio), 1e-3);
   EXPECT_EQ(dec.sum(near_threshold), 0);
 }
@@ -215,7 +220,8 @@ TEST(Sheets, StretchedBlockThinOnlyOnTheRim) {
   const long long total = dec.sum(static_cast<long long>(p.size()));
   int rank = 0;
   MPI_Comm_rank(PETSC_COMM_WORLD, &rank);
-  if (rank == 0) std::printf("figure: %lld of %lld particles thin, %lld of %lld rim particles\n", thin, total, rim_thin, rim);
+  if (rank == 0)
+    std::printf("figure: %lld of %lld particles thin, %lld of %lld rim particles\n", thin, total, rim_thin, rim);
   EXPECT_GT(rim, 0);
   EXPECT_EQ(rim_thin, rim);
   EXPECT_EQ(thin_middle, 0);
@@ -255,9 +261,9 @@ StretchResult stretch(const Scene& s, MPI_Comm comm, bool with_stage, int steps)
       st->run(p);
       for (const Insertion& ins : st->last_insertions()) {
         const double d = norm(ins.pa - ins.pb);
-        EXPECT_GE(d, s.sheets.alpha3 * d0 * (1 - 1e-12));          // Eq. 5
+        EXPECT_GE(d, s.sheets.alpha3 * d0 * (1 - 1e-12));  // Eq. 5
         EXPECT_LE(d, s.sheets.alpha4 * d0 * (1 + 1e-12));
-        EXPECT_GT(dot(ins.pa - ins.pb, ins.ua - ins.ub), 0.0);       // Eq. 7
+        EXPECT_GT(dot(ins.pa - ins.pb, ins.ua - ins.ub), 0.0);                                                 // Eq. 7
         for (const Vec3& x : before.x) EXPECT_GE(norm(x - ins.position), s.sheets.alpha3 * d0 * (1 - 1e-12));  // Eq. 6
       }
       const double m = dec.sum(std::accumulate(p.mass.begin(), p.mass.end(), 0.0));
@@ -298,8 +304,10 @@ TEST(Sheets, StretchedSheetKeepsHolesSmall) {
   int rank = 0;
   MPI_Comm_rank(PETSC_COMM_WORLD, &rank);
   if (rank == 0)
-    std::printf("figure: largest empty disc %.2f d0 without the stage, %.2f d0 with it (alpha4 = %.1f); %lld -> %lld particles\n",
-                without.empty_diameter, with.empty_diameter, s.sheets.alpha4, without.count, with.count);
+    std::printf(
+        "figure: largest empty disc %.2f d0 without the stage, %.2f d0 with it (alpha4 = %.1f); %lld -> %lld "
+        "particles\n",
+        without.empty_diameter, with.empty_diameter, s.sheets.alpha4, without.count, with.count);
   EXPECT_GT(without.empty_diameter, s.sheets.alpha4);
   EXPECT_LT(with.empty_diameter, s.sheets.alpha4);
   EXPECT_GT(with.count, without.count);

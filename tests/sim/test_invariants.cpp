@@ -90,11 +90,11 @@ TEST(MovingSolids, ThinFastPaddleLeaksNothing) {
   // of it: nothing tunnels through the moving wall. Half a revolution.
   const double dx = 1.0 / 24, w = 4 * M_PI;
   const Vec3 pivot{0.5, 0.3, 0.5}, omega{0, w, 0};
-  const Scene s = test::scene_from_text(test::box_scene_text(
-      "paddle", 24, "[1.0, 0.3, 1.0]", "effects = [\"moving_solids\"]",
-      "[[solid.box]]\nmin = [0.2, 0.0, " + std::to_string(0.5 - dx) + "]\nmax = [0.8, 0.6, " +
-          std::to_string(0.5 + dx) + "]\nangular_velocity = [0.0, " + std::to_string(w) +
-          ", 0.0]\npivot = [0.5, 0.3, 0.5]\n"));
+  const Scene s = test::scene_from_text(
+      test::box_scene_text("paddle", 24, "[1.0, 0.3, 1.0]", "effects = [\"moving_solids\"]",
+                           "[[solid.box]]\nmin = [0.2, 0.0, " + std::to_string(0.5 - dx) + "]\nmax = [0.8, 0.6, " +
+                               std::to_string(0.5 + dx) + "]\nangular_velocity = [0.0, " + std::to_string(w) +
+                               ", 0.0]\npivot = [0.5, 0.3, 0.5]\n"));
   Decomposition dec(PETSC_COMM_WORLD, s.grid, required_halo(s));
   Simulation sim(s, dec);
   SolidGeometry paddle(s);
@@ -128,5 +128,5 @@ TEST(MovingSolids, ThinFastPaddleLeaksNothing) {
   EXPECT_EQ(dec.sum(inside), 0);
   EXPECT_EQ(dec.sum(crossed), 0);
   EXPECT_GT(dec.sum(checked), 10000);  // many particles beside the blade, every substep
-  EXPECT_LE(worst_move, 1 + 1e-12);  // cells per substep, to round-off of dt = dx / speed
+  EXPECT_LE(worst_move, 1 + 1e-12);    // cells per substep, to round-off of dt = dx / speed
 }

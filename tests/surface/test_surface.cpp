@@ -3,7 +3,6 @@
 // watertight union of the pieces on any number of ranks (open only on domain
 // walls), and a one-layer sheet without holes with anisotropic kernels.
 #include <gtest/gtest.h>
-
 #include <vtkCellArray.h>
 #include <vtkIdList.h>
 #include <vtkPolyData.h>
@@ -155,8 +154,8 @@ TEST(Surface, OpenOnlyOnDomainWalls) {
   // A block in the corner touching three walls (x = 0, y = 0, z = 0) and the
   // far z wall: the boundary edges all lie in wall planes, and the volume
   // closed by the wall patches is the block's.
-  const Scene scene = test::scene_from_text(
-      test::box_scene_text("corner", 32, "[0.375, 0.5, 1.0]", "effects = [\"surface\"]"));
+  const Scene scene =
+      test::scene_from_text(test::box_scene_text("corner", 32, "[0.375, 0.5, 1.0]", "effects = [\"surface\"]"));
   Decomposition dec(PETSC_COMM_WORLD, scene.grid, required_halo(scene));
   Simulation sim(scene, dec);
   sim.reconstruct_surface();
@@ -186,7 +185,11 @@ namespace {
 Particles sheet(const Decomposition& dec, int n, double d0, double spacing, double jitter, double mass) {
   Particles p;
   auto hash = [](std::uint64_t k) {
-    k ^= k >> 33; k *= 0xff51afd7ed558ccdULL; k ^= k >> 33; k *= 0xc4ceb9fe1a85ec53ULL; k ^= k >> 33;
+    k ^= k >> 33;
+    k *= 0xff51afd7ed558ccdULL;
+    k ^= k >> 33;
+    k *= 0xc4ceb9fe1a85ec53ULL;
+    k ^= k >> 33;
     return static_cast<double>(k >> 11) / 9007199254740992.0 * 2 - 1;  // [-1, 1)
   };
   for (int k = 0; k < n; ++k)
@@ -208,9 +211,9 @@ TEST(Surface, OneLayerSheetHasNoHolesWithAnisotropicKernels) {
   // covariance (Eq. 1-2) of the same particles. (Measured: closed up to
   // 2.5 d0 spacing at this jitter; isotropic kernels tear from 2 d0, or from
   // 1.5 d0 with 0.5 d0 jitter.)
-  const Scene scene = test::scene_from_text(
-      test::box_scene_text("sheet", 32, "[0.05, 0.05, 0.05]", "effects = [\"thin_sheets\", \"surface\"]",
-                           "[surface]\nanisotropic = true\n"));
+  const Scene scene = test::scene_from_text(test::box_scene_text("sheet", 32, "[0.05, 0.05, 0.05]",
+                                                                 "effects = [\"thin_sheets\", \"surface\"]",
+                                                                 "[surface]\nanisotropic = true\n"));
   Decomposition dec(PETSC_COMM_WORLD, scene.grid, required_halo(scene));
   const double d0 = scene.d0(), m0 = scene.density * d0 * d0 * d0;
   const int n = 16;  // 16 x 16 particles over 32 d0 = 0.5 m
@@ -218,7 +221,8 @@ TEST(Surface, OneLayerSheetHasNoHolesWithAnisotropicKernels) {
   SheetStage sheets(scene, dec, p);
   const long cov = static_cast<long>(sheets.keep_covariance(p));
   sheets.run(p, true);
-  EXPECT_EQ(dec.sum(static_cast<long long>(p.size())), static_cast<long long>(n) * n) << "the sheet stage inserted or removed";
+  EXPECT_EQ(dec.sum(static_cast<long long>(p.size())), static_cast<long long>(n) * n)
+      << "the sheet stage inserted or removed";
   SurfaceStage aniso(scene, dec, cov);
   aniso.reconstruct(p);
   const GlobalMesh g = gather_mesh(aniso.mesh(), dec);
@@ -234,7 +238,8 @@ TEST(Surface, OneLayerSheetHasNoHolesWithAnisotropicKernels) {
   const GlobalMesh gi = gather_mesh(iso.mesh(), dec);
   EXPECT_GT(gi.holes(), 0);
   if (dec.rank() == 0)
-    std::printf("one-layer sheet: anisotropic chi %lld, %d components, %lld holes; isotropic chi %lld, %d "
-                "components, %lld holes\n",
-                g.euler(), g.components(), g.holes(), gi.euler(), gi.components(), gi.holes());
+    std::printf(
+        "one-layer sheet: anisotropic chi %lld, %d components, %lld holes; isotropic chi %lld, %d "
+        "components, %lld holes\n",
+        g.euler(), g.components(), g.holes(), gi.euler(), gi.components(), gi.holes());
 }

@@ -9,7 +9,9 @@
 using namespace ghostflip;
 
 namespace {
-GridGeometry geometry() { return GridGeometry{{16, 16, 16}, 1.0 / 16}; }
+GridGeometry geometry() {
+  return GridGeometry{{16, 16, 16}, 1.0 / 16};
+}
 
 // Regular 2x2x2 seed per cell; jitter and mass variation break the symmetry
 // that makes an affine field exact, so the affine test turns both off.
@@ -53,7 +55,9 @@ double max_error(const Decomposition& dec, Particles& p, const P2GKernel& k, Vec
   return dec.max(err);
 }
 
-Vec3 uniform(const Vec3&) { return {0.7, -1.3, 0.4}; }
+Vec3 uniform(const Vec3&) {
+  return {0.7, -1.3, 0.4};
+}
 }  // namespace
 
 // Round-off: a face value is a ratio of sums of at most 64 deposits, then
