@@ -29,7 +29,6 @@ if(GHOSTFLIP_SANITIZE)
   target_link_options(ghostflip_warnings INTERFACE -fsanitize=address,undefined)
 endif()
 
-add_subdirectory(decomposition)
 add_subdirectory(src)
 
 if(GHOSTFLIP_TESTS)

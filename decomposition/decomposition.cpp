@@ -1,22 +1,28 @@
 #include "decomposition/decomposition.hpp"
 
+#include <petscdmda.h>
+
 #include <algorithm>
 #include <stdexcept>
 #include <string>
 
-#include "src/core/petsc_check.hpp"
+#include "decomposition/native.hpp"
+#include "src/core/error.hpp"
+#include "src/core/petsc.hpp"
 
-namespace ghostflip {
+namespace ghostflip::decomposition {
 
-Decomposition::Decomposition(MPI_Comm comm, const GridGeometry& geometry, int halo)
-    : comm_(comm), halo_(halo), geometry_(geometry) {
-  MPI_Comm_rank(comm_, &rank_);
-  MPI_Comm_size(comm_, &size_);
+Decomposition::Decomposition(const GridGeometry& geometry, int halo, Scope scope)
+    : native_(std::make_unique<Native>()), halo_(halo), geometry_(geometry) {
+  const MPI_Comm comm = native_->comm = scope == Scope::World ? PETSC_COMM_WORLD : PETSC_COMM_SELF;
+  MPI_Comm_rank(comm, &rank_);
+  MPI_Comm_size(comm, &size_);
+  auto& dms = native_->dm;
   const Index3& n = geometry.cells;
   if (halo < 1) throw std::invalid_argument("halo width must be at least 1");
 
   DM cell = nullptr;
-  GF_PETSC(DMDACreate3d(comm_, DM_BOUNDARY_NONE, DM_BOUNDARY_NONE, DM_BOUNDARY_NONE, DMDA_STENCIL_BOX, n[0], n[1], n[2],
+  GF_PETSC(DMDACreate3d(comm, DM_BOUNDARY_NONE, DM_BOUNDARY_NONE, DM_BOUNDARY_NONE, DMDA_STENCIL_BOX, n[0], n[1], n[2],
                         PETSC_DECIDE, PETSC_DECIDE, PETSC_DECIDE, 1, halo, nullptr, nullptr, nullptr, &cell));
   GF_PETSC(DMSetUp(cell));
   PetscInt m, nn, p;
@@ -31,7 +37,7 @@ Decomposition::Decomposition(MPI_Comm comm, const GridGeometry& geometry, int ha
     lr[a].assign(ranges[a], ranges[a] + procs_[a]);
     for (int r = 0; r < procs_[a]; ++r) {
       if (lr[a][r] < halo)
-        throw std::runtime_error("decomposition: a rank owns " + std::to_string(lr[a][r]) + " cells along axis " +
+        throw core::InputError("decomposition: a rank owns " + std::to_string(lr[a][r]) + " cells along axis " +
                                  std::to_string(a) + ", fewer than the halo width " + std::to_string(halo) +
                                  "; use fewer ranks or more cells");
       cell_starts_[a][r + 1] = cell_starts_[a][r] + static_cast<int>(lr[a][r]);
@@ -40,7 +46,7 @@ Decomposition::Decomposition(MPI_Comm comm, const GridGeometry& geometry, int ha
   // On one rank there is no halo to exchange (the ghosted box is the owned
   // box), and a DMDA's index maps and scatters cost about 15 bytes per grid
   // point each: keep only the cell DM there and compute the boxes directly.
-  dm_[0] = cell;
+  dms[0] = cell;
   for (int a = 0; a < 3; ++a) {
     if (size_ == 1) continue;
     std::array<std::vector<PetscInt>, 3> fr = lr;
@@ -48,22 +54,22 @@ Decomposition::Decomposition(MPI_Comm comm, const GridGeometry& geometry, int ha
     PetscInt M[3] = {n[0], n[1], n[2]};
     M[a] += 1;
     DM face = nullptr;
-    GF_PETSC(DMDACreate3d(comm_, DM_BOUNDARY_NONE, DM_BOUNDARY_NONE, DM_BOUNDARY_NONE, DMDA_STENCIL_BOX, M[0], M[1],
+    GF_PETSC(DMDACreate3d(comm, DM_BOUNDARY_NONE, DM_BOUNDARY_NONE, DM_BOUNDARY_NONE, DMDA_STENCIL_BOX, M[0], M[1],
                           M[2], m, nn, p, 1, halo, fr[0].data(), fr[1].data(), fr[2].data(), &face));
     GF_PETSC(DMSetUp(face));
-    dm_[a + 1] = face;
+    dms[a + 1] = face;
   }
   for (int s = 0; s < 4; ++s) {
-    if (!dm_[s]) {  // one rank: owned = ghosted = the whole face grid
+    if (!dms[s]) {  // one rank: owned = ghosted = the whole face grid
       Index3 hi = n;
       hi[s - 1] += 1;
       owned_[s] = ghosted_[s] = Box3i{{0, 0, 0}, hi};
       continue;
     }
     PetscInt xs, ys, zs, xm, ym, zm;
-    GF_PETSC(DMDAGetCorners(dm_[s], &xs, &ys, &zs, &xm, &ym, &zm));
+    GF_PETSC(DMDAGetCorners(dms[s], &xs, &ys, &zs, &xm, &ym, &zm));
     owned_[s] = Box3i{{int(xs), int(ys), int(zs)}, {int(xs + xm), int(ys + ym), int(zs + zm)}};
-    GF_PETSC(DMDAGetGhostCorners(dm_[s], &xs, &ys, &zs, &xm, &ym, &zm));
+    GF_PETSC(DMDAGetGhostCorners(dms[s], &xs, &ys, &zs, &xm, &ym, &zm));
     ghosted_[s] = Box3i{{int(xs), int(ys), int(zs)}, {int(xs + xm), int(ys + ym), int(zs + zm)}};
   }
   // DMDA numbers ranks with x fastest.
@@ -81,7 +87,7 @@ Decomposition::Decomposition(MPI_Comm comm, const GridGeometry& geometry, int ha
 }
 
 Decomposition::~Decomposition() {
-  for (DM& d : dm_)
+  for (DM& d : native_->dm)
     if (d) DMDestroy(&d);
 }
 
@@ -122,7 +128,7 @@ struct PlacedLocal {
 };
 }  // namespace
 
-void Decomposition::fill_halo(DM d, double* local) {
+void fill_halo(DM d, double* local) {
   PlacedLocal v(d, local);
   GF_PETSC(DMLocalToGlobal(d, v.local, INSERT_VALUES, v.global));
   GF_PETSC(DMGlobalToLocal(d, v.global, INSERT_VALUES, v.local));
@@ -130,16 +136,16 @@ void Decomposition::fill_halo(DM d, double* local) {
 
 void Decomposition::fill_halo(Field& f) const {
   if (size_ == 1) return;  // one rank: the ghosted box is the owned box (no periodicity)
-  fill_halo(dm(f.stagger()), f.data());
+  decomposition::fill_halo(dm(*this, f.stagger()), f.data());
 }
 
 void Decomposition::sum_halo(Field& f) const {
   if (size_ == 1) return;
-  DM d = dm(f.stagger());
+  DM d = dm(*this, f.stagger());
   PlacedLocal v(d, f.data());
   GF_PETSC(VecZeroEntries(v.global));
   GF_PETSC(DMLocalToGlobal(d, v.local, ADD_VALUES, v.global));
   GF_PETSC(DMGlobalToLocal(d, v.global, INSERT_VALUES, v.local));
 }
 
-}  // namespace ghostflip
+}  // namespace ghostflip::decomposition

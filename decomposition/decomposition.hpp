@@ -2,26 +2,31 @@
 // Everything that knows about ranks: the grid layout over processes (a PETSc
 // DMDA per MAC stagger), halo exchange of grid fields, particle migration,
 // halo particles and global reductions. Physics modules in src/ call these and
-// never MPI directly.
-#include <mpi.h>
-#include <petscdmda.h>
-
+// never MPI directly. This header holds no MPI or PETSc type: the
+// communicator and the DMs are reached through decomposition/native.hpp by
+// the few modules that pass them to PETSc or HDF5 (pressure/, io/).
 #include <algorithm>
 #include <array>
+#include <memory>
+#include <utility>
 #include <vector>
 
 #include "src/core/vec3.hpp"
 #include "src/grid/field.hpp"
+#include "src/grid/geometry.hpp"
+#include "src/grid/mac.hpp"
 #include "src/particles/particles.hpp"
 
-namespace ghostflip {
+namespace ghostflip::decomposition {
 
-/// Uniform grid geometry: cubic cells of size dx, the domain [0, cells*dx).
-struct GridGeometry {
-  Index3 cells{0, 0, 0};
-  double dx = 0;
-  Vec3 size() const { return {cells[0] * dx, cells[1] * dx, cells[2] * dx}; }
-};
+using core::Box3i;
+using core::Index3;
+using core::Vec3;
+using grid::Field;
+using grid::GridGeometry;
+using grid::MacField;
+using grid::Stagger;
+using particles::Particles;
 
 /// Decomposition of a MAC grid over the ranks of a communicator.
 ///
@@ -33,14 +38,18 @@ struct GridGeometry {
 /// Construction is collective.
 class Decomposition {
  public:
-  /// Collective. halo: ghost layers (cells) of every field; it must cover the
-  /// widest stencil in use (interpolation + one CFL step of advection).
-  Decomposition(MPI_Comm comm, const GridGeometry& geometry, int halo);
+  /// Which processes share the grid: all of them, or this one alone (a
+  /// serial reference computed inside a parallel run, as tests do).
+  enum class Scope { World, Self };
+  /// Collective over the scope's processes. halo: ghost layers (cells) of
+  /// every field; it must cover the widest stencil in use (interpolation +
+  /// one CFL step of advection). Throws core::InputError when a rank would
+  /// own fewer than `halo` cells along an axis.
+  Decomposition(const GridGeometry& geometry, int halo, Scope scope = Scope::World);
   ~Decomposition();
   Decomposition(const Decomposition&) = delete;
   Decomposition& operator=(const Decomposition&) = delete;
 
-  MPI_Comm comm() const { return comm_; }
   int rank() const { return rank_; }
   int size() const { return size_; }
   int halo() const { return halo_; }
@@ -52,21 +61,22 @@ class Decomposition {
   /// Indices this rank owns / holds (owned + ghost, clipped to the domain).
   Box3i owned(Stagger s) const { return owned_[static_cast<int>(s)]; }
   Box3i ghosted(Stagger s) const { return ghosted_[static_cast<int>(s)]; }
-  /// The PETSc DM of one stagger (for solvers and viewers); the face DMs are
-  /// null on a single rank, where no halo is exchanged.
-  DM dm(Stagger s) const { return dm_[static_cast<int>(s)]; }
-
   /// A field over this rank's ghosted box. Not collective.
   template <class T = double>
-  BasicField<T> make_field(Stagger s, T value = T{}) const {
-    return BasicField<T>(s, ghosted(s), owned(s), value);
+  grid::BasicField<T> make_field(Stagger s, T value = T{}) const {
+    return grid::BasicField<T>(s, ghosted(s), owned(s), value);
+  }
+  /// The three face fields of a MAC velocity over the ghosted boxes.
+  MacField make_mac(double value = 0) const {
+    return MacField{{make_field(grid::face_stagger(0), value), make_field(grid::face_stagger(1), value),
+                     make_field(grid::face_stagger(2), value)}};
   }
 
   /// Cell containing x (clamped into the domain). Inline: it runs per
   /// particle and per candidate pair.
   Index3 cell_of(const Vec3& x) const {
     Index3 c;
-    for (int a = 0; a < 3; ++a) c[a] = std::clamp(floor_int(x[a] / geometry_.dx), 0, geometry_.cells[a] - 1);
+    for (int a = 0; a < 3; ++a) c[a] = std::clamp(core::floor_int(x[a] / geometry_.dx), 0, geometry_.cells[a] - 1);
     return c;
   }
   /// Rank owning a cell.
@@ -86,9 +96,6 @@ class Decomposition {
 
   /// Owner to ghost (insert): ghost values become the owners' values. Collective.
   void fill_halo(Field& f) const;
-  /// The same for data in the local-vector layout of any DMDA d (such as the
-  /// surface grid's, NodeGrid). Collective over d's communicator.
-  static void fill_halo(DM d, double* local);
   /// Ghost to owner (add): each owned value gains the deposits other ranks made
   /// into their ghost copy of it, then ghosts are refreshed. Collective.
   void sum_halo(Field& f) const;
@@ -130,15 +137,16 @@ class Decomposition {
   /// Sends, for each neighbour slot, a byte buffer and receives theirs.
   void exchange(const std::vector<std::vector<char>>& send, std::vector<std::vector<char>>& recv) const;
 
-  MPI_Comm comm_;
+  struct Native;  // communicator and DMs: decomposition/native.hpp
+  std::unique_ptr<Native> native_;
+  friend const Native& native(const Decomposition& d);
   int rank_ = 0, size_ = 1, halo_ = 1;
   GridGeometry geometry_;
   Index3 procs_{1, 1, 1};
   Index3 my_coord_{0, 0, 0};
   std::array<std::vector<int>, 3> cell_starts_;  ///< per axis, start of each process slab, plus end
-  std::array<DM, 4> dm_{};
   std::array<Box3i, 4> owned_{}, ghosted_{};
   std::vector<int> neighbours_;
 };
 
-}  // namespace ghostflip
+}  // namespace ghostflip::decomposition

@@ -2,11 +2,10 @@
 // within a radius of this rank's owned region, for neighbour queries.
 #include "decomposition/decomposition.hpp"
 
-namespace ghostflip {
+namespace ghostflip::decomposition {
 
 Particles Decomposition::gather_halo_particles(const Particles& p, double radius) const {
-  Particles halo;
-  for (size_t a = 0; a < p.attribute_count(); ++a) halo.add_attribute(p.attribute_name(a));
+  Particles halo = p.empty_like();  // the same attributes in the same order
   const int n = static_cast<int>(neighbours_.size());
   if (n == 0) return halo;
   std::vector<std::pair<Vec3, Vec3>> region(n);
@@ -42,4 +41,4 @@ Particles Decomposition::gather_halo_particles(const Particles& p, double radius
   return halo;
 }
 
-}  // namespace ghostflip
+}  // namespace ghostflip::decomposition

@@ -9,9 +9,9 @@
 #include <stdexcept>
 #include <string>
 
-#include "decomposition/decomposition.hpp"
+#include "decomposition/native.hpp"
 
-namespace ghostflip {
+namespace ghostflip::decomposition {
 
 void Decomposition::exchange(const std::vector<std::vector<char>>& send, std::vector<std::vector<char>>& recv) const {
   const int n = static_cast<int>(neighbours_.size());
@@ -21,19 +21,19 @@ void Decomposition::exchange(const std::vector<std::vector<char>>& send, std::ve
   std::vector<MPI_Request> req(2 * n);
   for (int s = 0; s < n; ++s) {
     scount[s] = static_cast<long long>(send[s].size());
-    MPI_Irecv(&rcount[s], 1, MPI_LONG_LONG, neighbours_[s], 101, comm_, &req[s]);
+    MPI_Irecv(&rcount[s], 1, MPI_LONG_LONG, neighbours_[s], 101, native_->comm, &req[s]);
   }
-  for (int s = 0; s < n; ++s) MPI_Isend(&scount[s], 1, MPI_LONG_LONG, neighbours_[s], 101, comm_, &req[n + s]);
+  for (int s = 0; s < n; ++s) MPI_Isend(&scount[s], 1, MPI_LONG_LONG, neighbours_[s], 101, native_->comm, &req[n + s]);
   MPI_Waitall(2 * n, req.data(), MPI_STATUSES_IGNORE);
   int nreq = 0;
   for (int s = 0; s < n; ++s) {
     recv[s].resize(static_cast<size_t>(rcount[s]));
     if (rcount[s] > 0)
-      MPI_Irecv(recv[s].data(), static_cast<int>(rcount[s]), MPI_BYTE, neighbours_[s], 102, comm_, &req[nreq++]);
+      MPI_Irecv(recv[s].data(), static_cast<int>(rcount[s]), MPI_BYTE, neighbours_[s], 102, native_->comm, &req[nreq++]);
   }
   for (int s = 0; s < n; ++s)
     if (scount[s] > 0)
-      MPI_Isend(send[s].data(), static_cast<int>(scount[s]), MPI_BYTE, neighbours_[s], 102, comm_, &req[nreq++]);
+      MPI_Isend(send[s].data(), static_cast<int>(scount[s]), MPI_BYTE, neighbours_[s], 102, native_->comm, &req[nreq++]);
   MPI_Waitall(nreq, req.data(), MPI_STATUSES_IGNORE);
 }
 
@@ -72,4 +72,4 @@ void Decomposition::migrate(Particles& p) const {
     for (size_t off = 0; off < b.size(); off += rec) p.unpack_append(b.data() + off);
 }
 
-}  // namespace ghostflip
+}  // namespace ghostflip::decomposition

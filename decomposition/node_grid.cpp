@@ -2,11 +2,19 @@
 
 #include <stdexcept>
 
-#include "src/core/petsc_check.hpp"
+#include <petscdmda.h>
 
-namespace ghostflip {
+#include "decomposition/native.hpp"
+#include "src/core/petsc.hpp"
 
-NodeGrid::NodeGrid(const Decomposition& dec, int factor) : factor_(factor) {
+namespace ghostflip::decomposition {
+
+struct NodeGrid::Native {
+  core::OwnedDM dm;
+};
+
+
+NodeGrid::NodeGrid(const Decomposition& dec, int factor) : factor_(factor), native_(std::make_unique<Native>()) {
   if (factor < 1) throw std::invalid_argument("node grid factor must be at least 1");
   const GridGeometry& g = dec.geometry();
   h_ = g.dx / factor;
@@ -25,23 +33,21 @@ NodeGrid::NodeGrid(const Decomposition& dec, int factor) : factor_(factor) {
     ghosted_ = owned_;
     return;
   }
-  GF_PETSC(DMDACreate3d(dec.comm(), DM_BOUNDARY_NONE, DM_BOUNDARY_NONE, DM_BOUNDARY_NONE, DMDA_STENCIL_BOX,
+  GF_PETSC(DMDACreate3d(comm(dec), DM_BOUNDARY_NONE, DM_BOUNDARY_NONE, DM_BOUNDARY_NONE, DMDA_STENCIL_BOX,
                         cells_[0] + 1, cells_[1] + 1, cells_[2] + 1, P[0], P[1], P[2], 1, 1, lr[0].data(), lr[1].data(),
-                        lr[2].data(), &dm_));
-  GF_PETSC(DMSetUp(dm_));
+                        lr[2].data(), native_->dm.out()));
+  GF_PETSC(DMSetUp(native_->dm));
   PetscInt xs, ys, zs, xm, ym, zm;
-  GF_PETSC(DMDAGetCorners(dm_, &xs, &ys, &zs, &xm, &ym, &zm));
+  GF_PETSC(DMDAGetCorners(native_->dm, &xs, &ys, &zs, &xm, &ym, &zm));
   const Box3i check{{int(xs), int(ys), int(zs)}, {int(xs + xm), int(ys + ym), int(zs + zm)}};
   for (int a = 0; a < 3; ++a)
     if (check.lo[a] != owned_.lo[a] || check.hi[a] != owned_.hi[a])
       throw std::logic_error("node grid: DMDA ownership differs from the cell decomposition");
-  GF_PETSC(DMDAGetGhostCorners(dm_, &xs, &ys, &zs, &xm, &ym, &zm));
+  GF_PETSC(DMDAGetGhostCorners(native_->dm, &xs, &ys, &zs, &xm, &ym, &zm));
   ghosted_ = Box3i{{int(xs), int(ys), int(zs)}, {int(xs + xm), int(ys + ym), int(zs + zm)}};
 }
 
-NodeGrid::~NodeGrid() {
-  if (dm_) DMDestroy(&dm_);
-}
+NodeGrid::~NodeGrid() = default;
 
 Box3i NodeGrid::cells_owned() const {
   Box3i b = owned_;
@@ -50,7 +56,7 @@ Box3i NodeGrid::cells_owned() const {
 }
 
 void NodeGrid::fill_halo(Field& f) const {
-  if (dm_) Decomposition::fill_halo(dm_, f.data());  // one rank: no ghosts
+  if (native_->dm) decomposition::fill_halo(native_->dm, f.data());  // one rank: no ghosts
 }
 
-}  // namespace ghostflip
+}  // namespace ghostflip::decomposition

@@ -5,11 +5,11 @@
 // node plane. One layer of ghost nodes lets each rank close its cells on the
 // high side with its neighbour's values, so pieces computed per rank meet on
 // bitwise-equal node values.
-#include <petscdmda.h>
+#include <memory>
 
 #include "decomposition/decomposition.hpp"
 
-namespace ghostflip {
+namespace ghostflip::decomposition {
 
 class NodeGrid {
  public:
@@ -30,6 +30,7 @@ class NodeGrid {
   /// [owned.lo, owned.hi) clipped to the domain's cells. Their union over the
   /// ranks is every fine cell, once.
   Box3i cells_owned() const;
+  /// A field over the held nodes (owned and ghost). Not collective.
   Field make_field(double value = 0) const { return Field(Stagger::Cell, ghosted_, owned_, value); }
   /// Owner to ghost. Collective.
   void fill_halo(Field& f) const;
@@ -39,7 +40,8 @@ class NodeGrid {
   double h_ = 0;
   Index3 cells_{0, 0, 0};
   Box3i owned_{}, ghosted_{};
-  DM dm_ = nullptr;
+  struct Native;  // the node DMDA (null on one rank)
+  std::unique_ptr<Native> native_;
 };
 
-}  // namespace ghostflip
+}  // namespace ghostflip::decomposition

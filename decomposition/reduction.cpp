@@ -1,61 +1,61 @@
 #include <mpi.h>
 
-#include "decomposition/decomposition.hpp"
+#include "decomposition/native.hpp"
 
-namespace ghostflip {
+namespace ghostflip::decomposition {
 
 double Decomposition::sum(double v) const {
   double r = 0;
-  MPI_Allreduce(&v, &r, 1, MPI_DOUBLE, MPI_SUM, comm_);
+  MPI_Allreduce(&v, &r, 1, MPI_DOUBLE, MPI_SUM, native_->comm);
   return r;
 }
 void Decomposition::sum(double* v, int n) const {
-  MPI_Allreduce(MPI_IN_PLACE, v, n, MPI_DOUBLE, MPI_SUM, comm_);
+  MPI_Allreduce(MPI_IN_PLACE, v, n, MPI_DOUBLE, MPI_SUM, native_->comm);
 }
 double Decomposition::max(double v) const {
   double r = 0;
-  MPI_Allreduce(&v, &r, 1, MPI_DOUBLE, MPI_MAX, comm_);
+  MPI_Allreduce(&v, &r, 1, MPI_DOUBLE, MPI_MAX, native_->comm);
   return r;
 }
 double Decomposition::min(double v) const {
   double r = 0;
-  MPI_Allreduce(&v, &r, 1, MPI_DOUBLE, MPI_MIN, comm_);
+  MPI_Allreduce(&v, &r, 1, MPI_DOUBLE, MPI_MIN, native_->comm);
   return r;
 }
 long long Decomposition::sum(long long v) const {
   long long r = 0;
-  MPI_Allreduce(&v, &r, 1, MPI_LONG_LONG, MPI_SUM, comm_);
+  MPI_Allreduce(&v, &r, 1, MPI_LONG_LONG, MPI_SUM, native_->comm);
   return r;
 }
 long long Decomposition::max(long long v) const {
   long long r = 0;
-  MPI_Allreduce(&v, &r, 1, MPI_LONG_LONG, MPI_MAX, comm_);
+  MPI_Allreduce(&v, &r, 1, MPI_LONG_LONG, MPI_MAX, native_->comm);
   return r;
 }
 long long Decomposition::exscan(long long v) const {
   long long r = 0;
-  MPI_Exscan(&v, &r, 1, MPI_LONG_LONG, MPI_SUM, comm_);
+  MPI_Exscan(&v, &r, 1, MPI_LONG_LONG, MPI_SUM, native_->comm);
   if (rank_ == 0) r = 0;  // MPI_Exscan leaves rank 0's result undefined
   return r;
 }
 void Decomposition::sum(long long* v, int n) const {
-  MPI_Allreduce(MPI_IN_PLACE, v, n, MPI_LONG_LONG, MPI_SUM, comm_);
+  MPI_Allreduce(MPI_IN_PLACE, v, n, MPI_LONG_LONG, MPI_SUM, native_->comm);
 }
 std::vector<char> Decomposition::allgather(const std::vector<char>& mine) const {
   int n = static_cast<int>(mine.size());
   std::vector<int> counts(size_), displs(size_ + 1, 0);
-  MPI_Allgather(&n, 1, MPI_INT, counts.data(), 1, MPI_INT, comm_);
+  MPI_Allgather(&n, 1, MPI_INT, counts.data(), 1, MPI_INT, native_->comm);
   for (int r = 0; r < size_; ++r) displs[r + 1] = displs[r] + counts[r];
   std::vector<char> all(static_cast<size_t>(displs[size_]));
-  MPI_Allgatherv(mine.data(), n, MPI_BYTE, all.data(), counts.data(), displs.data(), MPI_BYTE, comm_);
+  MPI_Allgatherv(mine.data(), n, MPI_BYTE, all.data(), counts.data(), displs.data(), MPI_BYTE, native_->comm);
   return all;
 }
 int Decomposition::broadcast(int v) const {
-  MPI_Bcast(&v, 1, MPI_INT, 0, comm_);
+  MPI_Bcast(&v, 1, MPI_INT, 0, native_->comm);
   return v;
 }
 void Decomposition::barrier() const {
-  MPI_Barrier(comm_);
+  MPI_Barrier(native_->comm);
 }
 
-}  // namespace ghostflip
+}  // namespace ghostflip::decomposition

@@ -1,29 +1,57 @@
-# The solver library: everything but main(), so tests link the same code.
-add_library(ghostflip_core
-  core/events.cpp
-  scene/scene.cpp
-  solids/solids.cpp
-  grid/liquid.cpp
-  transfer/transfer.cpp
-  pressure/pressure.cpp
-  sheets/sheets.cpp
-  sheets/ghost_mass.cpp
-  surface/surface.cpp
-  io/surface_writer.cpp
-  sim/simulation.cpp
-  io/frame_writer.cpp)
-target_include_directories(ghostflip_core PUBLIC ${PROJECT_SOURCE_DIR} ${HDF5_INCLUDE_DIRS})
-target_compile_definitions(ghostflip_core PUBLIC ${HDF5_DEFINITIONS})
-target_link_libraries(ghostflip_core
-  PUBLIC ghostflip_decomposition PkgConfig::PETSC PkgConfig::TOMLPP Eigen3::Eigen MPI::MPI_CXX ${HDF5_C_LIBRARIES}
-         VTK::CommonCore VTK::CommonDataModel VTK::FiltersCore VTK::IOXML
-  PRIVATE ghostflip_warnings)
-# `#pragma omp simd` only (vectorised reductions without -ffast-math); no OpenMP runtime.
-target_compile_options(ghostflip_core PRIVATE -fopenmp-simd)
+# One static library per module, linked in the layer order of
+# docs/architecture.md: a module links only the modules below it, so an
+# include that ran back up would fail to link (and tests/scripts/layers.py
+# checks the includes themselves).
+#   ghostflip_module(NAME SOURCES... [DEPS targets...])
+function(ghostflip_module name)
+  cmake_parse_arguments(M "" "" "SOURCES;DEPS" ${ARGN})
+  if(M_SOURCES)
+    add_library(gf_${name} STATIC ${M_SOURCES})
+    target_include_directories(gf_${name} PUBLIC ${PROJECT_SOURCE_DIR})
+    target_link_libraries(gf_${name} PUBLIC ${M_DEPS} PRIVATE ghostflip_warnings)
+    # `#pragma omp simd` only (vectorised reductions without -ffast-math); no OpenMP runtime.
+    target_compile_options(gf_${name} PRIVATE -fopenmp-simd)
+  else()
+    add_library(gf_${name} INTERFACE)
+    target_include_directories(gf_${name} INTERFACE ${PROJECT_SOURCE_DIR})
+    target_link_libraries(gf_${name} INTERFACE ${M_DEPS})
+  endif()
+endfunction()
 
-# decomposition/ uses the particle and field containers.
-target_sources(ghostflip_decomposition PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/particles/particles.cpp)
+set(VTK_MODULES VTK::CommonCore VTK::CommonDataModel VTK::FiltersCore VTK::IOXML)
+
+# core and configuration
+ghostflip_module(core SOURCES core/log.cpp DEPS PkgConfig::PETSC MPI::MPI_CXX)
+ghostflip_module(config SOURCES config/config.cpp DEPS gf_core PkgConfig::TOMLPP)
+# storage: no MPI, no PETSc DM
+ghostflip_module(grid DEPS gf_core)
+ghostflip_module(particles SOURCES particles/particles.cpp DEPS gf_core)
+# ranks
+add_subdirectory(${PROJECT_SOURCE_DIR}/decomposition ${PROJECT_BINARY_DIR}/decomposition)
+# geometry and the stage contract
+ghostflip_module(solids SOURCES solids/solids.cpp DEPS gf_decomposition gf_config)
+ghostflip_module(stage SOURCES stage/stage.cpp DEPS gf_solids)
+# the physics stages
+ghostflip_module(transfer SOURCES transfer/transfer.cpp DEPS gf_decomposition)
+ghostflip_module(flip SOURCES flip/params.cpp flip/liquid.cpp flip/stages.cpp DEPS gf_stage gf_transfer gf_config)
+ghostflip_module(pressure SOURCES pressure/pressure.cpp pressure/projection.cpp DEPS gf_stage gf_transfer)
+ghostflip_module(sheets SOURCES sheets/sheets.cpp DEPS gf_stage gf_config Eigen3::Eigen)
+ghostflip_module(ghost_mass SOURCES ghost_mass/ghost_mass.cpp DEPS gf_stage)
+ghostflip_module(surface SOURCES surface/surface.cpp DEPS gf_stage gf_config Eigen3::Eigen ${VTK_MODULES})
+# the scene, the pipeline, output, the program
+ghostflip_module(scene SOURCES scene/scene.cpp DEPS gf_flip gf_solids gf_stage gf_config)
+ghostflip_module(sim SOURCES sim/registry.cpp sim/simulation.cpp
+                 DEPS gf_scene gf_flip gf_pressure gf_sheets gf_ghost_mass gf_surface)
+ghostflip_module(io SOURCES io/files.cpp io/frame_writer.cpp io/mesh_writer.cpp io/output.cpp
+                 DEPS gf_sim ${HDF5_C_LIBRARIES} ${VTK_MODULES})
+target_include_directories(gf_io PRIVATE ${HDF5_INCLUDE_DIRS})
+target_compile_definitions(gf_io PRIVATE ${HDF5_DEFINITIONS})
+ghostflip_module(app SOURCES app/app.cpp DEPS gf_io gf_sim)
 
 add_executable(ghostflip main.cpp)
-target_link_libraries(ghostflip PRIVATE ghostflip_core ghostflip_warnings)
+target_link_libraries(ghostflip PRIVATE gf_app ghostflip_warnings)
 set_target_properties(ghostflip PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
+
+# Everything, for the tests.
+add_library(ghostflip_all INTERFACE)
+target_link_libraries(ghostflip_all INTERFACE gf_app)

@@ -1,7 +1,7 @@
 # GTest, the Python interpreter and its modules: cmake/GhostflipDependencies.cmake.
 
 add_library(ghostflip_test_main OBJECT common/mpi_main.cpp)
-target_link_libraries(ghostflip_test_main PUBLIC GTest::gtest ghostflip_core)
+target_link_libraries(ghostflip_test_main PUBLIC GTest::gtest ghostflip_all)
 
 # Open MPI refuses root without these, and 4 ranks on 2 cores need oversubscription.
 set(GHOSTFLIP_TEST_ENV "OMPI_ALLOW_RUN_AS_ROOT=1;OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1;OMPI_MCA_rmaps_base_oversubscribe=1;OMPI_MCA_btl_vader_single_copy_mechanism=none")
@@ -10,7 +10,7 @@ set(GHOSTFLIP_MPIEXEC ${MPIEXEC_EXECUTABLE} ${MPIEXEC_NUMPROC_FLAG})
 # ghostflip_mpi_test(NAME SOURCE LABEL RANKS...): one executable, one test per rank count (NAME_np_N).
 function(ghostflip_mpi_test name source label)
   add_executable(${name} ${source} $<TARGET_OBJECTS:ghostflip_test_main>)
-  target_link_libraries(${name} PRIVATE GTest::gtest ghostflip_core ghostflip_warnings)
+  target_link_libraries(${name} PRIVATE GTest::gtest ghostflip_all ghostflip_warnings)
   foreach(n ${ARGN})
     add_test(NAME ${name}_np_${n} COMMAND ${GHOSTFLIP_MPIEXEC} ${n} $<TARGET_FILE:${name}> -options_left 0)
     set_tests_properties(${name}_np_${n} PROPERTIES PROCESSORS ${n} LABELS "${label}" ENVIRONMENT "${GHOSTFLIP_TEST_ENV}" TIMEOUT 600)

@@ -4,7 +4,7 @@
 // ghost-mass normalisation check), whatever the number of terms.
 #include <cmath>
 
-namespace ghostflip {
+namespace ghostflip::core {
 
 struct CompensatedSum {
   double sum = 0, carry = 0;
@@ -16,4 +16,4 @@ struct CompensatedSum {
   double value() const { return sum + carry; }
 };
 
-}  // namespace ghostflip
+}  // namespace ghostflip::core

@@ -4,7 +4,7 @@
 #include <cmath>
 #include <cstdint>
 
-namespace ghostflip {
+namespace ghostflip::core {
 
 /// floor(x) as an int, for |x| < 2^31: a cast and a compare, where std::floor
 /// is a library call on baseline x86-64 (no SSE4.1 rounding instruction).
@@ -73,4 +73,4 @@ struct Box3i {
   }
 };
 
-}  // namespace ghostflip
+}  // namespace ghostflip::core

@@ -6,7 +6,10 @@
 #include "src/core/vec3.hpp"
 #include "src/grid/stagger.hpp"
 
-namespace ghostflip {
+namespace ghostflip::grid {
+
+using core::Box3i;
+using core::Index3;
 
 /// Values of one quantity on the owned and ghost indices of one rank.
 /// The layout matches a PETSc DMDA local vector (x fastest), so halo exchange
@@ -57,4 +60,4 @@ inline void for_each(const Box3i& b, F&& f) {
       for (int i = b.lo[0]; i < b.hi[0]; ++i) f(i, j, k);
 }
 
-}  // namespace ghostflip
+}  // namespace ghostflip::grid

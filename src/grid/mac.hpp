@@ -3,20 +3,19 @@
 #include <array>
 #include <cmath>
 
-#include "decomposition/decomposition.hpp"
 #include "src/grid/field.hpp"
 
-namespace ghostflip {
+namespace ghostflip::grid {
+
+using core::Vec3;
 
 struct MacField {
   std::array<Field, 3> f;
   Field& operator[](int a) { return f[a]; }
   const Field& operator[](int a) const { return f[a]; }
 
-  static MacField make(const Decomposition& dec, double value = 0) {
-    return MacField{{dec.make_field(face_stagger(0), value), dec.make_field(face_stagger(1), value),
-                     dec.make_field(face_stagger(2), value)}};
-  }
+  /// Whether the components hold storage (a default MacField has none).
+  bool empty() const { return f[0].size() == 0; }
 };
 
 /// Trilinear interpolation of a field at x (physical coordinates). The eight
@@ -29,7 +28,7 @@ inline double interpolate(const Field& f, const Vec3& x, double inv_dx) {
   double w[3];
   for (int a = 0; a < 3; ++a) {
     const double gx = x[a] * inv_dx - sample_offset(s, a);
-    int i = floor_int(gx);
+    int i = core::floor_int(gx);
     double t = gx - i;
     if (i < g.lo[a]) {
       i = g.lo[a];
@@ -57,4 +56,4 @@ inline Vec3 interpolate(const MacField& u, const Vec3& x, double inv_dx) {
   return {interpolate(u[0], x, inv_dx), interpolate(u[1], x, inv_dx), interpolate(u[2], x, inv_dx)};
 }
 
-}  // namespace ghostflip
+}  // namespace ghostflip::grid

@@ -1,7 +1,7 @@
 #pragma once
 // MAC staggering as a type: a field lives at cell centres or on the faces
 // normal to one axis, so u, v, w and p cannot be confused.
-namespace ghostflip {
+namespace ghostflip::grid {
 
 enum class Stagger { Cell = 0, FaceX = 1, FaceY = 2, FaceZ = 3 };
 
@@ -20,4 +20,4 @@ constexpr double sample_offset(Stagger s, int axis) {
   return normal_axis(s) == axis ? 0.0 : 0.5;
 }
 
-}  // namespace ghostflip
+}  // namespace ghostflip::grid

@@ -3,17 +3,24 @@
 #include <hdf5.h>
 
 #include <cstdio>
-#include <cstring>
 #include <filesystem>
-#include <fstream>
+#include <map>
+#include <set>
 #include <sstream>
 #include <stdexcept>
 
-#include "src/core/events.hpp"
+#include "decomposition/native.hpp"
+#include "src/core/log.hpp"
+#include "src/io/files.hpp"
 
 namespace fs = std::filesystem;
 
-namespace ghostflip {
+namespace ghostflip::io {
+
+using core::Box3i;
+using core::Index3;
+using stage::GridOutput;
+
 namespace {
 
 void h5check(herr_t e, const char* what) {
@@ -66,7 +73,7 @@ void write_attr_string(hid_t obj, const char* name, const std::string& v) {
   H5Sclose(sp);
 }
 
-/// Collective write of a rank's box o of an n[0] x n[1] x n[2] grid as a
+/// Collective write of a rank's box o of an n[0] x n[1] x n[2] lattice as a
 /// (nz, ny, nx) dataset.
 template <class T>
 void write_box(hid_t group, const char* name, hid_t type, const Index3& n, const Box3i& o, const std::vector<T>& owned,
@@ -83,31 +90,57 @@ void write_box(hid_t group, const char* name, hid_t type, const Index3& n, const
   H5Sclose(fspace);
   H5Dclose(dset);
 }
-/// The owned part of a cell field.
-template <class T>
-void write_cells(hid_t group, const char* name, hid_t type, const Decomposition& dec, const std::vector<T>& owned,
-                 hid_t xfer) {
-  write_box(group, name, type, dec.geometry().cells, dec.owned(Stagger::Cell), owned, xfer);
+
+/// Points of a lattice output per axis: cells, or one more for nodes.
+Index3 points(const Index3& cells, GridOutput::Centring c) {
+  const int add = c == GridOutput::Centring::Node ? 1 : 0;
+  return {cells[0] + add, cells[1] + add, cells[2] + add};
 }
 
-template <class T>
-std::vector<T> owned_values(const Field& f, const Decomposition& dec) {
-  std::vector<T> out;
-  out.reserve(static_cast<size_t>(dec.owned(Stagger::Cell).volume()));
-  for_each(dec.owned(Stagger::Cell), [&](int i, int j, int k) { out.push_back(static_cast<T>(f(i, j, k))); });
-  return out;
+/// Every particle array of p into group g: position, velocity, mass, id,
+/// rank and each written attribute.
+void write_particles(hid_t g, const particles::Particles& p, const Decomposition& dec, hid_t xfer) {
+  const long long count = static_cast<long long>(p.size());
+  const long long offset = dec.exscan(count), total = dec.sum(count);
+  static_assert(sizeof(core::Vec3) == 3 * sizeof(double));
+  write_rows(g, "position", H5T_NATIVE_DOUBLE, reinterpret_cast<const double*>(p.position.data()), count, offset,
+             total, 3, xfer);
+  write_rows(g, "velocity", H5T_NATIVE_DOUBLE, reinterpret_cast<const double*>(p.velocity.data()), count, offset,
+             total, 3, xfer);
+  write_rows(g, "mass", H5T_NATIVE_DOUBLE, p.mass.data(), count, offset, total, 1, xfer);
+  write_rows(g, "id", H5T_NATIVE_INT64, p.id.data(), count, offset, total, 1, xfer);
+  std::vector<int> owner(p.size(), dec.rank());
+  write_rows(g, "rank", H5T_NATIVE_INT, owner.data(), count, offset, total, 1, xfer);
+  for (size_t a = 0; a < p.attribute_count(); ++a)
+    if (p.attribute_written(a))
+      write_rows(g, p.attribute_name(a).c_str(), H5T_NATIVE_DOUBLE, p.attribute_values(a).data(), count, offset, total,
+                 1, xfer);
+}
+
+/// The stages' grid fields, each into /<group>/<name>.
+void write_fields(hid_t file, const std::vector<GridOutput>& fields, hid_t xfer) {
+  std::map<std::string, hid_t> groups;
+  for (const GridOutput& o : fields) {
+    auto [it, fresh] = groups.emplace(o.group, hid_t{-1});
+    if (fresh) {
+      it->second = h5id(H5Gcreate2(file, o.group.c_str(), H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), o.group.c_str());
+      write_attr_double(it->second, "spacing", o.spacing);
+    }
+    const Index3 n = points(o.cells, o.centring);
+    if (o.type == GridOutput::Type::UInt8) {
+      std::vector<unsigned char> bytes(o.values.begin(), o.values.end());
+      write_box(it->second, o.name.c_str(), H5T_NATIVE_UCHAR, n, o.owned, bytes, xfer);
+    } else {
+      write_box(it->second, o.name.c_str(), H5T_NATIVE_DOUBLE, n, o.owned, o.values, xfer);
+    }
+  }
+  for (auto& [name, g] : groups) H5Gclose(g);
 }
 
 }  // namespace
 
-const char* FrameWriter::stats_header() {
-  return "frame,time,substeps,particles,total_mass,kinetic_energy,com_x,com_y,com_z,max_speed,pressure_iterations,"
-         "wall_seconds";
-}
-
-FrameWriter::FrameWriter(const Scene& scene, const Decomposition& dec, const std::vector<std::string>& extra_columns,
-                         const std::string& pipeline)
-    : scene_(scene), dec_(dec), folder_(scene.output_folder), pipeline_(pipeline) {
+FrameWriter::FrameWriter(const scene::Scene& scene, const Decomposition& dec, const std::string& pipeline)
+    : scene_(scene), dec_(dec), folder_(scene.output.folder), pipeline_(pipeline) {
   int ok = 1;
   std::string err;
   if (dec.rank() == 0) {
@@ -116,14 +149,9 @@ FrameWriter::FrameWriter(const Scene& scene, const Decomposition& dec, const std
       for (const auto& e : fs::directory_iterator(folder_)) {
         const std::string n = e.path().filename().string();
         const bool ours = (n.rfind("frame_", 0) == 0 && (n.ends_with(".h5") || n.ends_with(".h5.tmp"))) ||
-                          n.ends_with(".xmf") || n == "stats.csv" || n == "stats.csv.tmp";
+                          n.ends_with(".xmf") || n.ends_with(".xmf.tmp");
         if (ours) fs::remove(e.path());
       }
-      std::ofstream csv(folder_ + "/stats.csv");
-      csv << "# " << scene.name << ": pipeline: " << pipeline << "\n";
-      csv << stats_header();
-      for (const auto& c : extra_columns) csv << "," << c;
-      csv << "\n";
     } catch (const std::exception& e) {
       ok = 0;
       err = e.what();
@@ -132,85 +160,30 @@ FrameWriter::FrameWriter(const Scene& scene, const Decomposition& dec, const std
   if (!dec.broadcast(ok)) throw std::runtime_error("cannot prepare the output folder " + folder_ + ": " + err);
 }
 
-void FrameWriter::append_stats(const std::string& row) {
-  if (dec_.rank() != 0) return;
-  std::ofstream f(folder_ + "/stats.csv", std::ios::app);
-  f << row << "\n";
-  f.flush();
-  if (!f) throw std::runtime_error("cannot write " + folder_ + "/stats.csv");
-}
-
-void FrameWriter::write(const Simulation& sim, int frame, double t) {
-  Phase ph(Events::get().output);
-  const Particles& p = sim.particles();
+void FrameWriter::write(const sim::Simulation& sim, int frame, double t) {
+  core::Phase ph(event_);
+  const particles::Particles& p = sim.particles();
+  std::vector<GridOutput> fields;
+  for (const auto& st : sim.stages())
+    for (GridOutput& o : st->grid_outputs(sim.state())) fields.push_back(std::move(o));
   char name[64];
   std::snprintf(name, sizeof name, "frame_%05d.h5", frame);
   const std::string final_path = folder_ + "/" + name, tmp_path = final_path + ".tmp";
 
   hid_t fapl = H5Pcreate(H5P_FILE_ACCESS);
-  h5check(H5Pset_fapl_mpio(fapl, dec_.comm(), MPI_INFO_NULL), "H5Pset_fapl_mpio");
+  h5check(H5Pset_fapl_mpio(fapl, decomposition::comm(dec_), MPI_INFO_NULL), "H5Pset_fapl_mpio");
   hid_t file = h5id(H5Fcreate(tmp_path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, fapl), tmp_path.c_str());
   H5Pclose(fapl);
   hid_t xfer = H5Pcreate(H5P_DATASET_XFER);
   h5check(H5Pset_dxpl_mpio(xfer, H5FD_MPIO_COLLECTIVE), "H5Pset_dxpl_mpio");
-
   write_attr_double(file, "time", t);
   write_attr_double(file, "frame", frame);
   write_attr_string(file, "scene", scene_.resolved);
   write_attr_string(file, "pipeline", pipeline_);
-
-  const long long count = static_cast<long long>(p.size());
-  const long long offset = dec_.exscan(count), total = dec_.sum(count);
   hid_t g = h5id(H5Gcreate2(file, "particles", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), "particles");
-  static_assert(sizeof(Vec3) == 3 * sizeof(double));
-  write_rows(g, "position", H5T_NATIVE_DOUBLE, reinterpret_cast<const double*>(p.position.data()), count, offset, total,
-             3, xfer);
-  write_rows(g, "velocity", H5T_NATIVE_DOUBLE, reinterpret_cast<const double*>(p.velocity.data()), count, offset, total,
-             3, xfer);
-  write_rows(g, "mass", H5T_NATIVE_DOUBLE, p.mass.data(), count, offset, total, 1, xfer);
-  write_rows(g, "id", H5T_NATIVE_INT64, p.id.data(), count, offset, total, 1, xfer);
-  std::vector<int> owner(p.size(), dec_.rank());
-  write_rows(g, "rank", H5T_NATIVE_INT, owner.data(), count, offset, total, 1, xfer);
-  for (size_t a = 0; a < p.attribute_count(); ++a)
-    if (p.attribute_output(a))
-      write_rows(g, p.attribute_name(a).c_str(), H5T_NATIVE_DOUBLE, p.attribute(a).data(), count, offset, total, 1,
-                 xfer);
+  write_particles(g, p, dec_, xfer);
   H5Gclose(g);
-
-  const bool grid = scene_.grid_pressure || scene_.grid_divergence || scene_.grid_liquid;
-  if (grid) {
-    hid_t gg = h5id(H5Gcreate2(file, "grid", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), "grid");
-    Field tmp = dec_.make_field(Stagger::Cell, 0.0);
-    if (scene_.grid_pressure) {
-      sim.pressure_field(tmp);
-      write_cells(gg, "pressure", H5T_NATIVE_DOUBLE, dec_, owned_values<double>(tmp, dec_), xfer);
-    }
-    if (scene_.grid_divergence) {
-      sim.divergence_field(tmp);
-      write_cells(gg, "divergence", H5T_NATIVE_DOUBLE, dec_, owned_values<double>(tmp, dec_), xfer);
-    }
-    if (scene_.grid_liquid) {
-      std::vector<unsigned char> liq;
-      const Field& phi = sim.liquid_phi();
-      for_each(dec_.owned(Stagger::Cell), [&](int i, int j, int k) { liq.push_back(phi(i, j, k) < 0 ? 1 : 0); });
-      write_cells(gg, "liquid", H5T_NATIVE_UCHAR, dec_, liq, xfer);
-    }
-    H5Gclose(gg);
-  }
-  const bool level_set = sim.surface() && scene_.surface_params.write_level_set;
-  if (level_set) {
-    // The surface grid's nodes: (nz+1, ny+1, nx+1) values, each from its owner.
-    const NodeGrid& ng = sim.surface()->grid();
-    const Field& phi = sim.surface()->level_set();
-    std::vector<double> v;
-    v.reserve(static_cast<size_t>(ng.owned().volume()));
-    for_each(ng.owned(), [&](int i, int j, int k) { v.push_back(phi(i, j, k)); });
-    const Index3 nodes{ng.cells()[0] + 1, ng.cells()[1] + 1, ng.cells()[2] + 1};
-    hid_t gs = h5id(H5Gcreate2(file, "surface", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), "surface");
-    write_attr_double(gs, "spacing", ng.spacing());
-    write_box(gs, "phi", H5T_NATIVE_DOUBLE, nodes, ng.owned(), v, xfer);
-    H5Gclose(gs);
-  }
+  write_fields(file, fields, xfer);
   H5Pclose(xfer);
   h5check(H5Fclose(file), "H5Fclose");
 
@@ -221,108 +194,93 @@ void FrameWriter::write(const Simulation& sim, int frame, double t) {
     ok = !ec;
   }
   if (!dec_.broadcast(ok)) throw std::runtime_error("cannot rename " + tmp_path);
-  frames_.push_back({frame, t, total, name, grid, level_set});
-  if (level_set) {
-    surface_nodes_ = sim.surface()->grid().cells();
-    surface_h_ = sim.surface()->grid().spacing();
-  }
-  attributes_.clear();
+  Record r{frame, t, dec_.sum(static_cast<long long>(p.size())), name, {}, {}};
   for (size_t a = 0; a < p.attribute_count(); ++a)
-    if (p.attribute_output(a)) attributes_.push_back(p.attribute_name(a));
+    if (p.attribute_written(a)) r.attributes.push_back(p.attribute_name(a));
+  for (const GridOutput& o : fields) r.fields.push_back({o.series, o.group, o.name, o.centring, o.type, o.cells, o.spacing});
+  frames_.push_back(std::move(r));
   if (dec_.rank() == 0) write_xdmf();
 }
 
-void FrameWriter::write_xdmf() const {
-  // Particles: a temporal collection of Polyvertex grids; grid fields: a
-  // temporal collection of 3DCoRectMesh grids with cell attributes.
-  const Index3& n = scene_.grid.cells;
-  const double dx = scene_.grid.dx;
-  enum Part { ParticlePart, GridPart, LevelSetPart };
-  auto write_file = [&](const std::string& path, Part part) {
-    const bool grid_part = part != ParticlePart;
-    std::ostringstream x;
-    x.precision(17);
-    std::string pipe = pipeline_;  // as an XML attribute value
-    for (const auto& [c, e] :
-         {std::pair<char, const char*>{'&', "&amp;"}, {'"', "&quot;"}, {'<', "&lt;"}, {'>', "&gt;"}})
-      for (size_t at = pipe.find(c); at != std::string::npos; at = pipe.find(c, at + std::strlen(e)))
-        pipe.replace(at, 1, e);
-    x << "<?xml version=\"1.0\" ?>\n<Xdmf Version=\"3.0\">\n <Domain>\n"
-      << "  <Information Name=\"pipeline\" Value=\"" << pipe << "\"/>\n"
-      << "  <Grid Name=\"" << scene_.name
-      << (part == GridPart       ? "_grid"
-          : part == LevelSetPart ? "_level_set"
-                                 : "_particles")
-      << "\" GridType=\"Collection\" CollectionType=\"Temporal\">\n";
-    for (const auto& f : frames_) {
-      if ((part == GridPart && !f.grid) || (part == LevelSetPart && !f.level_set)) continue;
-      x << "   <Grid Name=\"frame_" << f.frame << "\" GridType=\"Uniform\">\n"
-        << "    <Time Value=\"" << f.time << "\"/>\n";
-      if (!grid_part) {
-        const long long np = f.particles;
-        auto item = [&](const char* path_in, const char* type, int prec, int width) {
-          std::ostringstream s;
-          s << "<DataItem Dimensions=\"" << np << (width > 1 ? " " + std::to_string(width) : "") << "\" NumberType=\""
-            << type << "\" Precision=\"" << prec << "\" Format=\"HDF\">" << f.file << ":/particles/" << path_in
-            << "</DataItem>";
-          return s.str();
-        };
-        x << "    <Topology TopologyType=\"Polyvertex\" NumberOfElements=\"" << np << "\"/>\n"
-          << "    <Geometry GeometryType=\"XYZ\">" << item("position", "Float", 8, 3) << "</Geometry>\n"
-          << "    <Attribute Name=\"velocity\" AttributeType=\"Vector\" Center=\"Node\">"
-          << item("velocity", "Float", 8, 3) << "</Attribute>\n"
-          << "    <Attribute Name=\"mass\" AttributeType=\"Scalar\" Center=\"Node\">" << item("mass", "Float", 8, 1)
-          << "</Attribute>\n"
-          << "    <Attribute Name=\"id\" AttributeType=\"Scalar\" Center=\"Node\">" << item("id", "Int", 8, 1)
-          << "</Attribute>\n"
-          << "    <Attribute Name=\"rank\" AttributeType=\"Scalar\" Center=\"Node\">" << item("rank", "Int", 4, 1)
-          << "</Attribute>\n";
-        for (const auto& a : attributes_)
-          x << "    <Attribute Name=\"" << a << "\" AttributeType=\"Scalar\" Center=\"Node\">"
-            << item(a.c_str(), "Float", 8, 1) << "</Attribute>\n";
-      } else if (part == LevelSetPart) {
-        const Index3& m = surface_nodes_;
-        x << "    <Topology TopologyType=\"3DCoRectMesh\" Dimensions=\"" << m[2] + 1 << " " << m[1] + 1 << " "
-          << m[0] + 1 << "\"/>\n"
-          << "    <Geometry GeometryType=\"ORIGIN_DXDYDZ\">\n"
-          << "     <DataItem Dimensions=\"3\" NumberType=\"Float\" Precision=\"8\" Format=\"XML\">0 0 0</DataItem>\n"
-          << "     <DataItem Dimensions=\"3\" NumberType=\"Float\" Precision=\"8\" Format=\"XML\">" << surface_h_ << " "
-          << surface_h_ << " " << surface_h_ << "</DataItem>\n    </Geometry>\n"
-          << "    <Attribute Name=\"phi\" AttributeType=\"Scalar\" Center=\"Node\"><DataItem Dimensions=\"" << m[2] + 1
-          << " " << m[1] + 1 << " " << m[0] + 1 << "\" NumberType=\"Float\" Precision=\"8\" Format=\"HDF\">" << f.file
-          << ":/surface/phi</DataItem></Attribute>\n";
-      } else {
-        x << "    <Topology TopologyType=\"3DCoRectMesh\" Dimensions=\"" << n[2] + 1 << " " << n[1] + 1 << " "
-          << n[0] + 1 << "\"/>\n"
-          << "    <Geometry GeometryType=\"ORIGIN_DXDYDZ\">\n"
-          << "     <DataItem Dimensions=\"3\" NumberType=\"Float\" Precision=\"8\" Format=\"XML\">0 0 0</DataItem>\n"
-          << "     <DataItem Dimensions=\"3\" NumberType=\"Float\" Precision=\"8\" Format=\"XML\">" << dx << " " << dx
-          << " " << dx << "</DataItem>\n    </Geometry>\n";
-        auto cell_attr = [&](const char* nm, const char* type, int prec) {
-          x << "    <Attribute Name=\"" << nm << "\" AttributeType=\"Scalar\" Center=\"Cell\"><DataItem Dimensions=\""
-            << n[2] << " " << n[1] << " " << n[0] << "\" NumberType=\"" << type << "\" Precision=\"" << prec
-            << "\" Format=\"HDF\">" << f.file << ":/grid/" << nm << "</DataItem></Attribute>\n";
-        };
-        if (scene_.grid_pressure) cell_attr("pressure", "Float", 8);
-        if (scene_.grid_divergence) cell_attr("divergence", "Float", 8);
-        if (scene_.grid_liquid) cell_attr("liquid", "UChar", 1);
-      }
-      x << "   </Grid>\n";
-    }
-    x << "  </Grid>\n </Domain>\n</Xdmf>\n";
-    const std::string tmp = path + ".tmp";
-    {
-      std::ofstream o(tmp);
-      o << x.str();
-      if (!o) throw std::runtime_error("cannot write " + tmp);
-    }
-    fs::rename(tmp, path);
+std::string FrameWriter::xdmf_particles(const Record& f) const {
+  // A Polyvertex grid with the particles' arrays as node attributes.
+  std::ostringstream x;
+  x.precision(17);
+  const long long np = f.particles;
+  auto item = [&](const std::string& path_in, const char* type, int prec, int width) {
+    std::ostringstream s;
+    s << "<DataItem Dimensions=\"" << np << (width > 1 ? " " + std::to_string(width) : "") << "\" NumberType=\""
+      << type << "\" Precision=\"" << prec << "\" Format=\"HDF\">" << f.file << ":/particles/" << path_in
+      << "</DataItem>";
+    return s.str();
   };
-  write_file(folder_ + "/" + scene_.name + ".xmf", ParticlePart);
-  if (scene_.grid_pressure || scene_.grid_divergence || scene_.grid_liquid)
-    write_file(folder_ + "/" + scene_.name + "_grid.xmf", GridPart);
-  if (!frames_.empty() && frames_.back().level_set)
-    write_file(folder_ + "/" + scene_.name + "_level_set.xmf", LevelSetPart);
+  auto attribute = [&](const std::string& name, const char* kind, const char* type, int prec, int width) {
+    x << "    <Attribute Name=\"" << name << "\" AttributeType=\"" << kind << "\" Center=\"Node\">"
+      << item(name, type, prec, width) << "</Attribute>\n";
+  };
+  x << "    <Topology TopologyType=\"Polyvertex\" NumberOfElements=\"" << np << "\"/>\n"
+    << "    <Geometry GeometryType=\"XYZ\">" << item("position", "Float", 8, 3) << "</Geometry>\n";
+  attribute("velocity", "Vector", "Float", 8, 3);
+  attribute("mass", "Scalar", "Float", 8, 1);
+  attribute("id", "Scalar", "Int", 8, 1);
+  attribute("rank", "Scalar", "Int", 4, 1);
+  for (const auto& a : f.attributes) attribute(a, "Scalar", "Float", 8, 1);
+  return x.str();
 }
 
-}  // namespace ghostflip
+std::string FrameWriter::xdmf_lattice(const Record& f, const std::string& series) const {
+  // A 3DCoRectMesh of the series' lattice (points: cells + 1 per axis, origin
+  // 0) with each of its fields as a cell or node attribute.
+  std::ostringstream x;
+  x.precision(17);
+  bool first = true;
+  for (const Lattice& l : f.fields) {
+    if (l.series != series) continue;
+    if (first) {
+      x << "    <Topology TopologyType=\"3DCoRectMesh\" Dimensions=\"" << l.cells[2] + 1 << " " << l.cells[1] + 1 << " "
+        << l.cells[0] + 1 << "\"/>\n"
+        << "    <Geometry GeometryType=\"ORIGIN_DXDYDZ\">\n"
+        << "     <DataItem Dimensions=\"3\" NumberType=\"Float\" Precision=\"8\" Format=\"XML\">0 0 0</DataItem>\n"
+        << "     <DataItem Dimensions=\"3\" NumberType=\"Float\" Precision=\"8\" Format=\"XML\">" << l.spacing << " "
+        << l.spacing << " " << l.spacing << "</DataItem>\n    </Geometry>\n";
+      first = false;
+    }
+    const Index3 n = points(l.cells, l.centring);
+    const bool bytes = l.type == GridOutput::Type::UInt8;
+    x << "    <Attribute Name=\"" << l.name << "\" AttributeType=\"Scalar\" Center=\""
+      << (l.centring == GridOutput::Centring::Node ? "Node" : "Cell") << "\"><DataItem Dimensions=\"" << n[2] << " "
+      << n[1] << " " << n[0] << "\" NumberType=\"" << (bytes ? "UChar" : "Float") << "\" Precision=\""
+      << (bytes ? 1 : 8) << "\" Format=\"HDF\">" << f.file << ":/" << l.group << "/" << l.name
+      << "</DataItem></Attribute>\n";
+  }
+  return x.str();
+}
+
+void FrameWriter::write_xdmf() const {
+  // The particles' series, then one per grid series: a temporal collection
+  // of the frames that have it.
+  std::set<std::string> series;
+  for (const Record& f : frames_)
+    for (const Lattice& l : f.fields) series.insert(l.series);
+  auto file = [&](const std::string& suffix, const std::string& which) {
+    std::ostringstream x;
+    x.precision(17);
+    x << "<?xml version=\"1.0\" ?>\n<Xdmf Version=\"3.0\">\n <Domain>\n"
+      << "  <Information Name=\"pipeline\" Value=\"" << xml_escape(pipeline_) << "\"/>\n"
+      << "  <Grid Name=\"" << xml_escape(scene_.name + (which.empty() ? "_particles" : "_" + which))
+      << "\" GridType=\"Collection\" CollectionType=\"Temporal\">\n";
+    for (const Record& f : frames_) {
+      const std::string body = which.empty() ? xdmf_particles(f) : xdmf_lattice(f, which);
+      if (body.empty()) continue;
+      x << "   <Grid Name=\"frame_" << f.frame << "\" GridType=\"Uniform\">\n"
+        << "    <Time Value=\"" << f.time << "\"/>\n"
+        << body << "   </Grid>\n";
+    }
+    x << "  </Grid>\n </Domain>\n</Xdmf>\n";
+    write_atomically(folder_ + "/" + scene_.name + suffix + ".xmf", x.str());
+  };
+  file("", "");
+  for (const auto& s : series) file("_" + s, s);
+}
+
+}  // namespace ghostflip::io

@@ -1,53 +1,56 @@
 #pragma once
-// Output of a run: per frame one HDF5 file written collectively by all ranks
-// (particles and, if asked, grid fields), one XDMF time series that ParaView
-// opens directly, and stats.csv. Every file is written under a temporary name
-// and renamed when complete, so an interrupted run leaves only whole frames.
+// Frames of a run: per frame one HDF5 file written collectively by all ranks
+// (the particles with every written attribute, and the grid fields the
+// stages declare), and the XDMF series that ParaView opens directly: the
+// particles (<name>.xmf) and one per grid series (<name>_<series>.xmf). Every
+// file is written under a temporary name and renamed when complete, so an
+// interrupted run leaves only whole frames.
 #include <string>
 #include <vector>
 
+#include "src/core/log.hpp"
 #include "src/sim/simulation.hpp"
 
-namespace ghostflip {
+namespace ghostflip::io {
 
-struct FrameRecord {
-  int frame = 0;
-  double time = 0;
-  long long particles = 0;
-  std::string file;  ///< HDF5 file name, relative to the output folder
-  bool grid = false;
-  bool level_set = false;  ///< /surface/phi on the surface grid's nodes
-};
+using decomposition::Decomposition;
 
 class FrameWriter {
  public:
-  /// Collective. Prepares the output folder: creates it, removes the files of
-  /// an earlier run of this writer there (frame_*.h5, *.xmf, stats.csv).
-  /// extra_columns: stats.csv columns of the stages, after the core ones;
-  /// pipeline: Simulation::pipeline(), stored in every file (stats.csv's
-  /// first line, a '#' comment; an HDF5 attribute; XDMF Information).
-  FrameWriter(const Scene& scene, const Decomposition& dec, const std::vector<std::string>& extra_columns,
-              const std::string& pipeline);
+  /// Collective. Creates the output folder and removes the frames of an
+  /// earlier run there (frame_*.h5 and *.xmf). pipeline: stored in every
+  /// file (an HDF5 attribute; XDMF Information).
+  FrameWriter(const scene::Scene& scene, const Decomposition& dec, const std::string& pipeline);
 
   /// Writes frame `frame` at time t. Collective.
-  void write(const Simulation& sim, int frame, double t);
-
-  /// Appends a stats.csv row (rank 0 writes; collective for nothing).
-  void append_stats(const std::string& row);
-
-  const std::string& folder() const { return folder_; }
-  static const char* stats_header();
+  void write(const sim::Simulation& sim, int frame, double t);
 
  private:
+  /// What the XDMF series need of a written frame.
+  struct Lattice {
+    std::string series, group, name;
+    stage::GridOutput::Centring centring;
+    stage::GridOutput::Type type;
+    core::Index3 cells;
+    double spacing;
+  };
+  struct Record {
+    int frame = 0;
+    double time = 0;
+    long long particles = 0;
+    std::string file;                     ///< HDF5 file name, relative to the folder
+    std::vector<std::string> attributes;  ///< written particle attributes
+    std::vector<Lattice> fields;
+  };
   void write_xdmf() const;
-  const Scene& scene_;
+  std::string xdmf_particles(const Record& r) const;
+  std::string xdmf_lattice(const Record& r, const std::string& series) const;
+
+  const scene::Scene& scene_;
   const Decomposition& dec_;
-  std::string folder_;
-  std::vector<FrameRecord> frames_;
-  std::string pipeline_;                 ///< Simulation::pipeline(), fixed for the run
-  std::vector<std::string> attributes_;  ///< stage attributes of the particles
-  Index3 surface_nodes_{0, 0, 0};        ///< surface grid cells (level set output)
-  double surface_h_ = 0;
+  std::string folder_, pipeline_;
+  std::vector<Record> frames_;
+  core::Event event_{"gfOutput"};
 };
 
-}  // namespace ghostflip
+}  // namespace ghostflip::io

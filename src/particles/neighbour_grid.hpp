@@ -8,7 +8,10 @@
 
 #include "src/core/vec3.hpp"
 
-namespace ghostflip {
+namespace ghostflip::particles {
+
+using core::floor_int;
+using core::Vec3;
 
 /// Buckets points by cubes of side `cell` of a lattice anchored at the
 /// origin (so bucket boundaries are the same on every rank). Positions are
@@ -162,4 +165,4 @@ class NeighbourGrid {
   std::vector<double> sorted_[3];  // positions in slot order, one array per axis
 };
 
-}  // namespace ghostflip
+}  // namespace ghostflip::particles

@@ -3,19 +3,36 @@
 #include <cstring>
 #include <stdexcept>
 
-namespace ghostflip {
+namespace ghostflip::particles {
 
-size_t Particles::add_attribute(const std::string& name, bool output) {
-  if (find_attribute(name) >= 0) throw std::logic_error("particle attribute added twice: " + name);
-  extra_.emplace_back(name, std::vector<double>(size(), 0.0));
-  output_.push_back(output);
-  return extra_.size() - 1;
+Attribute Particles::add(const std::string& name, Output output) {
+  if (find(name)) throw std::logic_error("particle attribute added twice: " + name);
+  extra_.push_back({name, output, std::vector<double>(size(), 0.0)});
+  return Attribute(static_cast<int>(extra_.size() - 1));
 }
 
-long Particles::find_attribute(const std::string& name) const {
+Attribute Particles::find(const std::string& name) const {
   for (size_t s = 0; s < extra_.size(); ++s)
-    if (extra_[s].first == name) return static_cast<long>(s);
-  return -1;
+    if (extra_[s].name == name) return Attribute(static_cast<int>(s));
+  return Attribute();
+}
+
+Attribute Particles::require(const std::string& name) const {
+  const Attribute a = find(name);
+  if (!a) throw std::logic_error("particle attribute '" + name + "' is required but no stage added it");
+  return a;
+}
+
+size_t Particles::checked(Attribute a) const {
+  if (a.slot_ < 0 || static_cast<size_t>(a.slot_) >= extra_.size())
+    throw std::logic_error("particle attribute handle does not belong to these particles");
+  return static_cast<size_t>(a.slot_);
+}
+
+Particles Particles::empty_like() const {
+  Particles p;
+  for (const auto& e : extra_) p.extra_.push_back({e.name, e.output, {}});
+  return p;
 }
 
 void Particles::resize(size_t n) {
@@ -23,7 +40,7 @@ void Particles::resize(size_t n) {
   velocity.resize(n);
   mass.resize(n);
   id.resize(n);
-  for (auto& e : extra_) e.second.resize(n);
+  for (auto& e : extra_) e.values.resize(n);
 }
 
 void Particles::reserve(size_t n) {
@@ -31,7 +48,7 @@ void Particles::reserve(size_t n) {
   velocity.reserve(n);
   mass.reserve(n);
   id.reserve(n);
-  for (auto& e : extra_) e.second.reserve(n);
+  for (auto& e : extra_) e.values.reserve(n);
 }
 
 void Particles::push_back(const Vec3& x, const Vec3& v, double m, std::int64_t pid) {
@@ -39,7 +56,7 @@ void Particles::push_back(const Vec3& x, const Vec3& v, double m, std::int64_t p
   velocity.push_back(v);
   mass.push_back(m);
   id.push_back(pid);
-  for (auto& e : extra_) e.second.push_back(0.0);
+  for (auto& e : extra_) e.values.push_back(0.0);
 }
 
 namespace {
@@ -57,7 +74,7 @@ void Particles::compact(const std::vector<char>& keep) {
   compact_array(velocity, keep);
   compact_array(mass, keep);
   compact_array(id, keep);
-  for (auto& e : extra_) compact_array(e.second, keep);
+  for (auto& e : extra_) compact_array(e.values, keep);
 }
 
 void Particles::permute(const std::vector<unsigned>& order) {
@@ -73,7 +90,7 @@ void Particles::permute(const std::vector<unsigned>& order) {
     velocity[to] = velocity[from];
     mass[to] = mass[from];
     id[to] = id[from];
-    for (auto& e : extra_) e.second[to] = e.second[from];
+    for (auto& e : extra_) e.values[to] = e.values[from];
   };
   for (size_t start = 0; start < n; ++start) {
     if (done[start] || order[start] == start) {
@@ -105,7 +122,7 @@ void Particles::pack(size_t i, char* out) const {
   std::memcpy(out, &id[i], sizeof(std::int64_t));
   out += sizeof(std::int64_t);
   for (const auto& e : extra_) {
-    std::memcpy(out, &e.second[i], sizeof(double));
+    std::memcpy(out, &e.values[i], sizeof(double));
     out += sizeof(double);
   }
 }
@@ -120,7 +137,7 @@ void Particles::unpack(size_t i, const char* in) {
   std::memcpy(&id[i], in, sizeof(std::int64_t));
   in += sizeof(std::int64_t);
   for (auto& e : extra_) {
-    std::memcpy(&e.second[i], in, sizeof(double));
+    std::memcpy(&e.values[i], in, sizeof(double));
     in += sizeof(double);
   }
 }
@@ -130,4 +147,4 @@ void Particles::unpack_append(const char* in) {
   unpack(size() - 1, in);
 }
 
-}  // namespace ghostflip
+}  // namespace ghostflip::particles

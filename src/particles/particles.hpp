@@ -7,12 +7,32 @@
 
 #include "src/core/vec3.hpp"
 
-namespace ghostflip {
+namespace ghostflip::particles {
+
+using core::Vec3;
+
+/// Whether an attribute goes into the frames (Written) or is working data of
+/// a stage that only migrates with the particles (Hidden).
+enum class Output { Written, Hidden };
+
+/// Handle of one named per-particle attribute, from Particles::add or find.
+/// A halo (Decomposition::gather_halo_particles) carries the owner's
+/// attributes in the same order, so a handle reads the halo's copy too.
+class Attribute {
+ public:
+  Attribute() = default;
+  explicit operator bool() const { return slot_ >= 0; }
+
+ private:
+  friend class Particles;
+  explicit Attribute(int slot) : slot_(slot) {}
+  int slot_ = -1;
+};
 
 /// The particles a rank owns (those whose cell it owns). Every attribute is one
-/// array; stages add their own scalar attributes with add_attribute(), so that a
-/// stage that does not run costs no memory, and migration moves every attribute
-/// without knowing what it is.
+/// array; stages add their own scalar attributes with add(), so that a stage
+/// that does not run costs no memory, and migration moves every attribute
+/// without knowing what it is. Not collective.
 class Particles {
  public:
   std::vector<Vec3> position;
@@ -22,16 +42,20 @@ class Particles {
 
   size_t size() const { return position.size(); }
 
-  /// Adds a named per-particle attribute (zero-initialised); returns its slot.
-  /// output = false: working data of a stage, migrated but not written to frames.
-  size_t add_attribute(const std::string& name, bool output = true);
-  bool attribute_output(size_t slot) const { return output_[slot]; }
-  /// Slot of an attribute, or -1 when no stage added it.
-  long find_attribute(const std::string& name) const;
-  std::vector<double>& attribute(size_t slot) { return extra_[slot].second; }
-  const std::vector<double>& attribute(size_t slot) const { return extra_[slot].second; }
-  const std::string& attribute_name(size_t slot) const { return extra_[slot].first; }
+  /// Adds a named per-particle attribute (zero-initialised).
+  Attribute add(const std::string& name, Output output = Output::Written);
+  /// The attribute of that name, or an empty handle when no stage added it.
+  Attribute find(const std::string& name) const;
+  /// The attribute of that name; its absence is a bug (std::logic_error naming it).
+  Attribute require(const std::string& name) const;
+  std::vector<double>& operator[](Attribute a) { return extra_[checked(a)].values; }
+  const std::vector<double>& operator[](Attribute a) const { return extra_[checked(a)].values; }
+
+  /// Every attribute by position (for writers and tests that list them).
   size_t attribute_count() const { return extra_.size(); }
+  const std::string& attribute_name(size_t n) const { return extra_[n].name; }
+  bool attribute_written(size_t n) const { return extra_[n].output == Output::Written; }
+  const std::vector<double>& attribute_values(size_t n) const { return extra_[n].values; }
 
   void resize(size_t n);
   void reserve(size_t n);
@@ -52,10 +76,17 @@ class Particles {
   void unpack(size_t i, const char* in);
   /// Appends one particle from a packed record.
   void unpack_append(const char* in);
+  /// An empty set with the same attributes (names, order, output), e.g. for a halo.
+  Particles empty_like() const;
 
  private:
-  std::vector<std::pair<std::string, std::vector<double>>> extra_;
-  std::vector<bool> output_;
+  struct Extra {
+    std::string name;
+    Output output;
+    std::vector<double> values;
+  };
+  size_t checked(Attribute a) const;
+  std::vector<Extra> extra_;
 };
 
-}  // namespace ghostflip
+}  // namespace ghostflip::particles

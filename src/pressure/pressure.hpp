@@ -3,23 +3,19 @@
 // variational solid weights (Batty et al. 2007) and the ghost-fluid free
 // surface (Gibou et al. 2002; Enright et al. 2003), solved by PETSc KSP under
 // the options prefix "pressure_".
-#include <petscksp.h>
-
-#include <stdexcept>
-#include <string>
+#include <memory>
 
 #include "decomposition/decomposition.hpp"
+#include "src/core/error.hpp"
 #include "src/grid/mac.hpp"
 #include "src/solids/solids.hpp"
 
-namespace ghostflip {
+namespace ghostflip::pressure {
 
-/// A pressure solve that did not converge: the run must stop (exit status 3).
-class SolverDiverged : public std::runtime_error {
- public:
-  SolverDiverged(const std::string& what, int its, int why) : std::runtime_error(what), iterations(its), reason(why) {}
-  int iterations, reason;
-};
+using decomposition::Decomposition;
+using grid::Field;
+using grid::MacField;
+using solids::FaceWeights;
 
 struct ProjectionStats {
   int iterations = 0;
@@ -30,9 +26,11 @@ struct ProjectionStats {
 
 class PressureSolver {
  public:
-  /// Collective. Creates the KSP (CG by default) with prefix "pressure_"; the
-  /// command line options are applied by KSPSetFromOptions.
-  /// -pressure_theta_min (default 0.01) clamps the ghost-fluid fraction.
+  /// Collective. Reads the options -pressure_theta_min (default 0.01, the
+  /// smallest ghost-fluid fraction) and -pressure_pc_type (mg: geometric
+  /// multigrid on the DMDA hierarchy); the KSP (CG, block Jacobi with ICC by
+  /// default) takes every other -pressure_ option at each solve
+  /// (KSPSetFromOptions). Throws core::InputError for a bad option value.
   explicit PressureSolver(const Decomposition& dec);
   ~PressureSolver();
   PressureSolver(const PressureSolver&) = delete;
@@ -43,26 +41,35 @@ class PressureSolver {
   /// fractions. q (cell field) holds the scaled pressure p*dt/rho: its old
   /// value is the initial guess (warm start), its new one is written with
   /// halos filled. On return faces adjacent to a liquid cell carry the
-  /// projected velocity, other faces are NaN when `mark_invalid` is set.
+  /// projected velocity and closed faces the solid's; faces between two air
+  /// cells keep their value (the caller extrapolates into them).
   /// u_solid (moving solids): the solid's velocity component on each face,
   /// the flux through a face's closed part (u . n = u_solid . n) and the
   /// velocity of closed faces; null for static solids.
-  /// Throws SolverDiverged. Collective.
+  /// Throws core::SolverDiverged. Collective.
   ProjectionStats project(MacField& u, const Field& phi, const FaceWeights& weights, Field& q,
                           const MacField* u_solid = nullptr);
 
   /// Discrete divergence (1/s) of u in each owned liquid cell, 0 elsewhere.
+  /// Not collective.
   void divergence(const MacField& u, const Field& phi, const FaceWeights& weights, Field& div,
                   const MacField* u_solid = nullptr) const;
 
  private:
-  void create_ksp();
+  struct Native;  // the KSP and the multigrid DM (PETSc objects)
+  struct System;  // one step's matrix, right-hand side and solution
   void setup_geometric_mg();
+  grid::BasicField<char> mark_unknowns(const Field& phi, const FaceWeights& w) const;
+  void assemble(System& sys, const MacField& u, const Field& phi, const FaceWeights& w, const Field& q,
+                const MacField* u_solid) const;
+  void solve(System& sys, ProjectionStats& st);
+  void apply_gradient(MacField& u, const Field& phi, const FaceWeights& w, const Field& q,
+                      const MacField* u_solid) const;
+
   const Decomposition& dec_;
-  PetscReal theta_min_ = 1e-2;
-  KSP ksp_ = nullptr;
+  double theta_min_ = 1e-2;
   bool full_box_ = false;  ///< every owned cell is a row (geometric multigrid)
-  DM mg_dm_ = nullptr;     ///< width-1 cell DMDA giving PCMG its hierarchy
+  std::unique_ptr<Native> native_;
 };
 
-}  // namespace ghostflip
+}  // namespace ghostflip::pressure

@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
 #include <cstring>
 #include <memory>
 #include <numeric>
@@ -13,23 +14,30 @@
 #include <unordered_map>
 #include <unordered_set>
 
-#include "src/core/events.hpp"
+#include "src/core/compensated_sum.hpp"
 #include "src/core/simd.hpp"
 #include "src/particles/neighbour_grid.hpp"
 
-namespace ghostflip {
+namespace ghostflip::sheets {
+
+using core::Box3i;
+using core::floor_int;
+using core::Phase;
+using grid::Stagger;
+using particles::NeighbourGrid;
+
 namespace {
 
 /// The owned particles followed by their halo copies, under one index j.
-/// A halo carries the owner's attributes in the same slots
-/// (Decomposition::gather_halo_particles adds them in order), so a slot of
-/// the owned particles reads the halo copies too.
+/// A halo carries the owner's attributes in the same order
+/// (Decomposition::gather_halo_particles), so a handle of the owned
+/// particles reads the halo copies too.
 struct Points {
   const Particles& own;
   const Particles& halo;
-  long density_slot;  ///< attribute of the mass that Eq. 11 uses (ghost mass), or -1: the mass
+  Attribute density_mass;  ///< the mass that Eq. 11 uses (ghost mass); empty: the stored mass
   std::vector<const Vec3*> pos;
-  Points(const Particles& o, const Particles& h, long dslot) : own(o), halo(h), density_slot(dslot) {
+  Points(const Particles& o, const Particles& h, Attribute dmass) : own(o), halo(h), density_mass(dmass) {
     pos.reserve(o.size() + h.size());
     for (const Vec3& x : o.position) pos.push_back(&x);
     for (const Vec3& x : h.position) pos.push_back(&x);
@@ -39,18 +47,9 @@ struct Points {
   const Vec3& v(size_t j) const { return j < own.size() ? own.velocity[j] : halo.velocity[j - own.size()]; }
   double m(size_t j) const { return j < own.size() ? own.mass[j] : halo.mass[j - own.size()]; }
   /// The mass in the density (Eq. 11): m_G when the ghost-mass stage runs.
-  double dm(size_t j) const { return density_slot < 0 ? m(j) : attr(static_cast<size_t>(density_slot), j); }
+  double dm(size_t j) const { return density_mass ? attr(density_mass, j) : m(j); }
   std::int64_t id(size_t j) const { return j < own.size() ? own.id[j] : halo.id[j - own.size()]; }
-  double attr(size_t slot, size_t j) const {
-    return j < own.size() ? own.attribute(slot)[j] : halo.attribute(slot)[j - own.size()];
-  }
-};
-
-/// A candidate midpoint (Eq. 5-7) with what the selection and insertion need.
-struct Candidate {
-  Vec3 m, pa, pb, ua, ub;
-  double rho = 0, ma = 0, mb = 0;
-  std::int64_t ia = 0, ib = 0;
+  double attr(Attribute a, size_t j) const { return j < own.size() ? own[a][j] : halo[a][j - own.size()]; }
 };
 
 template <class T>
@@ -94,22 +93,46 @@ class IdSet {
 
 }  // namespace
 
-SheetStage::SheetStage(const Scene& scene, const Decomposition& dec, Particles& p)
-    : scene_(scene), dec_(dec), prm_(scene.sheets), d0_(scene.d0()) {
-  a_thin_ = p.add_attribute("thin");
-  a_ratio_ = p.add_attribute("sigma_ratio");
-  a_inserted_ = p.add_attribute("inserted");
-  a_src_a_ = p.add_attribute("source_a");
-  a_src_b_ = p.add_attribute("source_b");
-  a_share_ = p.add_attribute("share_a");
-  std::fill(p.attribute(a_src_a_).begin(), p.attribute(a_src_a_).end(), -1.0);
-  std::fill(p.attribute(a_src_b_).begin(), p.attribute(a_src_b_).end(), -1.0);
+/// A candidate midpoint (Eq. 5-7) with what the selection and insertion need.
+struct SheetStage::Candidate {
+  Vec3 m, pa, pb, ua, ub;
+  double rho = 0, ma = 0, mb = 0;
+  std::int64_t ia = 0, ib = 0;
+};
+
+SheetParams parse_sheets(const config::Table* t) {
+  SheetParams q;
+  if (!t) return q;
+  q.alpha1 = t->number("alpha1", q.alpha1, config::positive(10), "W_smooth radius of covariance and density, units of d0");
+  q.alpha2 = t->number("alpha2", q.alpha2, config::positive(1), "thin when sigma3 <= alpha2 sigma1");
+  q.alpha4 = t->number("alpha4", q.alpha4, config::positive(q.alpha1), "maximum pair distance, units of d0, <= alpha1");
+  q.alpha3 = t->number("alpha3", q.alpha3, config::positive(q.alpha4),
+                       "minimum pair distance and empty radius of a candidate, units of d0, <= alpha4");
+  q.alpha6 = t->number("alpha6", q.alpha6, config::positive(100), "removal density threshold, times rho0");
+  q.alpha7 = t->number("alpha7", q.alpha7, config::positive(q.alpha3), "removal distance, units of d0, <= alpha3");
+  q.removal_both =
+      t->string("removal", "either", "\"either\" (Eq. 13 or Eq. 14) or \"both\"", {"either", "both"}) == "both";
+  q.max_particles = t->integer("max_particles", 0, 0, 1LL << 40, "particle budget, 0 = none");
+  return q;
+}
+
+SheetStage::SheetStage(const SheetParams& params, const stage::Constants& constants, const Decomposition& dec,
+                       Particles& p)
+    : dec_(dec), prm_(params), d0_(constants.d0), dx_(constants.grid.dx), m0_(constants.m0()) {
+  thin_ = p.add("thin");
+  ratio_ = p.add("sigma_ratio");
+  inserted_ = p.add("inserted");
+  src_a_ = p.add("source_a");
+  src_b_ = p.add("source_b");
+  share_ = p.add("share_a");
+  std::fill(p[src_a_].begin(), p[src_a_].end(), -1.0);
+  std::fill(p[src_b_].begin(), p[src_b_].end(), -1.0);
   // rho0: Eq. 11 at a particle of the seeded lattice (spacing d0, mass m0).
-  const double h = prm_.alpha1 * d0_, m0 = scene.density * d0_ * d0_ * d0_;
+  const double h = prm_.alpha1 * d0_;
   const int R = static_cast<int>(std::ceil(prm_.alpha1));
   for (int c = -R; c <= R; ++c)
     for (int b = -R; b <= R; ++b)
-      for (int a = -R; a <= R; ++a) rho0_ += m0 * w_smooth(d0_ * d0_ * (a * a + b * b + c * c), h);
+      for (int a = -R; a <= R; ++a) rho0_ += m0_ * w_smooth(d0_ * d0_ * (a * a + b * b + c * c), h);
   long long maxid = -1;
   for (auto id : p.id) maxid = std::max<long long>(maxid, id);
   next_id_ = dec.max(maxid) + 1;
@@ -207,71 +230,135 @@ double stretch_ratio_bound(const Eigen::Matrix3d& C) {
 struct SheetStage::Neighbours {
   Points pts;
   NeighbourGrid grid;
-  Neighbours(const Particles& own, const Particles& halo, long dslot, double h)
-      : pts(own, halo, dslot), grid(pts.pos, 0.5 * h) {}
+  Neighbours(const Particles& own, const Particles& halo, Attribute dmass, double h)
+      : pts(own, halo, dmass), grid(pts.pos, 0.5 * h) {}
 };
 
-void SheetStage::anisotropy(Particles& p, const Neighbours& nb, bool exact_ratio) {
-  // Eq. 1-4: weighted mean and covariance of the neighbours under W_smooth of
-  // radius alpha1 d0, then its eigenvalues sigma1 >= sigma2 >= sigma3; the
-  // covariance is taken about the weighted mean (Eq. 2). Eq. 11: density.
-  const double h = prm_.alpha1 * d0_;
-  const Points& pts = nb.pts;
-  const NeighbourGrid& grid = nb.grid;
-  density_.assign(p.size(), 0.0);
-  auto& thin = p.attribute(a_thin_);
-  auto& ratio = p.attribute(a_ratio_);
-  const auto& inserted = p.attribute(a_inserted_);
-  // Interior shortcut: a particle whose kernel ball lies in cells that all
-  // hold particles is inside the bulk, where the neighbourhood is full and
-  // isotropic: not thin (ratio 1). Its density is only needed for removal
-  // (Eq. 13), so it is computed for inserted particles only. This skips the
-  // O(alpha1^3) neighbour sum for the bulk, which is most of the liquid.
-  // "Interior" is a property of the cell: the occupancy eroded by a cube of
-  // R cells, done axis by axis.
-  const double dx = scene_.grid.dx;
-  const int R = static_cast<int>(std::ceil(h / dx));
-  Box3i box = dec_.owned(Stagger::Cell);
+namespace {
+/// Index of the cell holding x in box (x fastest), -1 outside it.
+long long box_cell(const Vec3& x, const Box3i& box, double dx) {
+  long long c = 0, stride = 1;
+  for (int a = 0; a < 3; ++a) {
+    const int ca = floor_int(x[a] / dx);
+    if (ca < box.lo[a] || ca >= box.hi[a]) return -1;
+    c += (ca - box.lo[a]) * stride;
+    stride *= box.extent(a);
+  }
+  return c;
+}
+}  // namespace
+
+std::vector<unsigned char> SheetStage::interior_cells(const Neighbours& nb, Box3i& box) const {
+  // The occupancy of the owned cells and R around them, eroded by a cube of
+  // R cells, axis by axis: a cell stays when the 2R+1 cells centred on it
+  // along each axis all hold a particle.
+  const int R = static_cast<int>(std::ceil(prm_.alpha1 * d0_ / dx_));
+  box = dec_.owned(Stagger::Cell);
   for (int a = 0; a < 3; ++a) {
     box.lo[a] -= R;
     box.hi[a] += R;
   }
   const long long ext[3] = {box.extent(0), box.extent(1), box.extent(2)};
   const long long stride[3] = {1, ext[0], ext[0] * ext[1]};
-  auto cell_index = [&](const Vec3& x) -> long long {
-    long long c = 0;
-    for (int a = 0; a < 3; ++a) {
-      const int ca = floor_int(x[a] / dx);
-      if (ca < box.lo[a] || ca >= box.hi[a]) return -1;
-      c += (ca - box.lo[a]) * stride[a];
-    }
-    return c;
-  };
   std::vector<unsigned char> interior(static_cast<size_t>(box.volume()), 0);
-  for (const Vec3* x : pts.pos)
-    if (const long long c = cell_index(*x); c >= 0) interior[c] = 1;
-  {
-    std::vector<unsigned char> tmp(interior.size());
-    for (int a = 0; a < 3; ++a) {
-      // Along axis a: a cell stays when the 2R+1 cells centred on it are all set.
-      const int b = (a + 1) % 3, e = (a + 2) % 3;
-      for (long long q = 0; q < ext[e]; ++q)
-        for (long long r = 0; r < ext[b]; ++r) {
-          const long long base = q * stride[e] + r * stride[b];
-          for (long long t = 0; t < ext[a]; ++t) {
-            unsigned char v = t >= R && t + R < ext[a];
-            for (int d = -R; d <= R && v; ++d) v = interior[base + (t + d) * stride[a]];
-            tmp[base + t * stride[a]] = v;
-          }
+  for (const Vec3* x : nb.pts.pos)
+    if (const long long c = box_cell(*x, box, dx_); c >= 0) interior[c] = 1;
+  std::vector<unsigned char> tmp(interior.size());
+  for (int a = 0; a < 3; ++a) {
+    const int b = (a + 1) % 3, e = (a + 2) % 3;
+    for (long long q = 0; q < ext[e]; ++q)
+      for (long long r = 0; r < ext[b]; ++r) {
+        const long long base = q * stride[e] + r * stride[b];
+        for (long long t = 0; t < ext[a]; ++t) {
+          unsigned char v = t >= R && t + R < ext[a];
+          for (int d = -R; d <= R && v; ++d) v = interior[base + (t + d) * stride[a]];
+          tmp[base + t * stride[a]] = v;
         }
-      interior.swap(tmp);
+      }
+    interior.swap(tmp);
+  }
+  return interior;
+}
+
+namespace {
+/// Single-precision copies of a neighbour grid's points relative to one
+/// origin o, made once per pass: a bucket's neighbours are then gathered by
+/// plain copies. A coordinate carries an error of at most 2^-24 E (E = the
+/// extent of this rank's points), i.e. 2^-23 E/h relative to the kernel
+/// radius in a difference; the margin argument of anisotropy() holds while
+/// E/h <= 512 (error < 6e-5 h), else `single` is false and every particle
+/// takes the double path.
+struct SinglePrecision {
+  std::vector<float> x, y, z, m;
+  bool single = false;
+  SinglePrecision(const NeighbourGrid& grid, const std::vector<double>& mass, double h) {
+    const size_t np = mass.size();
+    const double *X = grid.coordinate(0), *Y = grid.coordinate(1), *Z = grid.coordinate(2);
+    Vec3 o, top;
+    if (np > 0) o = top = grid.sorted(0);
+    for (size_t s = 0; s < np; ++s)
+      for (int a = 0; a < 3; ++a) {
+        o[a] = std::min(o[a], grid.coordinate(a)[s]);
+        top[a] = std::max(top[a], grid.coordinate(a)[s]);
+      }
+    single = std::max({top.x - o.x, top.y - o.y, top.z - o.z}) <= 512 * h;
+    x.resize(np);
+    y.resize(np);
+    z.resize(np);
+    m.resize(np);
+    for (size_t s = 0; s < np; ++s) {
+      x[s] = static_cast<float>(X[s] - o.x);
+      y[s] = static_cast<float>(Y[s] - o.y);
+      z[s] = static_cast<float>(Z[s] - o.z);
+      m[s] = static_cast<float>(mass[s]);
     }
   }
+  /// The copies of the slots in `runs`, concatenated into gx, gy, gz, gm.
+  size_t gather(const std::vector<std::pair<unsigned, unsigned>>& runs, std::vector<float>& gx,
+                std::vector<float>& gy, std::vector<float>& gz, std::vector<float>& gm) const {
+    size_t n = 0;
+    for (const auto& [s0, s1] : runs) n += s1 - s0;
+    gx.resize(n);
+    gy.resize(n);
+    gz.resize(n);
+    gm.resize(n);
+    n = 0;
+    for (const auto& [s0, s1] : runs) {
+      std::copy(x.begin() + s0, x.begin() + s1, gx.begin() + n);
+      std::copy(y.begin() + s0, y.begin() + s1, gy.begin() + n);
+      std::copy(z.begin() + s0, z.begin() + s1, gz.begin() + n);
+      std::copy(m.begin() + s0, m.begin() + s1, gm.begin() + n);
+      n += s1 - s0;
+    }
+    return n;
+  }
+};
+}  // namespace
+
+void SheetStage::anisotropy(Particles& p, const Neighbours& nb, bool exact_ratio) {
+  // Eq. 1-4: weighted mean and covariance of the neighbours under W_smooth of
+  // radius alpha1 d0, then its eigenvalues sigma1 >= sigma2 >= sigma3; the
+  // covariance is taken about the weighted mean (Eq. 2). Eq. 11: density.
+  //
+  // Interior shortcut: a particle whose kernel ball lies in cells that all
+  // hold particles is inside the bulk, where the neighbourhood is full and
+  // isotropic: not thin (ratio 1). Its density is only needed for removal
+  // (Eq. 13), so it is computed for inserted particles only. This skips the
+  // O(alpha1^3) neighbour sum for the bulk, which is most of the liquid.
+  const double h = prm_.alpha1 * d0_;
+  const NeighbourGrid& grid = nb.grid;
+  density_.assign(p.size(), 0.0);
+  auto& thin = p[thin_];
+  auto& ratio = p[ratio_];
+  const auto& inserted = p[inserted_];
+  Box3i box;
+  const std::vector<unsigned char> interior = interior_cells(nb, box);
+  const bool keep_cov = covariance_[0] && exact_ratio;
+  if (keep_cov)
+    for (const Attribute a : covariance_) std::fill(p[a].begin(), p[a].end(), 0.0);
   std::vector<char> need(p.size(), 0);
-  if (cov_slot_ >= 0 && exact_ratio)
-    for (int q = 0; q < 6; ++q) std::fill(p.attribute(cov_slot_ + q).begin(), p.attribute(cov_slot_ + q).end(), 0.0);
   for (size_t i = 0; i < p.size(); ++i) {
-    const long long c = cell_index(p.position[i]);
+    const long long c = box_cell(p.position[i], box, dx_);
     if (inserted[i] == 0 && c >= 0 && interior[c]) {
       ratio[i] = 1.0;
       thin[i] = 0.0;
@@ -285,41 +372,22 @@ void SheetStage::anisotropy(Particles& p, const Neighbours& nb, bool exact_ratio
   // precision (twice the SIMD lanes). Single precision decides only where it
   // cannot change the answer: with sums of n <~ 10^3 terms the moments carry
   // a relative error below n 2^-24 ~ 6e-5, the coordinates one below
-  // 2^-23 E/h (E/h <= 512, below), and the ratio, after the mean is removed
-  // (sigma1 >= trace/3, E|d|^2 <= 3 trace for a neighbourhood whose ratio is
-  // near alpha2), an error below 10 x their sum ~ 1e-3 (measured: 3e-6, test
-  // FlagsMatchDirectEvaluation). A particle whose single-precision ratio
-  // lies within 2e-3 of alpha2 is recomputed in double, and so is an
-  // inserted particle whose density is near the removal threshold (Eq. 13).
-  // The thin flags and the removals are therefore those of the double
-  // computation; the densities and ratios carry ~1e-5 relative error.
+  // 2^-23 E/h (E/h <= 512, SinglePrecision), and the ratio, after the mean is
+  // removed (sigma1 >= trace/3, E|d|^2 <= 3 trace for a neighbourhood whose
+  // ratio is near alpha2), an error below 10 x their sum ~ 1e-3 (measured:
+  // 3e-6, test FlagsMatchDirectEvaluation). A particle whose single-precision
+  // ratio lies within 2e-3 of alpha2 is recomputed in double, and so is an
+  // inserted particle whose density is near the removal threshold (Eq. 13):
+  // within 1e-4 rho0 of alpha6 rho0, several times the worst-case
+  // single-precision error n 2^-24 rho of n <~ 10^3 positive terms. The thin
+  // flags and the removals are therefore those of the double computation;
+  // the densities and ratios carry ~1e-5 relative error.
   const double inv_h2 = 1.0 / (h * h);
   const float inv_h2f = static_cast<float>(inv_h2);
-  std::vector<double> mass(pts.size());
-  for (unsigned s = 0; s < pts.size(); ++s) mass[s] = pts.dm(grid.index(s));
+  std::vector<double> mass(nb.pts.size());
+  for (unsigned s = 0; s < nb.pts.size(); ++s) mass[s] = nb.pts.dm(grid.index(s));
   const double *X = grid.coordinate(0), *Y = grid.coordinate(1), *Z = grid.coordinate(2);
-  // Single-precision copies, relative to one origin o, made once: a bucket's
-  // neighbours are then gathered by plain copies. A coordinate carries an
-  // error of at most 2^-24 E (E = the extent of this rank's points), i.e.
-  // 2^-23 E/h relative to the kernel radius in a difference; the margin
-  // argument above holds while E/h <= 512 (error < 6e-5 h), else every
-  // particle takes the double path.
-  const size_t np = pts.size();
-  std::vector<float> fx(np), fy(np), fz(np), fm(np);
-  Vec3 o, top;
-  if (np > 0) o = top = grid.sorted(0);
-  for (size_t s = 0; s < np; ++s)
-    for (int a = 0; a < 3; ++a) {
-      o[a] = std::min(o[a], grid.coordinate(a)[s]);
-      top[a] = std::max(top[a], grid.coordinate(a)[s]);
-    }
-  const bool single = std::max({top.x - o.x, top.y - o.y, top.z - o.z}) <= 512 * h;
-  for (size_t s = 0; s < np; ++s) {
-    fx[s] = static_cast<float>(X[s] - o.x);
-    fy[s] = static_cast<float>(Y[s] - o.y);
-    fz[s] = static_cast<float>(Z[s] - o.z);
-    fm[s] = static_cast<float>(mass[s]);
-  }
+  const SinglePrecision f(grid, mass, h);
   std::vector<float> gx, gy, gz, gm;
   std::vector<std::pair<unsigned, unsigned>> runs;
   auto exact = [&](unsigned s) {  // double precision, straight from the grid's arrays
@@ -332,34 +400,18 @@ void SheetStage::anisotropy(Particles& p, const Neighbours& nb, bool exact_ratio
   const NeighbourGrid::Stencil near = grid.stencil(h);
   for (size_t c = 0; c < grid.buckets(); ++c) {
     bool any = false;
-    for (unsigned s = grid.begin(c); s < grid.end(c) && !any; ++s)
-      any = grid.index(s) < p.size() && need[grid.index(s)];
+    for (unsigned s = grid.begin(c); s < grid.end(c) && !any; ++s) any = grid.index(s) < p.size() && need[grid.index(s)];
     if (!any) continue;
     runs.clear();
     grid.near_bucket(c, near, [&](unsigned s0, unsigned s1) { runs.emplace_back(s0, s1); });
-    size_t n = 0;
-    if (single) {
-      for (const auto& [s0, s1] : runs) n += s1 - s0;
-      gx.resize(n);
-      gy.resize(n);
-      gz.resize(n);
-      gm.resize(n);
-      n = 0;
-      for (const auto& [s0, s1] : runs) {
-        std::copy(fx.begin() + s0, fx.begin() + s1, gx.begin() + n);
-        std::copy(fy.begin() + s0, fy.begin() + s1, gy.begin() + n);
-        std::copy(fz.begin() + s0, fz.begin() + s1, gz.begin() + n);
-        std::copy(fm.begin() + s0, fm.begin() + s1, gm.begin() + n);
-        n += s1 - s0;
-      }
-    }
+    const size_t n = f.single ? f.gather(runs, gx, gy, gz, gm) : 0;
     for (unsigned s = grid.begin(c); s < grid.end(c); ++s) {
       const size_t i = grid.index(s);
       if (i >= p.size() || !need[i]) continue;
       Moments mo;
       double r = 0;
-      if (single) {
-        accumulate(mo, gx.data(), gy.data(), gz.data(), gm.data(), n, fx[s], fy[s], fz[s], inv_h2f);
+      if (f.single) {
+        accumulate(mo, gx.data(), gy.data(), gz.data(), gm.data(), n, f.x[s], f.y[s], f.z[s], inv_h2f);
         if (mo.ws <= 0) {
           r = 1.0;
         } else {
@@ -370,20 +422,16 @@ void SheetStage::anisotropy(Particles& p, const Neighbours& nb, bool exact_ratio
           if (r < prm_.alpha2 + margin) r = stretch_ratio(C);
         }
       }
-      // An inserted particle's density decides its removal (Eq. 13): within
-      // 1e-4 rho0 of alpha6 rho0 (several times the worst-case single-
-      // precision error n 2^-24 rho of n <~ 10^3 positive terms) it is
-      // recomputed in double.
       const bool near_eq13 = inserted[i] != 0 && std::abs(mo.rho - prm_.alpha6 * rho0_) < 1e-4 * rho0_;
-      if (!single || near_eq13 || std::abs(r - prm_.alpha2) < margin) {
+      if (!f.single || near_eq13 || std::abs(r - prm_.alpha2) < margin) {
         mo = exact(s);
         r = stretch_ratio(mo);
       }
       density_[i] = mo.rho;
-      if (cov_slot_ >= 0 && exact_ratio && mo.ws > 0) {
+      if (keep_cov && mo.ws > 0) {
         const Eigen::Matrix3d C = covariance(mo);
         const double c6[6] = {C(0, 0), C(1, 1), C(2, 2), C(0, 1), C(0, 2), C(1, 2)};
-        for (int q = 0; q < 6; ++q) p.attribute(cov_slot_ + q)[i] = c6[q];
+        for (int q = 0; q < 6; ++q) p[covariance_[q]][i] = c6[q];
       }
       ratio[i] = r;
       thin[i] = ratio[i] <= prm_.alpha2 ? 1.0 : 0.0;
@@ -395,7 +443,7 @@ long long SheetStage::remove(Particles& p, const Neighbours& nb, std::vector<cha
   // Eq. 13: rho > alpha6 rho0 and no longer thin; Eq. 14: closer than
   // alpha7 d0 to another particle (of two close inserted particles only the
   // newer one goes, so one stays).
-  const auto& inserted = p.attribute(a_inserted_);
+  const auto& inserted = p[inserted_];
   const Points& pts = nb.pts;
   dead.assign(pts.size(), 0);
   const double h7 = prm_.alpha7 * d0_;
@@ -406,15 +454,15 @@ long long SheetStage::remove(Particles& p, const Neighbours& nb, std::vector<cha
   std::vector<char> mine;
   for (size_t i = 0; i < p.size(); ++i) {
     if (inserted[i] == 0) continue;
-    const bool eq13 = density_[i] > prm_.alpha6 * rho0_ && p.attribute(a_ratio_)[i] >= prm_.alpha2;
+    const bool eq13 = density_[i] > prm_.alpha6 * rho0_ && p[ratio_][i] >= prm_.alpha2;
     bool eq14 = false;
     nb.grid.query(p.position[i], h7, [&](unsigned j, double d2) {
       if (j == i || d2 >= h7 * h7) return;  // Eq. 14 is strict
-      if (pts.attr(a_inserted_, j) == 0 || pts.id(j) < p.id[i]) eq14 = true;
+      if (pts.attr(inserted_, j) == 0 || pts.id(j) < p.id[i]) eq14 = true;
     });
     if (prm_.removal_both ? (eq13 && eq14) : (eq13 || eq14))
-      append(mine, Removal{p.id[i], static_cast<std::int64_t>(p.attribute(a_src_a_)[i]),
-                           static_cast<std::int64_t>(p.attribute(a_src_b_)[i]), p.mass[i], p.attribute(a_share_)[i]});
+      append(mine, Removal{p.id[i], static_cast<std::int64_t>(p[src_a_][i]),
+                           static_cast<std::int64_t>(p[src_b_][i]), p.mass[i], p[share_][i]});
   }
   auto all = unpack<Removal>(dec_.allgather(mine));
   if (all.empty()) return 0;
@@ -458,86 +506,64 @@ long long SheetStage::remove(Particles& p, const Neighbours& nb, std::vector<cha
   return removed;
 }
 
-long long SheetStage::insert(Particles& p, const Neighbours& nb, const std::vector<char>& dead, SheetReport& rep) {
-  const Events& ev = Events::get();
-  const double h1 = prm_.alpha1 * d0_, h3 = prm_.alpha3 * d0_, h4 = prm_.alpha4 * d0_;
-  std::vector<Candidate> all;
-  {
-    Phase ph(ev.sheet_candidates);
-    // The halo again, for the thin flags just computed on the other ranks:
-    // the owned particles have not moved, so it is the same set in the same
-    // order, and nb's grid indexes it too. Masses are the ones after removal.
-    const Particles halo = dec_.gather_halo_particles(p, h1);
-    const Points pts(p, halo, density_slot_);
-    if (pts.size() != nb.pts.size()) throw std::logic_error("sheet stage: halo changed between passes");
-    // Eq. 5 and 7 pair thin particles only: a grid over those (a few percent
-    // of the liquid) finds the pairs.
-    std::vector<unsigned> thin_index;
-    std::vector<const Vec3*> thin_pos;
-    // A pair whose midpoint this rank owns has both particles within
-    // alpha4 d0 / 2 of the owned region: other halo particles cannot start one.
-    auto [rlo, rhi] = dec_.owned_region(dec_.rank());
-    for (int a = 0; a < 3; ++a) {
-      rlo[a] -= 0.5 * h4;
-      rhi[a] += 0.5 * h4;
-    }
-    const auto& thin_own = p.attribute(a_thin_);
-    const auto& thin_halo = halo.attribute(a_thin_);
-    for (unsigned j = 0; j < pts.size(); ++j) {
-      if (dead[j] || (j < p.size() ? thin_own[j] : thin_halo[j - p.size()]) == 0) continue;
-      const Vec3& x = pts.x(j);
-      if (j >= p.size() && (x.x < rlo.x || x.y < rlo.y || x.z < rlo.z || x.x > rhi.x || x.y > rhi.y || x.z > rhi.z))
-        continue;
-      thin_index.push_back(j);
-      thin_pos.push_back(&x);
-    }
-    const NeighbourGrid thin_grid(thin_pos, 0.5 * h4);
-    // Eq. 11 at a candidate, summed in fixed point (multiples of 2^-32 m0):
-    // integer sums do not depend on the order of the terms, so the density,
-    // which orders the greedy selection (Eq. 8), has the same bits on every
-    // decomposition. Resolution 2^-32 m0 per term, far below any density
-    // difference that matters; no overflow below 2^31 m0.
-    const double unit = scene_.density * d0_ * d0_ * d0_ * 0x1p-32, inv_unit = 1 / unit;
-    std::vector<char> mine;
-    // The thin particles' ids and velocities in thin-grid slot order (the
-    // grid holds the positions so), one array per axis.
-    const size_t nt = thin_index.size();
-    std::vector<std::int64_t> tid(nt);
-    std::vector<double> tvx(nt), tvy(nt), tvz(nt);
+namespace {
+/// The thin particles that may start a pair whose midpoint this rank owns,
+/// with a grid of half-alpha4 buckets over them and, in that grid's slot
+/// order, their ids and velocities (one array per axis). Eq. 5 and 7 pair
+/// thin particles only: a grid over those (a few percent of the liquid)
+/// finds the pairs.
+struct ThinPairs {
+  std::vector<unsigned> index;  ///< the point (owned + halo index) of each thin particle
+  std::vector<const Vec3*> pos;
+  NeighbourGrid grid;
+  std::vector<std::int64_t> id;
+  std::vector<double> vx, vy, vz;
+
+  ThinPairs(const Points& pts, const Particles& own, const Particles& halo, Attribute thin, const std::vector<char>& dead,
+            std::pair<Vec3, Vec3> region, double h4)
+      : grid(collect(pts, own, halo, thin, dead, region), 0.5 * h4) {
+    const size_t nt = index.size();
+    id.resize(nt);
+    vx.resize(nt);
+    vy.resize(nt);
+    vz.resize(nt);
     for (unsigned s = 0; s < nt; ++s) {
-      const unsigned j = thin_index[thin_grid.index(s)];
-      tid[s] = pts.id(j);
-      tvx[s] = pts.v(j).x;
-      tvy[s] = pts.v(j).y;
-      tvz[s] = pts.v(j).z;
+      const unsigned j = index[grid.index(s)];
+      id[s] = pts.id(j);
+      vx[s] = pts.v(j).x;
+      vy[s] = pts.v(j).y;
+      vz[s] = pts.v(j).z;
     }
-    const double *TX = thin_grid.coordinate(0), *TY = thin_grid.coordinate(1), *TZ = thin_grid.coordinate(2);
-    // A pair closer than 2 alpha3 d0 has its own particles within alpha3 d0
-    // of the midpoint, so Eq. 6 rejects it; the margin keeps the boundary
-    // case (equality up to round-off) for the full test.
+  }
+
+  /// Every unordered pair (sa, sb) once that passes Eq. 5 (within alpha4
+  /// d0, and at least 2 alpha3 d0 apart: closer pairs have their own
+  /// particles within alpha3 d0 of the midpoint, so Eq. 6 rejects them; the
+  /// margin keeps the boundary case for the full test) and Eq. 7 (moving
+  /// apart): f(sa, sb, close), close listing the thin partners of sa within
+  /// alpha3 d0 + alpha4 d0 / 2 (where a particle can fill the midpoint of a
+  /// pair of sa). Bucket by bucket, the partners in the slots after sa's own
+  /// among the buckets within alpha4 d0; Eq. 5 and 7 are evaluated over a
+  /// whole run without branches (they vectorise), and the passing and the
+  /// close partners compacted without branches (a branch per partner would
+  /// mispredict often).
+  template <class F>
+  void for_each_pair(double h3, double h4, F&& f) const {
+    const double *TX = grid.coordinate(0), *TY = grid.coordinate(1), *TZ = grid.coordinate(2);
     const double d2_min = 4 * h3 * h3 * (1 - 1e-9), d2_max = h4 * h4;
-    // Each unordered pair once: bucket by bucket, the partners in the slots
-    // after the particle's own among the buckets within alpha4 d0. Eq. 5 and
-    // Eq. 7 are evaluated for a whole run without branches (they vectorise),
-    // the rest for the pairs that pass them.
+    const double d2_close = (h3 + 0.5 * h4) * (h3 + 0.5 * h4);
     std::vector<std::pair<unsigned, unsigned>> runs;
     std::vector<unsigned char> pass;
     std::vector<unsigned> hits, close;
-    const double d2_close = (h3 + 0.5 * h4) * (h3 + 0.5 * h4);
-    const NeighbourGrid::Stencil thin_near = thin_grid.stencil(h4);
-    for (size_t c = 0; c < thin_grid.buckets(); ++c) {
-      if (thin_grid.begin(c) == thin_grid.end(c)) continue;
+    const NeighbourGrid::Stencil near = grid.stencil(h4);
+    for (size_t c = 0; c < grid.buckets(); ++c) {
+      if (grid.begin(c) == grid.end(c)) continue;
       runs.clear();
-      thin_grid.near_bucket(c, thin_near, [&](unsigned s0, unsigned s1) {
-        if (s1 > thin_grid.begin(c)) runs.emplace_back(std::max(s0, thin_grid.begin(c)), s1);
+      grid.near_bucket(c, near, [&](unsigned s0, unsigned s1) {
+        if (s1 > grid.begin(c)) runs.emplace_back(std::max(s0, grid.begin(c)), s1);
       });
-      for (unsigned sa = thin_grid.begin(c); sa < thin_grid.end(c); ++sa) {
-        // Over all partners after sa: Eq. 5 and Eq. 7 without branches (they
-        // vectorise), then the passing ones and the close ones (within
-        // alpha3 d0 + alpha4 d0 / 2, where a particle can fill the midpoint
-        // of a pair of sa) compacted without branches: a quarter pass, and a
-        // branch per partner would mispredict often.
-        const double xa = TX[sa], ya = TY[sa], za = TZ[sa], ua = tvx[sa], va = tvy[sa], wa = tvz[sa];
+      for (unsigned sa = grid.begin(c); sa < grid.end(c); ++sa) {
+        const double xa = TX[sa], ya = TY[sa], za = TZ[sa], ua = vx[sa], va = vy[sa], wa = vz[sa];
         hits.clear();
         close.clear();
         for (const auto& [s0, s1] : runs) {
@@ -549,7 +575,7 @@ long long SheetStage::insert(Particles& p, const Neighbours& nb, const std::vect
             const size_t sb = first + k;
             const double dx = xa - TX[sb], dy = ya - TY[sb], dz = za - TZ[sb];
             const double d2 = dx * dx + dy * dy + dz * dz;
-            const double apart = dx * (ua - tvx[sb]) + dy * (va - tvy[sb]) + dz * (wa - tvz[sb]);  // symmetric in a, b
+            const double apart = dx * (ua - vx[sb]) + dy * (va - vy[sb]) + dz * (wa - vz[sb]);  // symmetric in a, b
             pass[k] = (d2 <= d2_max) & (d2 >= d2_min) & (apart > 0);  // Eq. 5 (and Eq. 6 for close pairs), Eq. 7
             pass[len + k] = d2 < d2_close;
           }
@@ -565,79 +591,117 @@ long long SheetStage::insert(Particles& p, const Neighbours& nb, const std::vect
           hits.resize(nh);
           close.resize(nc);
         }
-        for (const unsigned sb : hits) {
-          const Vec3 xa_ = thin_grid.sorted(sa), xb = thin_grid.sorted(sb);
-          // The owner of the midpoint handles the pair, then Eq. 6 (no
-          // particle near the midpoint), then the solids. The pair is
-          // oriented by id (i the smaller).
-          const bool a_first = tid[sa] < tid[sb];
-          const unsigned si = a_first ? sa : sb, sj = a_first ? sb : sa;
-          const Vec3 xi = a_first ? xa_ : xb, xj = a_first ? xb : xa_;
-          const Vec3 m = 0.5 * (xi + xj);
-          if (!dec_.owns(m)) continue;
-          // In a sheet the particle that fills a midpoint is mostly thin
-          // too: first the close thin partners of sa (at hand), then all
-          // thin points, then all points.
-          bool filled = false;
-          for (size_t t = 0; t < close.size() && !filled; ++t) {
-            const double ex = TX[close[t]] - m.x, ey = TY[close[t]] - m.y, ez = TZ[close[t]] - m.z;
-            filled = ex * ex + ey * ey + ez * ez < h3 * h3;
-          }
-          if (filled) continue;
-          if (thin_grid.any_closer(m, h3, [](unsigned) { return true; })) continue;
-          if (nb.grid.any_closer(m, h3, [&](unsigned k) { return !dead[k]; })) continue;
-          if (valid_position_ && !valid_position_(m)) continue;
-          const unsigned i = thin_index[thin_grid.index(si)], j = thin_index[thin_grid.index(sj)];
-          Candidate cand{m, xi, xj, pts.v(i), pts.v(j), 0, pts.m(i), pts.m(j), tid[si], tid[sj]};
-          long long rho = 0;
-          nb.grid.query(m, h1, [&](unsigned k, double e2) {  // terms >= 0: rounding is a cast of t + 1/2
-            if (!dead[k]) rho += static_cast<long long>(pts.dm(k) * w_smooth(e2, h1) * inv_unit + 0.5);
-          });
-          cand.rho = static_cast<double>(rho) * unit;
-          append(mine, cand);
-        }
+        for (const unsigned sb : hits) f(sa, sb, close);
       }
     }
-    all = unpack<Candidate>(dec_.allgather(mine));
   }
-  // The removed particles go now that no query needs the old indices.
-  if (std::find(dead.begin(), dead.begin() + static_cast<std::ptrdiff_t>(p.size()), 1) !=
-      dead.begin() + static_cast<std::ptrdiff_t>(p.size())) {
-    std::vector<char> keep(p.size());
-    for (size_t i = 0; i < p.size(); ++i) keep[i] = !dead[i];
-    p.compact(keep);
-    size_t w = 0;  // the density of the survivors stays aligned with them
-    for (size_t r = 0; r < keep.size(); ++r)
-      if (keep[r]) density_[w++] = density_[r];
-    density_.resize(w);
-  }
-  last_.clear();
-  if (all.empty()) return 0;
 
-  Phase ph(ev.sheet_insertion);
-  // A deterministic order (Eq. 8 takes the lowest density first); identical
-  // midpoints from different pairs are kept once.
-  std::sort(all.begin(), all.end(), [](const Candidate& x, const Candidate& y) {
-    return std::tie(x.rho, x.m.x, x.m.y, x.m.z, x.ia, x.ib) < std::tie(y.rho, y.m.x, y.m.y, y.m.z, y.ia, y.ib);
-  });
-  {
-    std::set<std::tuple<double, double, double>> seen;
-    std::vector<Candidate> unique;
-    for (const auto& c : all)
-      if (seen.insert({c.m.x, c.m.y, c.m.z}).second) unique.push_back(c);
-    all.swap(unique);
+ private:
+  /// The thin points: every owned one, and the halo ones within alpha4 d0 / 2
+  /// of the owned region (`region`, grown by that): a pair whose midpoint
+  /// this rank owns has both particles there.
+  const std::vector<const Vec3*>& collect(const Points& pts, const Particles& own, const Particles& halo,
+                                          Attribute thin, const std::vector<char>& dead, std::pair<Vec3, Vec3> r) {
+    const auto& thin_own = own[thin];
+    const auto& thin_halo = halo[thin];
+    for (unsigned j = 0; j < pts.size(); ++j) {
+      if (dead[j] || (j < own.size() ? thin_own[j] : thin_halo[j - own.size()]) == 0) continue;
+      const Vec3& x = pts.x(j);
+      const auto& [lo, hi] = r;
+      if (j >= own.size() && (x.x < lo.x || x.y < lo.y || x.z < lo.z || x.x > hi.x || x.y > hi.y || x.z > hi.z))
+        continue;
+      index.push_back(j);
+      pos.push_back(&x);
+    }
+    return pos;
   }
+};
+}  // namespace
+
+std::vector<SheetStage::Candidate> SheetStage::candidates(Particles& p, const Neighbours& nb,
+                                                          const std::vector<char>& dead) {
+  Phase ph(candidates_event_);
+  const double h1 = prm_.alpha1 * d0_, h3 = prm_.alpha3 * d0_, h4 = prm_.alpha4 * d0_;
+  // The halo again, for the thin flags just computed on the other ranks:
+  // the owned particles have not moved, so it is the same set in the same
+  // order, and nb's grid indexes it too. Masses are the ones after removal.
+  const Particles halo = dec_.gather_halo_particles(p, h1);
+  const Points pts(p, halo, density_mass_);
+  if (pts.size() != nb.pts.size()) throw std::logic_error("sheet stage: halo changed between passes");
+  auto region = dec_.owned_region(dec_.rank());
+  for (int a = 0; a < 3; ++a) {
+    region.first[a] -= 0.5 * h4;
+    region.second[a] += 0.5 * h4;
+  }
+  const ThinPairs thin(pts, p, halo, thin_, dead, region, h4);
+  const double *TX = thin.grid.coordinate(0), *TY = thin.grid.coordinate(1), *TZ = thin.grid.coordinate(2);
+  // Eq. 11 at a candidate, summed in fixed point (multiples of 2^-32 m0):
+  // integer sums do not depend on the order of the terms, so the density,
+  // which orders the greedy selection (Eq. 8), has the same bits on every
+  // decomposition. Resolution 2^-32 m0 per term, far below any density
+  // difference that matters; no overflow below 2^31 m0.
+  const double unit = m0_ * 0x1p-32, inv_unit = 1 / unit;
+  std::vector<char> mine;
+  thin.for_each_pair(h3, h4, [&](unsigned sa, unsigned sb, const std::vector<unsigned>& close) {
+    // The owner of the midpoint handles the pair, then Eq. 6 (no particle
+    // near the midpoint), then the solids. The pair is oriented by id (i the
+    // smaller).
+    const bool a_first = thin.id[sa] < thin.id[sb];
+    const unsigned si = a_first ? sa : sb, sj = a_first ? sb : sa;
+    const Vec3 xi = thin.grid.sorted(si), xj = thin.grid.sorted(sj);
+    const Vec3 m = 0.5 * (xi + xj);
+    if (!dec_.owns(m)) return;
+    // In a sheet the particle that fills a midpoint is mostly thin too:
+    // first the close thin partners of sa (at hand), then all thin points,
+    // then all points.
+    for (const unsigned t : close) {
+      const double ex = TX[t] - m.x, ey = TY[t] - m.y, ez = TZ[t] - m.z;
+      if (ex * ex + ey * ey + ez * ez < h3 * h3) return;
+    }
+    if (thin.grid.any_closer(m, h3, [](unsigned) { return true; })) return;
+    if (nb.grid.any_closer(m, h3, [&](unsigned k) { return !dead[k]; })) return;
+    if (valid_position_ && !valid_position_(m)) return;
+    const unsigned i = thin.index[thin.grid.index(si)], j = thin.index[thin.grid.index(sj)];
+    Candidate cand{m, xi, xj, pts.v(i), pts.v(j), 0, pts.m(i), pts.m(j), thin.id[si], thin.id[sj]};
+    long long rho = 0;
+    nb.grid.query(m, h1, [&](unsigned k, double e2) {  // terms >= 0: rounding is a cast of t + 1/2
+      if (!dead[k]) rho += static_cast<long long>(pts.dm(k) * w_smooth(e2, h1) * inv_unit + 0.5);
+    });
+    cand.rho = static_cast<double>(rho) * unit;
+    append(mine, cand);
+  });
+  return unpack<Candidate>(dec_.allgather(mine));
+}
+
+void SheetStage::compact_removed(Particles& p, const std::vector<char>& dead) {
+  // The removed particles go now that no query needs the old indices; the
+  // density of the survivors stays aligned with them.
+  const auto owned_end = dead.begin() + static_cast<std::ptrdiff_t>(p.size());
+  if (std::find(dead.begin(), owned_end, 1) == owned_end) return;
+  std::vector<char> keep(p.size());
+  for (size_t i = 0; i < p.size(); ++i) keep[i] = !dead[i];
+  p.compact(keep);
+  size_t w = 0;
+  for (size_t r = 0; r < keep.size(); ++r)
+    if (keep[r]) density_[w++] = density_[r];
+  density_.resize(w);
+}
+
+std::vector<size_t> SheetStage::select(const std::vector<Candidate>& all, long long count, SheetReport& rep) const {
+  // Eq. 8: start from the lowest density; Eq. 9: continue with the nearest
+  // candidate beyond alpha3 d0 (within alpha4 d0), dropping those within
+  // alpha3 d0 of each chosen one; restart from the lowest left.
+  const double h3 = prm_.alpha3 * d0_, h4 = prm_.alpha4 * d0_;
   std::vector<const Vec3*> cpos;
   for (const auto& c : all) cpos.push_back(&c.m);
   NeighbourGrid cgrid(cpos, h4);
   std::vector<char> alive(all.size(), 1);
   std::vector<size_t> chosen;
-  const long long count = dec_.sum(static_cast<long long>(p.size()));
   size_t lowest = 0;
   while (true) {
     while (lowest < all.size() && !alive[lowest]) ++lowest;
     if (lowest >= all.size()) break;
-    size_t cur = lowest;  // Eq. 8: restart from the lowest density
+    size_t cur = lowest;
     for (;;) {
       if (prm_.max_particles > 0 && count + static_cast<long long>(chosen.size()) + 1 > prm_.max_particles) {
         rep.budget_reached = true;
@@ -645,8 +709,7 @@ long long SheetStage::insert(Particles& p, const Neighbours& nb, const std::vect
       }
       chosen.push_back(cur);
       alive[cur] = 0;
-      cgrid.query(all[cur].m, h3, [&](unsigned k, double) { alive[k] = 0; });  // drop those within alpha3 d0
-      // Eq. 9: continue with the nearest candidate beyond alpha3 d0 (within alpha4 d0).
+      cgrid.query(all[cur].m, h3, [&](unsigned k, double) { alive[k] = 0; });
       size_t next = all.size();
       double best = 1e300;
       cgrid.query(all[cur].m, h4, [&](unsigned k, double d2) {
@@ -660,6 +723,10 @@ long long SheetStage::insert(Particles& p, const Neighbours& nb, const std::vect
     }
     if (rep.budget_reached) break;
   }
+  return chosen;
+}
+
+void SheetStage::insert(Particles& p, const std::vector<Candidate>& all, const std::vector<size_t>& chosen) {
   // Mass, mode split: sequentially over the chosen list, identical on every rank.
   std::unordered_map<std::int64_t, double> M;
   for (size_t k : chosen) {
@@ -685,48 +752,135 @@ long long SheetStage::insert(Particles& p, const Neighbours& nb, const std::vect
     if (!dec_.owns(c.m)) continue;
     p.push_back(c.m, 0.5 * (c.ua + c.ub), m_new, nid);
     const size_t i = p.size() - 1;
-    p.attribute(a_inserted_)[i] = 1;
-    p.attribute(a_thin_)[i] = 1;
-    p.attribute(a_src_a_)[i] = static_cast<double>(c.ia);
-    p.attribute(a_src_b_)[i] = static_cast<double>(c.ib);
-    p.attribute(a_share_)[i] = ma / (ma + mb);
+    p[inserted_][i] = 1;
+    p[thin_][i] = 1;
+    p[src_a_][i] = static_cast<double>(c.ia);
+    p[src_b_][i] = static_cast<double>(c.ib);
+    p[share_][i] = ma / (ma + mb);
   }
   for (const auto& [sid, m] : M)
     if (auto it = local.find(sid); it != local.end()) p.mass[it->second] = m;
   next_id_ += static_cast<std::int64_t>(chosen.size());
-  return static_cast<long long>(chosen.size());
 }
 
-size_t SheetStage::keep_covariance(Particles& p) {
-  if (cov_slot_ >= 0) return static_cast<size_t>(cov_slot_);
-  const size_t first = p.add_attribute("covariance_xx", false);
-  for (const char* n : {"covariance_yy", "covariance_zz", "covariance_xy", "covariance_xz", "covariance_yz"})
-    p.add_attribute(n, false);
-  cov_slot_ = static_cast<long>(first);
-  return first;
-}
-
-SheetReport SheetStage::run(Particles& p, bool exact_ratio) {
-  const Events& ev = Events::get();
+SheetReport SheetStage::pass(Particles& p, bool exact_ratio) {
   SheetReport rep;
   std::vector<char> dead;
   Particles halo;
   std::unique_ptr<Neighbours> nb;
   {
-    Phase ph(ev.sheet_covariance);
+    Phase ph(covariance_event_);
     halo = dec_.gather_halo_particles(p, prm_.alpha1 * d0_);
-    nb = std::make_unique<Neighbours>(p, halo, density_slot_, prm_.alpha1 * d0_);
+    nb = std::make_unique<Neighbours>(p, halo, density_mass_, prm_.alpha1 * d0_);
     anisotropy(p, *nb, exact_ratio);
   }
   {
-    Phase ph(ev.sheet_removal);
+    Phase ph(removal_event_);
     // The halo carries the neighbours' attributes of the last step (inserted).
     rep.removed = remove(p, *nb, dead);
   }
   // The survivors keep the flags computed with the removed particles still
   // present: the removed ones were redundant (Eq. 13-14) by definition.
-  rep.inserted = insert(p, *nb, dead, rep);
+  std::vector<Candidate> all = candidates(p, *nb, dead);
+  compact_removed(p, dead);
+  last_.clear();
+  if (all.empty()) return rep;
+  Phase ph(insertion_event_);
+  // A deterministic order (Eq. 8 takes the lowest density first); identical
+  // midpoints from different pairs are kept once.
+  std::sort(all.begin(), all.end(), [](const Candidate& x, const Candidate& y) {
+    return std::tie(x.rho, x.m.x, x.m.y, x.m.z, x.ia, x.ib) < std::tie(y.rho, y.m.x, y.m.y, y.m.z, y.ia, y.ib);
+  });
+  {
+    std::set<std::tuple<double, double, double>> seen;
+    std::vector<Candidate> unique;
+    for (const auto& c : all)
+      if (seen.insert({c.m.x, c.m.y, c.m.z}).second) unique.push_back(c);
+    all.swap(unique);
+  }
+  const std::vector<size_t> chosen = select(all, dec_.sum(static_cast<long long>(p.size())), rep);
+  insert(p, all, chosen);
+  rep.inserted = static_cast<long long>(chosen.size());
   return rep;
 }
 
-}  // namespace ghostflip
+// --- the stage in the pipeline ---
+
+std::string SheetStage::describe() const {
+  char b[320];
+  std::snprintf(b, sizeof b,
+                "thin sheets (alpha1 %g, alpha2 %g, alpha3 %g, alpha4 %g, alpha6 %g, alpha7 %g, removal %s, "
+                "budget %lld, mass %s)",
+                prm_.alpha1, prm_.alpha2, prm_.alpha3, prm_.alpha4, prm_.alpha6, prm_.alpha7,
+                prm_.removal_both ? "both" : "either", prm_.max_particles, density_mass_ ? "ghost" : "split");
+  return b;
+}
+
+void SheetStage::find_covariance(const Particles& p) {
+  for (size_t q = 0; q < covariance_.size(); ++q) covariance_[q] = p.find(stage::kCovariance[q]);
+}
+
+void SheetStage::connect(stage::FluidState& s) {
+  // The ghost-mass stage's m_G weighs the density (Eq. 11) as it weighs
+  // P2G; the surface stage's covariance attributes, where it added them.
+  density_mass_ = s.transfer_mass;
+  find_covariance(s.particles);
+  const double margin = 1e-3 * s.constants.grid.dx;
+  const solids::SolidGeometry& solids = s.solids;
+  valid_position_ = [&solids, margin](const Vec3& x) { return solids.distance(x) > margin; };
+}
+
+void SheetStage::run(stage::FluidState& s) {
+  // Paper section 3, steps 1-4: thin particles, candidates, insertion, removal.
+  const SheetReport r = pass(s.particles, s.output_follows);
+  frame_inserted_ += r.inserted;
+  frame_removed_ += r.removed;
+  frame_budget_ = frame_budget_ || r.budget_reached;
+}
+
+std::vector<stage::Column> SheetStage::columns() const {
+  return {{"thin", "thin", "", 12},
+          {"inserted", "inserted", "", 12},
+          {"removed", "removed", "", 12},
+          {"budget_reached"},
+          {"inserted_mass_min"},
+          {"inserted_mass_mean"}};
+}
+
+std::vector<double> SheetStage::values(const stage::FluidState& s) {
+  // Inserted particles: the mass P2G gives them (m_G with ghost_mass, else
+  // the split mass), over all inserted particles alive at the frame.
+  const Particles& p = s.particles;
+  long long thin = 0, n_ins = 0;
+  double ins_min = 1e300;
+  core::CompensatedSum ins_sum;
+  const auto& t = p[thin_];
+  const auto& ins = p[inserted_];
+  const auto& m = s.transfer_masses();
+  for (size_t i = 0; i < p.size(); ++i) {
+    thin += t[i] != 0;
+    if (ins[i] == 0) continue;
+    ++n_ins;
+    ins_min = std::min(ins_min, m[i]);
+    ins_sum.add(m[i]);
+  }
+  n_ins = dec_.sum(n_ins);
+  const double ins_total = dec_.sum(ins_sum.value());
+  ins_min = dec_.min(ins_min);
+  std::vector<double> v = {static_cast<double>(dec_.sum(thin)),
+                           static_cast<double>(frame_inserted_),
+                           static_cast<double>(frame_removed_),
+                           frame_budget_ ? 1.0 : 0.0,
+                           n_ins > 0 ? ins_min : 0.0,
+                           n_ins > 0 ? ins_total / static_cast<double>(n_ins) : 0.0};
+  last_budget_ = frame_budget_;
+  frame_inserted_ = frame_removed_ = 0;
+  frame_budget_ = false;
+  return v;
+}
+
+std::string SheetStage::note() const {
+  return last_budget_ ? "particle budget sheets.max_particles reached: insertion limited" : "";
+}
+
+}  // namespace ghostflip::sheets

@@ -4,14 +4,36 @@
 // candidate midpoints of thin pairs that move apart over holes (Eq. 5-7),
 // insert a minimal set of them greedily (Eq. 8-9), and remove inserted
 // particles that are no longer needed (Eq. 13-14), giving their mass back.
+#include <array>
 #include <cstdint>
 #include <functional>
 #include <vector>
 
-#include "decomposition/decomposition.hpp"
-#include "src/scene/scene.hpp"
+#include "src/config/config.hpp"
+#include "src/core/log.hpp"
+#include "src/stage/stage.hpp"
 
-namespace ghostflip {
+namespace ghostflip::sheets {
+
+using core::Vec3;
+using decomposition::Decomposition;
+using particles::Attribute;
+using particles::Particles;
+
+/// Parameters of the thin-sheet stage ([sheets], paper Table 1; lengths in
+/// units of d0).
+struct SheetParams : stage::StageParams {
+  double alpha1 = 4.0;          ///< W_smooth radius of covariance and density (Eq. 1-3, 11)
+  double alpha2 = 0.2;          ///< thin when sigma3 <= alpha2 * sigma1
+  double alpha3 = 0.8;          ///< minimum pair distance, empty radius around a candidate (Eq. 5, 6)
+  double alpha4 = 3.5;          ///< maximum pair distance (Eq. 5)
+  double alpha6 = 0.2;          ///< removal density threshold, times rho0 (Eq. 13)
+  double alpha7 = 0.2;          ///< removal distance (Eq. 14)
+  bool removal_both = false;    ///< remove only when Eq. 13 and Eq. 14 hold (default: either)
+  long long max_particles = 0;  ///< particle budget, 0 = none
+};
+/// Reads [sheets] (null: absent, the defaults). Throws core::InputError.
+SheetParams parse_sheets(const config::Table* table);
 
 /// W_smooth(r, h) = 1 - |r|^2/h^2 for |r| <= h (Eq. 3), from |r|^2.
 inline double w_smooth(double r2, double h) {
@@ -31,62 +53,84 @@ struct SheetReport {
   bool budget_reached = false;
 };
 
-/// The stage. Adds the particle attributes thin, sigma_ratio (sigma3/sigma1),
-/// inserted, source_a, source_b (ids, -1 for seeded particles) and share_a
-/// (the fraction of an inserted particle's mass that came from source_a).
-/// Mass mode `split` (the paper's "existing method"): the new particle takes
-/// (m_a + m_b)/3 and a, b keep 2/3 of theirs.
-class SheetStage {
+/// The stage (effect thin_sheets). Adds the particle attributes thin,
+/// sigma_ratio (sigma3/sigma1), inserted, source_a, source_b (ids, -1 for
+/// seeded particles) and share_a (the fraction of an inserted particle's mass
+/// that came from source_a). Mass mode `split` (the paper's "existing
+/// method"): the new particle takes (m_a + m_b)/3 and a, b keep 2/3 of
+/// theirs; with the ghost-mass stage the density weighs by m_G instead.
+/// Columns thin, inserted, removed, budget_reached, inserted_mass_min,
+/// inserted_mass_mean. Events gfSheetCovariance, gfSheetRemoval,
+/// gfSheetCandidates, gfSheetInsertion.
+class SheetStage : public stage::Stage {
  public:
   /// Collective (ids and rho0 are global).
-  SheetStage(const Scene& scene, const Decomposition& dec, Particles& p);
+  SheetStage(const SheetParams& params, const stage::Constants& constants, const Decomposition& dec, Particles& p);
 
-  /// One pass: anisotropy and density, removal, candidates, insertion.
+  std::string name() const override { return "thin_sheets"; }
+  std::string describe() const override;
+  void connect(stage::FluidState& s) override;
+  void run(stage::FluidState& s) override;
+  std::vector<stage::Column> columns() const override;
+  std::vector<double> values(const stage::FluidState& s) override;
+  std::string note() const override;
+
+  /// One pass on p: anisotropy and density, removal, candidates, insertion.
   /// Collective. The inserted set and masses do not depend on the number of
   /// ranks: candidates are gathered and selected identically on every rank.
   /// exact_ratio = false (no frame is written after this pass): particles
   /// that a cheap bound shows far from thin keep that lower bound as
   /// sigma_ratio instead of the eigenvalue ratio; the thin flags are the same.
-  SheetReport run(Particles& p, bool exact_ratio = true);
+  SheetReport pass(Particles& p, bool exact_ratio = true);
+  /// The density (Eq. 11) weighs particles by this attribute (the ghost mass,
+  /// paper section 3.2) instead of the stored mass, which stays the split
+  /// bookkeeping. Empty: the stored mass.
+  void set_density_mass(Attribute a) { density_mass_ = a; }
+  /// Fill the covariance attributes (stage::kCovariance) of p where another
+  /// stage added them (connect() does this in a pipeline).
+  void find_covariance(const Particles& p);
+  /// Where a new particle may go (the stage run by the pipeline excludes solids).
+  void set_valid_position(std::function<bool(const Vec3&)> f) { valid_position_ = std::move(f); }
 
   /// Rest density rho0 (Eq. 11 in the seeded lattice).
   double rho0() const { return rho0_; }
-  /// Insertions of the last run (all ranks' ones, on every rank).
+  /// Insertions of the last pass (all ranks' ones, on every rank).
   const std::vector<Insertion>& last_insertions() const { return last_; }
-  /// Eq. 11 density of each owned particle, from the last run.
+  /// Eq. 11 density of each owned particle, from the last pass.
   const std::vector<double>& density() const { return density_; }
-  /// Where a new particle may go (the simulation excludes solids).
-  void set_valid_position(std::function<bool(const Vec3&)> f) { valid_position_ = std::move(f); }
-  /// The density (Eq. 11) weighs particles by this attribute (the ghost mass,
-  /// paper section 3.2) instead of the stored mass, which stays the split
-  /// bookkeeping.
-  void set_density_mass(size_t slot) { density_slot_ = static_cast<long>(slot); }
-  /// Keeps each particle's covariance (Eq. 1-2) of the last exact run in six
-  /// non-output attributes covariance_xx, _yy, _zz, _xy, _xz, _yz (in that
-  /// slot order; returns the first slot), zero where the stage skipped the
-  /// particle as bulk interior. The surface stage shapes its kernels by it.
-  size_t keep_covariance(Particles& p);
 
  private:
   struct Neighbours;  // own + halo particles and one grid over them, shared by the passes of a run
+  struct Candidate;
   void anisotropy(Particles& p, const Neighbours& nb, bool exact_ratio);
-  /// Decides the removals (Eq. 13-14) and returns their mass; the removed
-  /// particles stay in place, marked in `dead` (indexed like nb), until the
-  /// candidates have been found.
+  /// Cells of a box around the owned region whose 2R+1 cube of cells all hold
+  /// a particle (the bulk interior), for the shortcut of anisotropy().
+  std::vector<unsigned char> interior_cells(const Neighbours& nb, core::Box3i& box) const;
+  /// Decides the removals (Eq. 13-14), returns their mass to the sources and
+  /// marks the removed particles in `dead` (indexed like nb); they stay in
+  /// place until the candidates have been found.
   long long remove(Particles& p, const Neighbours& nb, std::vector<char>& dead);
-  long long insert(Particles& p, const Neighbours& nb, const std::vector<char>& dead, SheetReport& rep);
+  /// Eq. 5-7 and the Eq. 11 density of every candidate midpoint, from all ranks.
+  std::vector<Candidate> candidates(Particles& p, const Neighbours& nb, const std::vector<char>& dead);
+  void compact_removed(Particles& p, const std::vector<char>& dead);
+  /// Eq. 8-9: the greedy selection over the (sorted, unique) candidates.
+  std::vector<size_t> select(const std::vector<Candidate>& all, long long count, SheetReport& rep) const;
+  void insert(Particles& p, const std::vector<Candidate>& all, const std::vector<size_t>& chosen);
 
-  const Scene& scene_;
   const Decomposition& dec_;
   SheetParams prm_;
-  double d0_, rho0_ = 0;
+  double d0_, dx_, m0_, rho0_ = 0;
   std::int64_t next_id_ = 0;
-  size_t a_thin_, a_ratio_, a_inserted_, a_src_a_, a_src_b_, a_share_;
+  Attribute thin_, ratio_, inserted_, src_a_, src_b_, share_;
+  Attribute density_mass_;
+  std::array<Attribute, 6> covariance_{};  ///< filled when another stage added them (stage::kCovariance)
   std::vector<double> density_;
   std::vector<Insertion> last_;
   std::function<bool(const Vec3&)> valid_position_;
-  long density_slot_ = -1;
-  long cov_slot_ = -1;
+  long long frame_inserted_ = 0, frame_removed_ = 0;  // since the last values()
+  bool frame_budget_ = false, last_budget_ = false;
+  core::Event covariance_event_{"gfSheetCovariance"}, removal_event_{"gfSheetRemoval"},
+      candidates_event_{"gfSheetCandidates"}, insertion_event_{"gfSheetInsertion"};
 };
 
-}  // namespace ghostflip
+}  // namespace ghostflip::sheets

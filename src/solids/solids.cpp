@@ -3,14 +3,60 @@
 #include <algorithm>
 #include <cmath>
 
-namespace ghostflip {
+namespace ghostflip::solids {
 
-SolidGeometry::SolidGeometry(const Scene& scene)
-    : size_(scene.grid.size()),
-      dx_(scene.grid.dx),
-      boxes_(scene.solid_boxes),
-      spheres_(scene.solid_spheres),
-      moving_(scene.moving_solids) {
+using grid::face_stagger;
+using grid::for_each;
+using grid::Stagger;
+
+SolidParams parse_solids(const config::Table& root) {
+  SolidParams out;
+  const auto solid = root.table("solid", "solids in the domain (the container walls are always there)");
+  if (!solid) return out;
+  const Vec3 zero{}, up{0, 1, 0};
+  const config::Range speed{-1e3, 1e3}, spin{-1e4, 1e4};
+  for (const config::Table& b : solid->tables("box", "a solid box; it moves only with effect \"moving_solids\"")) {
+    SolidBox sb;
+    sb.lo = b.vec3("min", std::nullopt, "lower corner at t = 0 (m)");
+    sb.hi = b.vec3("max", std::nullopt, "upper corner at t = 0 (m)");
+    for (int a = 0; a < 3; ++a) b.require(sb.lo[a] < sb.hi[a], "max", "greater than min on every axis");
+    sb.velocity = b.vec3("velocity", zero, "translation velocity (m/s)", speed);
+    sb.angular_velocity = b.vec3("angular_velocity", zero, "rotation rate about the pivot (rad/s)", spin);
+    sb.pivot = b.vec3("pivot", 0.5 * (sb.lo + sb.hi), "centre of rotation (default the box's centre)");
+    sb.axis = b.vec3("axis", up, "default rotation axis of the keyframes", speed);
+    b.require(norm(sb.axis) > 0, "axis", "a non-zero vector");
+    if (norm(sb.axis) > 0) sb.axis = (1.0 / norm(sb.axis)) * sb.axis;
+    for (const config::Table& k :
+         b.tables("keyframes", "a keyframed path instead of velocity/angular_velocity; between keyframes of "
+                               "different axes the orientation turns the shortest way at a constant rate")) {
+      SolidKeyframe key;
+      key.time = k.number("time", std::nullopt, {0, 1e6}, "time of the keyframe (s)");
+      key.offset = k.vec3("offset", zero, "translation from the t = 0 placement (m)", speed);
+      key.angle = k.number("angle", 0.0, {-1e6, 1e6}, "rotation about the axis (degrees)") * M_PI / 180;
+      key.axis = k.vec3("axis", sb.axis, "rotation axis (default the box's axis)", speed);
+      k.require(norm(key.axis) > 0, "axis", "a non-zero vector");
+      if (norm(key.axis) > 0) key.axis = (1.0 / norm(key.axis)) * key.axis;
+      k.require(sb.keyframes.empty() || key.time > sb.keyframes.back().time, "time", "later than the keyframe before");
+      sb.keyframes.push_back(key);
+    }
+    const bool driven = norm(sb.velocity) > 0 || norm(sb.angular_velocity) > 0;
+    b.require(sb.keyframes.empty() || !driven, "keyframes", "either keyframes or velocity/angular_velocity, not both");
+    if (driven || sb.keyframes.size() > 1) out.moving.push_back(b.name());
+    out.boxes.push_back(sb);
+  }
+  for (const config::Table& b : solid->tables("sphere", "a solid sphere; it moves only with \"moving_solids\"")) {
+    SolidSphere ss;
+    ss.center = b.vec3("center", std::nullopt, "centre at t = 0 (m)");
+    ss.radius = b.number("radius", std::nullopt, config::positive(1e9), "radius (m)");
+    ss.velocity = b.vec3("velocity", zero, "translation velocity (m/s)", speed);
+    if (norm(ss.velocity) > 0) out.moving.push_back(b.name());
+    out.spheres.push_back(ss);
+  }
+  return out;
+}
+
+SolidGeometry::SolidGeometry(const SolidParams& params, const grid::GridGeometry& grid, bool moving)
+    : size_(grid.size()), dx_(grid.dx), boxes_(params.boxes), spheres_(params.spheres), moving_(moving) {
   if (!moving_)  // static scenes ignore the motion keys (the loader has rejected them)
     for (auto& b : boxes_) {
       b.velocity = b.angular_velocity = Vec3{};
@@ -350,9 +396,9 @@ FaceWeights compute_face_weights(const SolidGeometry& solids, const Decompositio
       nodes.hi[d] = std::max(nodes.hi[d], g.hi[d] + 1);
     }
   }
-  BasicField<double> dist(Stagger::Cell, nodes, nodes);  // indexed by node (the Stagger is unused)
+  grid::BasicField<double> dist(Stagger::Cell, nodes, nodes);  // indexed by node (the Stagger is unused)
   for_each(nodes, [&](int i, int j, int k) { dist(i, j, k) = solids.solid_distance({i * dx, j * dx, k * dx}); });
-  std::array<BasicField<float>, 3> w;
+  std::array<grid::BasicField<float>, 3> w;
   for (int a = 0; a < 3; ++a) {
     const Stagger s = face_stagger(a);
     w[a] = dec.make_field<float>(s, 1.0f);
@@ -374,4 +420,4 @@ FaceWeights compute_face_weights(const SolidGeometry& solids, const Decompositio
   return result;
 }
 
-}  // namespace ghostflip
+}  // namespace ghostflip::solids

@@ -1,18 +1,67 @@
 #pragma once
 // Solid geometry by signed distance: the container (the domain box) and the
-// scene's static boxes and spheres, the fractional face weights of the
-// variational boundary (Batty, Bertails & Bridson 2007), and projection of
-// particles out of solids.
+// scene's boxes and spheres ([[solid.box]], [[solid.sphere]]), the fractional
+// face weights of the variational boundary (Batty, Bertails & Bridson 2007),
+// and projection of particles out of solids. Boxes and spheres move only with
+// the effect moving_solids (flip/moving_solids.hpp updates the geometry).
 #include <array>
+#include <string>
+#include <vector>
 
 #include "decomposition/decomposition.hpp"
-#include "src/scene/scene.hpp"
+#include "src/config/config.hpp"
+#include "src/grid/geometry.hpp"
 
-namespace ghostflip {
+namespace ghostflip::solids {
+
+using core::Box3i;
+using core::Index3;
+using core::Vec3;
+using decomposition::Decomposition;
+
+/// A placement of a keyframed box.
+struct SolidKeyframe {
+  double time = 0;
+  Vec3 offset;         ///< translation from the t = 0 placement (m)
+  double angle = 0;    ///< rotation about `axis` through the box's pivot (radians)
+  Vec3 axis{0, 1, 0};  ///< unit vector; default the box's `axis`
+};
+/// A solid box, axis-aligned at t = 0; with the effect moving_solids it
+/// translates with `velocity` and rotates with `angular_velocity` (rad/s,
+/// right-handed about its direction) about `pivot` (default: the centre), or
+/// follows keyframes (held before the first and after the last): the offset
+/// linear between keyframes; the orientation R(axis, angle) of each keyframe,
+/// linear in the angle where two keyframes share an axis (several turns
+/// possible), else the shortest rotation between them at constant rate (slerp).
+struct SolidBox {
+  Vec3 lo, hi;
+  Vec3 velocity, angular_velocity, pivot;
+  std::vector<SolidKeyframe> keyframes;
+  Vec3 axis{0, 1, 0};
+};
+/// A solid sphere; with moving_solids it translates with `velocity`.
+struct SolidSphere {
+  Vec3 center;
+  double radius = 0;
+  Vec3 velocity;
+};
+
+/// The scene's solids ([[solid.box]], [[solid.sphere]]).
+struct SolidParams {
+  std::vector<SolidBox> boxes;
+  std::vector<SolidSphere> spheres;
+  /// Keys ("solid.box[0]") of the solids that move: the scene loader
+  /// requires the effect moving_solids for them, and that one checks that
+  /// something moves.
+  std::vector<std::string> moving;
+};
+/// Reads [solid] (absent: no solids). Throws core::InputError.
+SolidParams parse_solids(const config::Table& root);
 
 class SolidGeometry {
  public:
-  explicit SolidGeometry(const Scene& scene);
+  /// moving: the effect moving_solids runs (else every motion key is ignored).
+  SolidGeometry(const SolidParams& params, const grid::GridGeometry& grid, bool moving);
   /// Signed distance to the solids alone, positive in free space, negative inside a solid.
   double solid_distance(const Vec3& x) const;
   /// Signed distance to everything a particle must avoid (solids and the domain walls).
@@ -81,7 +130,7 @@ class FaceWeights {
     const int idx = a == 0 ? i : (a == 1 ? j : k);
     return idx == 0 || idx == cells_[a] ? 0.0f : 1.0f;
   }
-  void store(std::array<BasicField<float>, 3> w) {
+  void store(std::array<grid::BasicField<float>, 3> w) {
     w_ = std::move(w);
     stored_ = true;
   }
@@ -89,7 +138,7 @@ class FaceWeights {
  private:
   Index3 cells_{0, 0, 0};
   bool stored_ = false;
-  std::array<BasicField<float>, 3> w_;
+  std::array<grid::BasicField<float>, 3> w_;
 };
 FaceWeights compute_face_weights(const SolidGeometry& solids, const Decomposition& dec);
 
@@ -98,4 +147,4 @@ FaceWeights compute_face_weights(const SolidGeometry& solids, const Decompositio
 /// interpolation along the edges.
 double fraction_inside(double bl, double br, double tr, double tl);
 
-}  // namespace ghostflip
+}  // namespace ghostflip::solids

@@ -14,9 +14,34 @@
 #include <cmath>
 #include <cstdio>
 
-#include "src/core/events.hpp"
 
-namespace ghostflip {
+namespace ghostflip::surface {
+
+using core::Box3i;
+using core::Index3;
+using core::Phase;
+using grid::for_each;
+
+SurfaceParams parse_surface(const config::Table* t, bool sheets) {
+  SurfaceParams q;
+  q.anisotropic = sheets;  // kernels shaped by the sheet stage's covariance: by default whenever it runs
+  if (!t) return q;
+  q.factor = static_cast<int>(t->integer("factor", q.factor, 1, 8, "surface cells per FLIP cell and axis"));
+  q.kernel_radius = t->number("kernel_radius", q.kernel_radius, {0.5, 8, true},
+                              "R of the Zhu-Bridson averaging kernel, units of d0");
+  q.radius = t->number("radius", q.radius, {0, q.kernel_radius},
+                       "particle radius r, units of d0; 0: calibrated so that a flat block of seeded particles has "
+                       "its surface on its face");
+  q.anisotropic = t->boolean("anisotropic", q.anisotropic,
+                             "kernels shaped by the sheet stage's covariance (default: whether \"thin_sheets\" runs)");
+  q.max_stretch = t->number("max_stretch", q.max_stretch, {1, 100}, "k_r, the largest eigenvalue ratio a kernel follows");
+  q.write_level_set = t->boolean("write_level_set", q.write_level_set, "the surface-grid level set into the frames");
+  t->require(!q.anisotropic || sheets, "anisotropic",
+             "false, or effect \"thin_sheets\" in effects (effect \"surface\" with anisotropic kernels reuses the "
+             "covariance of the sheet stage)");
+  return q;
+}
+
 
 double calibrated_radius(double R) {
   // Units of d0. The block's face is the plane z = 0, its particle layers lie
@@ -72,42 +97,44 @@ double anisotropic_metric(const double* c, double k_r, double* m) {
   return std::sqrt(s[2] / s[0]);
 }
 
-SurfaceStage::SurfaceStage(const Scene& scene, const Decomposition& dec, long covariance_slot)
-    : scene_(scene),
+SurfaceStage::SurfaceStage(const SurfaceParams& params, const stage::Constants& constants, const Decomposition& dec,
+                           Particles& p)
+    : prm_(params),
+      d0_(constants.d0),
       dec_(dec),
-      grid_(dec, scene.surface_params.factor),
-      cov_slot_(covariance_slot),
+      grid_(dec, params.factor),
       phi_(grid_.make_field(0.0)),
       mesh_(vtkSmartPointer<vtkPolyData>::New()) {
-  const SurfaceParams& q = scene.surface_params;
-  const double d0 = scene.d0();
-  R_ = q.kernel_radius * d0;
-  r_ = (q.radius > 0 ? q.radius : calibrated_radius(q.kernel_radius)) * d0;
-  max_axis_ = cov_slot_ >= 0 ? std::sqrt(q.max_stretch) : 1.0;
-  Events::get();
+  // Anisotropic kernels read the covariance the sheet stage stores in the
+  // substep before a written frame (computed exactly there); frame 0 comes
+  // before any sheet pass: its covariance is zero, its kernels isotropic.
+  if (prm_.anisotropic)
+    for (size_t q = 0; q < covariance_.size(); ++q) covariance_[q] = p.add(stage::kCovariance[q], particles::Output::Hidden);
+  R_ = prm_.kernel_radius * d0_;
+  r_ = (prm_.radius > 0 ? prm_.radius : calibrated_radius(prm_.kernel_radius)) * d0_;
+  max_axis_ = anisotropic() ? std::sqrt(prm_.max_stretch) : 1.0;
 }
 
 SurfaceStage::~SurfaceStage() = default;
 
 std::string SurfaceStage::describe() const {
   char b[256], kind[64] = "isotropic";
-  if (anisotropic()) std::snprintf(kind, sizeof kind, "anisotropic k_r %g", scene_.surface_params.max_stretch);
-  const double d0 = scene_.d0();
-  std::snprintf(b, sizeof b, "surface per frame (factor %d, h %.4g m, R %.3g d0, r %.3g d0, %s)", grid_.factor(),
+  if (anisotropic()) std::snprintf(kind, sizeof kind, "anisotropic k_r %g", prm_.max_stretch);
+  const double d0 = d0_;
+  std::snprintf(b, sizeof b, "surface (factor %d, h %.4g m, R %.3g d0, r %.3g d0, %s)", grid_.factor(),
                 grid_.spacing(), R_ / d0, r_ / d0, kind);
   return b;
 }
 
 void SurfaceStage::reconstruct(const Particles& p) {
-  const Events& ev = Events::get();
   {
-    Phase ph(ev.surface_level_set);
+    Phase ph(level_set_event_);
     // Every owned node needs the particles within the largest kernel reach.
     const Particles halo = dec_.gather_halo_particles(p, R_ * max_axis_);
     level_set(p, halo);
     grid_.fill_halo(phi_);
   }
-  Phase ph(ev.surface_mesh);
+  Phase ph(mesh_event_);
   extract();
 }
 
@@ -227,7 +254,7 @@ void SurfaceStage::level_set(const Particles& own, const Particles& halo) {
   const Box3i ob = grid_.owned();
   const bool an = anisotropic();
   const int W = sums_per_node(an);
-  const double h = grid_.spacing(), k_r = scene_.surface_params.max_stretch;
+  const double h = grid_.spacing(), k_r = prm_.max_stretch;
   const Vec3 L = dec_.geometry().size();
   const double reach = R_ * max_axis_;
   const int slabs = (ob.extent(2) + kSlab - 1) / kSlab;
@@ -241,7 +268,7 @@ void SurfaceStage::level_set(const Particles& own, const Particles& halo) {
       metric[q].resize(p.size());
       for (size_t n = 0; n < p.size(); ++n) {
         double c[6];
-        for (int e = 0; e < 6; ++e) c[e] = p.attribute(cov_slot_ + e)[n];
+        for (int e = 0; e < 6; ++e) c[e] = p[covariance_[e]][n];
         metric[q][n].axis = anisotropic_metric(c, k_r, metric[q][n].m);
       }
     }
@@ -385,4 +412,25 @@ void SurfaceStage::extract() {
   measures_.volume = sums[1];
 }
 
-}  // namespace ghostflip
+std::vector<stage::Column> SurfaceStage::columns() const {
+  return {{"surface_triangles", "triangles", "", 12}, {"surface_area", "area", "m^2"}, {"surface_volume", "volume", "m^3"}};
+}
+
+std::vector<double> SurfaceStage::values(const stage::FluidState&) {
+  return {static_cast<double>(measures_.triangles), measures_.area, measures_.volume};
+}
+
+std::vector<stage::GridOutput> SurfaceStage::grid_outputs(const stage::FluidState&) const {
+  if (!prm_.write_level_set) return {};
+  // The surface grid's nodes: (nz+1, ny+1, nx+1) values, each from its owner.
+  auto o = stage::GridOutput::named("level_set", "surface", "phi");
+  o.centring = stage::GridOutput::Centring::Node;
+  o.cells = grid_.cells();
+  o.spacing = grid_.spacing();
+  o.owned = grid_.owned();
+  o.values.reserve(static_cast<size_t>(o.owned.volume()));
+  for_each(o.owned, [&](int i, int j, int k) { o.values.push_back(phi_(i, j, k)); });
+  return {o};
+}
+
+}  // namespace ghostflip::surface

@@ -11,13 +11,37 @@
 #include <vtkPolyData.h>
 #include <vtkSmartPointer.h>
 
+#include <array>
 #include <memory>
 #include <string>
 
 #include "decomposition/node_grid.hpp"
-#include "src/scene/scene.hpp"
+#include "src/config/config.hpp"
+#include "src/core/log.hpp"
+#include "src/stage/stage.hpp"
 
-namespace ghostflip {
+namespace ghostflip::surface {
+
+using core::Vec3;
+using decomposition::Decomposition;
+using decomposition::NodeGrid;
+using grid::Field;
+using particles::Particles;
+
+/// Surface reconstruction parameters ([surface]): a particle level set after
+/// Zhu & Bridson (2005) on a grid `factor` times finer than the FLIP grid,
+/// and its isosurface.
+struct SurfaceParams : stage::StageParams {
+  int factor = 2;                ///< surface cells per FLIP cell and axis (the paper: 256^3 over 128^3)
+  double kernel_radius = 2.0;    ///< R of the averaging kernel, units of d0
+  double radius = 0;             ///< particle radius r, units of d0; 0: calibrated so a flat block's surface lies on its face
+  bool anisotropic = false;      ///< kernels shaped by the sheet stage's covariance (needs thin_sheets)
+  double max_stretch = 4.0;      ///< k_r: largest ratio of covariance eigenvalues the kernel follows
+  bool write_level_set = false;  ///< the surface-grid level set into the HDF5 frames
+};
+/// Reads [surface] (null: absent). sheets: whether thin_sheets runs (the
+/// default of anisotropic, and required for it). Throws core::InputError.
+SurfaceParams parse_surface(const config::Table* table, bool sheets);
 
 /// Global size of the surface of the last reconstruction.
 struct SurfaceMeasures {
@@ -28,15 +52,28 @@ struct SurfaceMeasures {
   double volume = 0;
 };
 
-class SurfaceStage {
+/// The stage (effect surface; per written frame). With anisotropic kernels
+/// it adds the Hidden covariance attributes (stage::kCovariance) that the
+/// sheet stage fills. Columns surface_triangles, surface_area,
+/// surface_volume; mesh series "surface"; with write_level_set the grid field
+/// /surface/phi (series level_set). Events gfSurfaceLevelSet, gfSurfaceMesh.
+class SurfaceStage : public stage::Stage {
  public:
-  /// Collective. covariance_slot: first of the six covariance attributes of
-  /// the sheet stage (SheetStage::keep_covariance) for anisotropic kernels,
-  /// -1 for isotropic ones.
-  SurfaceStage(const Scene& scene, const Decomposition& dec, long covariance_slot = -1);
+  /// Collective.
+  SurfaceStage(const SurfaceParams& params, const stage::Constants& constants, const Decomposition& dec,
+               Particles& p);
   ~SurfaceStage();
   SurfaceStage(const SurfaceStage&) = delete;
   SurfaceStage& operator=(const SurfaceStage&) = delete;
+
+  std::string name() const override { return "surface"; }
+  std::string describe() const override;
+  When when() const override { return When::Frame; }
+  void run(stage::FluidState& s) override { reconstruct(s.particles); }
+  std::vector<stage::Column> columns() const override;
+  std::vector<double> values(const stage::FluidState& s) override;
+  std::vector<stage::GridOutput> grid_outputs(const stage::FluidState& s) const override;
+  std::vector<stage::MeshOutput> meshes() const override { return {{"surface", mesh_}}; }
 
   /// Level set, node halo, isosurface of this rank's block. Collective.
   void reconstruct(const Particles& p);
@@ -51,22 +88,22 @@ class SurfaceStage {
   /// Particle radius r and kernel radius R in m.
   double radius() const { return r_; }
   double kernel_radius() const { return R_; }
-  bool anisotropic() const { return cov_slot_ >= 0; }
-  /// One line for the pipeline description.
-  std::string describe() const;
+  bool anisotropic() const { return static_cast<bool>(covariance_[0]); }
 
  private:
   void level_set(const Particles& own, const Particles& halo);
   void extract();
 
-  const Scene& scene_;
+  SurfaceParams prm_;
+  double d0_;
   const Decomposition& dec_;
   NodeGrid grid_;
-  long cov_slot_;
+  std::array<particles::Attribute, 6> covariance_{};
   double R_ = 0, r_ = 0, max_axis_ = 1;
   Field phi_;
   vtkSmartPointer<vtkPolyData> mesh_;
   SurfaceMeasures measures_;
+  core::Event level_set_event_{"gfSurfaceLevelSet"}, mesh_event_{"gfSurfaceMesh"};
 };
 
 /// r such that the level set of a seeded block (a cubic lattice of spacing
@@ -83,4 +120,4 @@ double calibrated_radius(double kernel_radius);
 /// Returns the largest axis; m gets xx, yy, zz, xy, xz, yz.
 double anisotropic_metric(const double* C, double k_r, double* m);
 
-}  // namespace ghostflip
+}  // namespace ghostflip::surface

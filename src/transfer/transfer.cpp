@@ -3,7 +3,14 @@
 #include <cmath>
 #include <limits>
 
-namespace ghostflip {
+namespace ghostflip::transfer {
+
+using core::Box3i;
+using core::floor_int;
+using core::Vec3;
+using grid::Field;
+using grid::sample_offset;
+using grid::Stagger;
 
 namespace {
 
@@ -187,4 +194,4 @@ void extrapolate(MacField& u, int layers, const Decomposition& dec) {
   }
 }
 
-}  // namespace ghostflip
+}  // namespace ghostflip::transfer

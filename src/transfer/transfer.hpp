@@ -1,11 +1,19 @@
 #pragma once
 // Particle <-> grid transfers: P2G with the particle mass as a factor (paper
 // Eq. 10) under a selectable kernel, and G2P with a FLIP/PIC blend.
+#include <algorithm>
+
 #include "decomposition/decomposition.hpp"
 #include "src/grid/mac.hpp"
-#include "src/scene/scene.hpp"
 
-namespace ghostflip {
+namespace ghostflip::transfer {
+
+using decomposition::Decomposition;
+using grid::MacField;
+using particles::Particles;
+
+/// P2G kernel: trilinear hat, or the paper's W_sharp (Eq. 12).
+enum class Kernel { Trilinear, Sharp };
 
 /// Kernel parameters of P2G.
 struct P2GKernel {
@@ -23,8 +31,8 @@ inline double w_sharp(double r2, double h, double clamp) {
 }
 
 /// P2G (Eq. 10): u_f = sum_i m_i u_i W(p_i - x_f) / sum_i m_i W(p_i - x_f).
-/// `mass` is the per-particle mass used as the factor (m0 now; ghost mass
-/// plugs in here). On return u holds the velocity where the weight is
+/// `mass` is the per-particle mass used as the factor: the stored mass, or
+/// the ghost mass m_G with the ghost-mass stage (stage::FluidState::transfer_masses). On return u holds the velocity where the weight is
 /// positive and NaN elsewhere (marking faces without data), and weight the
 /// summed weights; both with halos filled. Collective (halo sums).
 void particles_to_grid(const Particles& p, const std::vector<double>& mass, const P2GKernel& kernel,
@@ -38,4 +46,4 @@ void grid_to_particles(Particles& p, const MacField& u, const MacField& u_old, d
 /// values are exact if layers <= halo width. Halos refreshed at the end. Collective.
 void extrapolate(MacField& u, int layers, const Decomposition& dec);
 
-}  // namespace ghostflip
+}  // namespace ghostflip::transfer

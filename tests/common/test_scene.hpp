@@ -8,16 +8,17 @@
 #include <string>
 #include <vector>
 
-#include "src/scene/scene.hpp"
+#include "src/sheets/sheets.hpp"
+#include "src/sim/registry.hpp"
 
 namespace ghostflip::test {
 
-inline Scene scene_from_text(const std::string& toml, const std::vector<std::string>& overrides = {}) {
+inline scene::Scene scene_from_text(const std::string& toml, const std::vector<std::string>& overrides = {}) {
   char path[] = "/tmp/ghostflip_test_sceneXXXXXX";
   const int fd = mkstemp(path);
   if (fd >= 0) close(fd);
   { std::ofstream(path) << toml; }
-  Scene s = load_scene(path, overrides);
+  scene::Scene s = sim::load_scene(path, overrides);
   std::remove(path);
   return s;
 }
@@ -30,6 +31,17 @@ inline std::string box_scene_text(const std::string& name, int cells, const std:
   const std::string n = std::to_string(cells);
   return "name = \"" + name + "\"\n" + top + "\n[domain]\nsize = [1.0, 1.0, 1.0]\ncells = [" + n + ", " + n + ", " + n +
          "]\n[[fluid.block]]\nmin = [0.0, 0.0, 0.0]\nmax = " + block_max + "\n" + tables;
+}
+
+/// The sheet stage's parameters of a scene that names thin_sheets.
+inline const sheets::SheetParams& sheet_params(const scene::Scene& s) {
+  return s.params<sheets::SheetParams>("thin_sheets");
+}
+/// The sheet stage of such a scene on particles p, outside a pipeline
+/// (SheetStage::pass runs it directly).
+inline sheets::SheetStage sheet_stage(const scene::Scene& s, const decomposition::Decomposition& dec,
+                                      particles::Particles& p) {
+  return sheets::SheetStage(sheet_params(s), s.constants, dec, p);
 }
 
 }  // namespace ghostflip::test

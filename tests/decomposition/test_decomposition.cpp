@@ -3,14 +3,15 @@
 // it on the rank owning its cell, halo particles are exactly the neighbours'
 // particles within the radius.
 #include <gtest/gtest.h>
+#include <petscsys.h>
 
 #include <algorithm>
 #include <random>
 #include <set>
 
 #include "decomposition/decomposition.hpp"
+#include "tests/common/namespaces.hpp"
 
-using namespace ghostflip;
 
 namespace {
 GridGeometry geometry() {
@@ -22,7 +23,7 @@ double value_of(Stagger s, int i, int j, int k) {
 }  // namespace
 
 TEST(Decomposition, FillHaloGivesOwnersValues) {
-  Decomposition dec(PETSC_COMM_WORLD, geometry(), 3);
+  Decomposition dec(geometry(), 3);
   for (Stagger s : {Stagger::Cell, Stagger::FaceX, Stagger::FaceY, Stagger::FaceZ}) {
     Field f = dec.make_field(s, -1.0);
     for_each(dec.owned(s), [&](int i, int j, int k) { f(i, j, k) = value_of(s, i, j, k); });
@@ -34,7 +35,7 @@ TEST(Decomposition, FillHaloGivesOwnersValues) {
 }
 
 TEST(Decomposition, OwnedBoxesTileTheGrid) {
-  Decomposition dec(PETSC_COMM_WORLD, geometry(), 3);
+  Decomposition dec(geometry(), 3);
   const Index3 n = geometry().cells;
   const long long faces[4] = {1LL * n[0] * n[1] * n[2], 1LL * (n[0] + 1) * n[1] * n[2], 1LL * n[0] * (n[1] + 1) * n[2],
                               1LL * n[0] * n[1] * (n[2] + 1)};
@@ -42,7 +43,7 @@ TEST(Decomposition, OwnedBoxesTileTheGrid) {
 }
 
 TEST(Decomposition, SumHaloAddsEachDepositOnce) {
-  Decomposition dec(PETSC_COMM_WORLD, geometry(), 2);
+  Decomposition dec(geometry(), 2);
   for (Stagger s : {Stagger::Cell, Stagger::FaceY}) {
     Field f = dec.make_field(s, 1.0);  // one unit deposited at every index a rank holds
     dec.sum_halo(f);
@@ -59,7 +60,7 @@ TEST(Decomposition, SumHaloAddsEachDepositOnce) {
 }
 
 TEST(Decomposition, MigrationKeepsParticlesAndOwnership) {
-  Decomposition dec(PETSC_COMM_WORLD, geometry(), 2);
+  Decomposition dec(geometry(), 2);
   const Vec3 L = geometry().size();
   const double dx = geometry().dx;
   Particles p;
@@ -72,8 +73,8 @@ TEST(Decomposition, MigrationKeepsParticlesAndOwnership) {
     for (int a = 0; a < 3; ++a) x[a] = lo[a] + u(rng) * (hi[a] - lo[a]);
     p.push_back(x, {}, 1.0, dec.rank() * 1000000LL + q);
   }
-  const size_t slot = p.add_attribute("tag");
-  for (size_t q = 0; q < p.size(); ++q) p.attribute(slot)[q] = static_cast<double>(p.id[q]);
+  const particles::Attribute slot = p.add("tag");
+  for (size_t q = 0; q < p.size(); ++q) p[slot][q] = static_cast<double>(p.id[q]);
   for (int round = 0; round < 4; ++round) {
     // Move every particle by up to one halo width (the migration assumption).
     for (auto& x : p.position)
@@ -83,7 +84,7 @@ TEST(Decomposition, MigrationKeepsParticlesAndOwnership) {
     long long outside = 0, tag_mismatch = 0;
     for (size_t q = 0; q < p.size(); ++q) {
       outside += dec.owner_of_cell(dec.cell_of(p.position[q])) != dec.rank();
-      tag_mismatch += p.attribute(slot)[q] != static_cast<double>(p.id[q]);
+      tag_mismatch += p[slot][q] != static_cast<double>(p.id[q]);
     }
     EXPECT_EQ(dec.sum(outside), 0);
     EXPECT_EQ(dec.sum(tag_mismatch), 0);
@@ -106,7 +107,7 @@ TEST(Decomposition, MigrationKeepsParticlesAndOwnership) {
 }
 
 TEST(Decomposition, HaloParticlesAreTheNeighboursWithinRadius) {
-  Decomposition dec(PETSC_COMM_WORLD, geometry(), 2);
+  Decomposition dec(geometry(), 2);
   const double radius = 1.5 * geometry().dx;
   const auto [lo, hi] = dec.owned_region(dec.rank());
   Particles p;

@@ -2,6 +2,7 @@
 // zero with the linear pressure that balances it; with a free surface the
 // divergence left in the liquid is at the solver tolerance.
 #include <gtest/gtest.h>
+#include <petscsys.h>
 
 #include <cmath>
 #include <random>
@@ -9,8 +10,8 @@
 
 #include "src/pressure/pressure.hpp"
 #include "tests/common/test_scene.hpp"
+#include "tests/common/namespaces.hpp"
 
-using namespace ghostflip;
 
 namespace {
 const std::string kBox = test::box_scene_text("box", 12, "[1.0, 1.0, 1.0]");  // 12^3 cells, all liquid
@@ -35,13 +36,13 @@ INSTANTIATE_TEST_SUITE_P(Preconditioners, Pressure, ::testing::Values("default",
 TEST_P(Pressure, UniformInflowInClosedBoxProjectsToZero) {
   PetscOptionsSetValue(nullptr, "-pressure_ksp_rtol", "1e-12");
   const Scene s = test::scene_from_text(kBox);
-  Decomposition dec(PETSC_COMM_WORLD, s.grid, 2);
-  SolidGeometry solids(s);
+  Decomposition dec(s.grid, 2);
+  SolidGeometry solids(s.solids, s.grid, s.has("moving_solids"));
   FaceWeights w = compute_face_weights(solids, dec);
   PressureSolver solver(dec);
   Field phi = dec.make_field(Stagger::Cell, -0.5 * s.grid.dx);  // every cell liquid
   Field q = dec.make_field(Stagger::Cell, 0.0);
-  MacField u = MacField::make(dec, 0.0);
+  MacField u = dec.make_mac(0.0);
   const Vec3 U{1.0, -0.5, 0.25};
   for (int a = 0; a < 3; ++a) u[a].fill(U[a]);
   const ProjectionStats st = solver.project(u, phi, w, q);
@@ -68,8 +69,8 @@ TEST_P(Pressure, FreeSurfaceDivergenceAtSolverTolerance) {
   const double rtol = 1e-10;
   PetscOptionsSetValue(nullptr, "-pressure_ksp_rtol", "1e-10");
   const Scene s = test::scene_from_text(kBox, {"solid.sphere=[{center=[0.5,0.3,0.5],radius=0.18}]"});
-  Decomposition dec(PETSC_COMM_WORLD, s.grid, 2);
-  SolidGeometry solids(s);
+  Decomposition dec(s.grid, 2);
+  SolidGeometry solids(s.solids, s.grid, s.has("moving_solids"));
   FaceWeights w = compute_face_weights(solids, dec);
   PressureSolver solver(dec);
   const double dx = s.grid.dx;
@@ -80,7 +81,7 @@ TEST_P(Pressure, FreeSurfaceDivergenceAtSolverTolerance) {
     phi(i, j, k) = j < 8 ? -0.5 * dx : (j == 8 ? 0.3 * dx : 1.5 * dx);  // liquid below y = 8 dx
   });
   Field q = dec.make_field(Stagger::Cell, 0.0);
-  MacField u = MacField::make(dec, 0.0);
+  MacField u = dec.make_mac(0.0);
   for (int a = 0; a < 3; ++a)
     for_each(u[a].ghosted(), [&](int i, int j, int k) {
       u[a](i, j, k) = std::sin(1.3 * i + 2.1 * j * (a + 1)) + std::cos(0.7 * k - a);  // global, rank independent
@@ -108,8 +109,8 @@ TEST(FaceWeights, GridAlignedSolidSurfaceIsClosed) {
   // the y faces that the side halves are half open.
   const Scene s = test::scene_from_text(test::box_scene_text(
       "faces", 16, "[1.0, 0.25, 1.0]", "", "[[solid.box]]\nmin = [0.0, 0.0, 0.0]\nmax = [0.40625, 0.5, 1.0]\n"));
-  Decomposition dec(PETSC_COMM_WORLD, s.grid, 2);
-  const SolidGeometry solids(s);
+  Decomposition dec(s.grid, 2);
+  const SolidGeometry solids(s.solids, s.grid, s.has("moving_solids"));
   const FaceWeights w = compute_face_weights(solids, dec);
   const Box3i own = dec.owned(Stagger::FaceY);
   for (int k = own.lo[2]; k < own.hi[2]; ++k)
@@ -148,10 +149,10 @@ TEST(MovingSolidBoundary, SolidVelocityDrivesTheFlow) {
   const Scene s = test::scene_from_text(
       test::box_scene_text("moving", 16, "[1.0, 1.0, 1.0]", "effects = [\"moving_solids\"]",
                            "[[solid.sphere]]\ncenter = [0.5, 0.5, 0.5]\nradius = 0.2\nvelocity = [0.4, 0.0, -0.2]\n"));
-  Decomposition dec(PETSC_COMM_WORLD, s.grid, 2);
-  SolidGeometry solids(s);
+  Decomposition dec(s.grid, 2);
+  SolidGeometry solids(s.solids, s.grid, s.has("moving_solids"));
   const FaceWeights w = compute_face_weights(solids, dec);
-  MacField us = MacField::make(dec, 0.0);
+  MacField us = dec.make_mac(0.0);
   const double dx = s.grid.dx;
   for (int a = 0; a < 3; ++a)
     for_each(us[a].ghosted(), [&](int i, int j, int k) {
@@ -170,7 +171,7 @@ TEST(MovingSolidBoundary, SolidVelocityDrivesTheFlow) {
   for (const bool moving : {true, false}) {
     PressureSolver solver(dec);
     Field q = dec.make_field(Stagger::Cell, 0.0), div = dec.make_field(Stagger::Cell, 0.0);
-    MacField u = MacField::make(dec, 0.0);
+    MacField u = dec.make_mac(0.0);
     solver.project(u, phi, w, q, moving ? &us : nullptr);
     solver.divergence(u, phi, w, div, moving ? &us : nullptr);
     double umax = 0, dmax = 0;
@@ -202,7 +203,7 @@ TEST(Solids, KeyframesOfDifferentAxesTurnTheShortestWay) {
                                                  "[[solid.box]]\nmin = [0.4, 0.475, 0.475]\nmax = [0.6, 0.525, 0.525]\n"
                                                  "keyframes = [{time = 0.0, angle = 90.0, axis = [0.0, 0.0, 1.0]}, "
                                                  "{time = 1.0, angle = 90.0, axis = [1.0, 0.0, 0.0]}]\n"));
-  SolidGeometry g(s);
+  SolidGeometry g(s.solids, s.grid, s.has("moving_solids"));
   const Vec3 c{0.5, 0.5, 0.5};
   const double r3 = 1 / std::sqrt(3.0), w = 2 * M_PI / 3;
   const Vec3 u{r3, r3, -r3};
@@ -234,7 +235,7 @@ TEST(Solids, KeyframedBoxFollowsItsPath) {
       test::box_scene_text("keys", 16, "[1.0, 0.25, 1.0]", "effects = [\"moving_solids\"]",
                            "[[solid.box]]\nmin = [0.4, 0.4, 0.4]\nmax = [0.6, 0.6, 0.6]\n"
                            "keyframes = [{time = 0.0}, {time = 1.0, offset = [0.2, 0.0, 0.0], angle = 90.0}]\n"));
-  SolidGeometry g(s);
+  SolidGeometry g(s.solids, s.grid, s.has("moving_solids"));
   ASSERT_TRUE(g.moving());
   const double c45 = std::sqrt(0.5), w = M_PI / 2;
   g.set_time(0.5);

@@ -1,9 +1,11 @@
 // Scene loading: keys, defaults, overrides and the error messages of bad input.
 #include "tests/common/test_scene.hpp"
+#include "tests/common/namespaces.hpp"
 
 #include <gtest/gtest.h>
+#include <petscsys.h>
 
-using namespace ghostflip;
+using scene::Scene;
 using ghostflip::test::scene_from_text;
 
 namespace {
@@ -20,7 +22,7 @@ max = [0.5, 0.25, 1.0]
 std::string error_of(const std::string& text, const std::vector<std::string>& o = {}) {
   try {
     scene_from_text(text, o);
-  } catch (const SceneError& e) {
+  } catch (const core::InputError& e) {
     return e.what();
   }
   return "";
@@ -32,21 +34,21 @@ TEST(Scene, DefaultsAndGeometry) {
   EXPECT_EQ(s.name, "t");
   EXPECT_DOUBLE_EQ(s.grid.dx, 0.125);
   EXPECT_EQ(s.grid.cells[1], 4);
-  EXPECT_DOUBLE_EQ(s.flip_ratio, 0.95);
-  EXPECT_EQ(s.kernel, Kernel::Trilinear);
-  EXPECT_EQ(s.output_folder, "out/t");
-  ASSERT_EQ(s.fluid_blocks.size(), 1u);
-  EXPECT_DOUBLE_EQ(s.fluid_blocks[0].hi.x, 0.5);
+  EXPECT_DOUBLE_EQ(s.flip.flip_ratio, 0.95);
+  EXPECT_EQ(s.flip.kernel, transfer::Kernel::Trilinear);
+  EXPECT_EQ(s.output.folder, "out/t");
+  ASSERT_EQ(s.fluid.blocks.size(), 1u);
+  EXPECT_DOUBLE_EQ(s.fluid.blocks[0].hi.x, 0.5);
 }
 
 TEST(Scene, OverridesByDottedPath) {
   const Scene s = scene_from_text(kMinimal, {"time.end=0.25", "flip.kernel=sharp", "domain.cells=[16,8,16]",
                                              "output.folder=/tmp/x", "flip.flip_ratio=1"});
-  EXPECT_DOUBLE_EQ(s.end_time, 0.25);
-  EXPECT_EQ(s.kernel, Kernel::Sharp);
+  EXPECT_DOUBLE_EQ(s.time.end, 0.25);
+  EXPECT_EQ(s.flip.kernel, transfer::Kernel::Sharp);
   EXPECT_DOUBLE_EQ(s.grid.dx, 0.0625);
-  EXPECT_EQ(s.output_folder, "/tmp/x");
-  EXPECT_DOUBLE_EQ(s.flip_ratio, 1.0);
+  EXPECT_EQ(s.output.folder, "/tmp/x");
+  EXPECT_DOUBLE_EQ(s.flip.flip_ratio, 1.0);
   EXPECT_NE(s.resolved.find("sharp"), std::string::npos);  // the resolved scene is stored
 }
 
@@ -73,8 +75,8 @@ TEST(Scene, ProfilesReplaceKeysAndOverridesWin) {
   EXPECT_EQ(plain.profile, "");
   const Scene paper = scene_from_text(text, {"profile=paper"});
   EXPECT_DOUBLE_EQ(paper.grid.dx, 1.0 / 32);  // the profile's cells
-  EXPECT_DOUBLE_EQ(paper.fps, 60.0);          // merged into [time] ...
-  EXPECT_DOUBLE_EQ(paper.end_time, 2.0);      // ... whose other keys stay
+  EXPECT_DOUBLE_EQ(paper.time.fps, 60.0);          // merged into [time] ...
+  EXPECT_DOUBLE_EQ(paper.time.end, 2.0);      // ... whose other keys stay
   EXPECT_EQ(paper.profile, "paper");
   const Scene both = scene_from_text(text, {"profile=paper", "domain.cells=[16,8,16]"});
   EXPECT_DOUBLE_EQ(both.grid.dx, 1.0 / 16);  // the command line wins over the profile

@@ -19,7 +19,7 @@ for name, (cells, count, factor) in TABLE2.items():
                    ["profile=paper", f"output.folder={out}", "output.frames=false", "time.max_steps=1"])
     grid = re.search(r"grid (\d+)x(\d+)x(\d+)", r.stdout).groups()
     n = int(re.search(r"(\d+) particles,", r.stdout).group(1))
-    f = int(re.search(r"surface per frame \(factor (\d+)", r.stdout).group(1))
+    f = int(re.search(r"per frame: surface \(factor (\d+)", r.stdout).group(1))
     c.check(grid == (str(cells),) * 3, f"{name}: grid {'x'.join(grid)} == {cells}^3")
     c.check(abs(n - count) <= 0.03 * count, f"{name}: {n} particles within 3% of {count} ({(n - count) / count:+.1%})")
     c.check(f == factor, f"{name}: surface factor {f} == {factor}")

@@ -35,7 +35,7 @@ for n, folder in out.items():
     pvd = open(os.path.join(folder, "surface.pvd")).read()
     first = open(os.path.join(folder, "stats.csv")).readline()
     piece = open(os.path.join(folder, "surface", "surface_00000_0.vtp"), "rb").read(4096)
-    c.check(first.startswith("# sphere_drop: pipeline: [") and "surface per frame" in first and
+    c.check(first.startswith("# sphere_drop: pipeline: [") and "per frame: surface (factor" in first and
             "<!-- pipeline: [" in pvd and b'Name="pipeline"' in piece,
             f"np {n}: the pipeline is in stats.csv, surface.pvd and the pieces' field data")
     files = re.findall(r'file="([^"]+)"', pvd)

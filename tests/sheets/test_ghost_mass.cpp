@@ -2,6 +2,7 @@
 // case, the normalisation every step and its independence of the number of
 // ranks, and split versus ghost masses under repeated splitting.
 #include <gtest/gtest.h>
+#include <petscsys.h>
 
 #include <algorithm>
 #include <cmath>
@@ -10,11 +11,11 @@
 #include <memory>
 #include <numeric>
 
-#include "src/sheets/ghost_mass.hpp"
+#include "src/ghost_mass/ghost_mass.hpp"
 #include "src/sheets/sheets.hpp"
 #include "tests/common/test_scene.hpp"
+#include "tests/common/namespaces.hpp"
 
-using namespace ghostflip;
 
 namespace {
 // 32^3 cells of 1/32 m: d0 = 1/64 m; alpha5 d0 = d0.
@@ -55,20 +56,20 @@ TEST(GhostMass, HandComputedEq15To19) {
   // 1, 9/10, 9/10, 2/5, sum 16/5; sigma_target = 1 + 2 + 3 + 4 = 10, so
   // m_G = 25/8, 45/16, 45/16, 5/4.
   const Scene s = ghost_scene();
-  Decomposition dec(PETSC_COMM_WORLD, s.grid, 3);
-  const double d0 = s.d0();
+  Decomposition dec(s.grid, 3);
+  const double d0 = s.constants.d0;
   const Vec3 c{0.5 - 0.25 * d0, 0.5 - 0.25 * d0, 0.5 - 0.25 * d0};
   Particles p;
   add_owned(p, dec, c, 1.0, 0);
   add_owned(p, dec, c + Vec3{0.5 * d0, 0, 0}, 2.0, 1);
   add_owned(p, dec, c + Vec3{0, 0.5 * d0, 0}, 3.0, 2);
   add_owned(p, dec, c + Vec3{0, 0, 10 * d0}, 4.0, 3);
-  GhostMass g(s, dec, p);
+  GhostMass g(s.flip.sharp_radius * s.constants.d0, dec, p);
   EXPECT_EQ(g.sigma_target(), 10.0);
-  const double rho_max = g.run(p);
+  const double rho_max = g.pass(p);
   EXPECT_EQ(rho_max, 2.5);  // sums of 2^-50 multiples of exact terms: exact
   const auto rho = by_id(p, g.ghost_density(), dec);
-  const auto mg = by_id(p, p.attribute(g.slot()), dec);
+  const auto mg = by_id(p, p[g.attribute()], dec);
   const double rho_want[] = {2.5, 2.25, 2.25, 1.0}, mg_want[] = {25.0 / 8, 45.0 / 16, 45.0 / 16, 5.0 / 4};
   for (std::int64_t id = 0; id < 4; ++id) {
     EXPECT_EQ(rho.at(id), rho_want[id]) << id;
@@ -92,26 +93,26 @@ struct SplitRun {
 };
 /// A disc sheet stretched radially (as in test_sheets), the sheet stage
 /// inserting into it every step and the ghost mass computed after it.
-SplitRun stretch(const Scene& s, MPI_Comm comm, int steps) {
-  Decomposition dec(comm, s.grid, 3);
-  const double d0 = s.d0();
+SplitRun stretch(const Scene& s, Decomposition::Scope scope, int steps) {
+  Decomposition dec(s.grid, 3, scope);
+  const double d0 = s.constants.d0;
   const Vec3 c{0.5, 0.5, 0.5 + 0.25 * d0};
   Particles p;
   std::int64_t id = 0;
   for (int j = -6; j <= 6; ++j)
     for (int i = -6; i <= 6; ++i, ++id)
       if (i * i + j * j <= 36) add_owned(p, dec, c + Vec3{i * d0, j * d0, 0}, 1.0, id);
-  SheetStage st(s, dec, p);
-  GhostMass g(s, dec, p);
-  st.set_density_mass(g.slot());
+  SheetStage st = test::sheet_stage(s, dec, p);
+  GhostMass g(s.flip.sharp_radius * s.constants.d0, dec, p);
+  st.set_density_mass(g.attribute());
   SplitRun out;
   for (int step = 0; step < steps; ++step) {
     for (size_t i = 0; i < p.size(); ++i) {
       p.velocity[i] = 1.0 * (p.position[i] - c);
       p.velocity[i].z = 0;
     }
-    st.run(p);
-    g.run(p);
+    st.pass(p);
+    g.pass(p);
     const GhostReport r = g.report(p);
     out.worst_sum = std::max(out.worst_sum, std::abs(r.sum - g.sigma_target()) / g.sigma_target());
     out.min_ghost.push_back(r.min);
@@ -120,15 +121,15 @@ SplitRun stretch(const Scene& s, MPI_Comm comm, int steps) {
     for (size_t i = 0; i < p.size(); ++i) p.position[i] += 0.02 * p.velocity[i];
     dec.migrate(p);
   }
-  out.ghost = by_id(p, p.attribute(g.slot()), dec);
+  out.ghost = by_id(p, p[g.attribute()], dec);
   return out;
 }
 }  // namespace
 
 TEST(GhostMass, NormalisedEveryStepAndIndependentOfRanks) {
   const Scene s = ghost_scene();
-  const SplitRun par = stretch(s, PETSC_COMM_WORLD, 40);
-  const SplitRun ser = stretch(s, PETSC_COMM_SELF, 40);  // each rank alone: the serial reference
+  const SplitRun par = stretch(s, Decomposition::Scope::World, 40);
+  const SplitRun ser = stretch(s, Decomposition::Scope::Self, 40);  // each rank alone: the serial reference
   // Eq. 19 sums to sigma_target up to the rounding of one division and one
   // product per particle and of the compensated sum: far below 1e-12.
   EXPECT_LT(par.worst_sum, 1e-12);
@@ -152,7 +153,7 @@ TEST(GhostMass, SplitMassesDecayGhostMassesStayBounded) {
   // band set by the geometric density alone: m_G / (sigma/N) = rho_G /
   // mean(rho_G), and rho_G lies in [1, 1 + neighbours within d0].
   const Scene s = ghost_scene();
-  const SplitRun r = stretch(s, PETSC_COMM_WORLD, 40);
+  const SplitRun r = stretch(s, Decomposition::Scope::World, 40);
   const size_t n = r.min_split.size();
   // Split: the lightest particle has been split at least 4 times, and the
   // lightest mass only falls (nothing here is removed to return mass).

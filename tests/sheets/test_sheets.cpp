@@ -2,6 +2,7 @@
 // into a stretched sheet (Eq. 5-9), removal (Eq. 13-14), mass conservation and
 // independence of the inserted set from the number of ranks.
 #include <gtest/gtest.h>
+#include <petscsys.h>
 
 #include <Eigen/Eigenvalues>
 #include <algorithm>
@@ -15,8 +16,8 @@
 
 #include "src/sheets/sheets.hpp"
 #include "tests/common/test_scene.hpp"
+#include "tests/common/namespaces.hpp"
 
-using namespace ghostflip;
 
 namespace {
 // 32^3 cells of 1/32 m: d0 = 1/64 m; alpha1 d0 = 4 d0 = 2 cells.
@@ -58,26 +59,26 @@ AllParticles gather(const Particles& p, const Decomposition& dec) {
 }
 
 double attr(const Particles& p, const char* name, size_t i) {
-  return p.attribute(p.find_attribute(name))[i];
+  return p[p.require(name)][i];
 }
 }  // namespace
 
 TEST(Sheets, BlockAtRestHasNoThinInterior) {
   const Scene s = sheet_scene();
-  Decomposition dec(PETSC_COMM_WORLD, s.grid, 3);
-  const double d0 = s.d0();
+  Decomposition dec(s.grid, 3);
+  const double d0 = s.constants.d0;
   Particles p;
   const Vec3 lo{0.3, 0.3, 0.3};
   const int n = 20;
-  add_lattice(p, dec, lo, {n, n, n}, {d0, d0, d0}, s.density * d0 * d0 * d0, 0);
-  SheetStage st(s, dec, p);
-  const SheetReport r = st.run(p);
+  add_lattice(p, dec, lo, {n, n, n}, {d0, d0, d0}, s.constants.density * d0 * d0 * d0, 0);
+  SheetStage st = test::sheet_stage(s, dec, p);
+  const SheetReport r = st.pass(p);
   long long interior_thin = 0, interior = 0;
   for (size_t i = 0; i < p.size(); ++i) {
     double edge = 1e9;
     for (int a = 0; a < 3; ++a)
       edge = std::min({edge, p.position[i][a] - lo[a], lo[a] + (n - 1) * d0 - p.position[i][a]});
-    if (edge < s.sheets.alpha1 * d0 - 1e-12) continue;
+    if (edge < test::sheet_params(s).alpha1 * d0 - 1e-12) continue;
     ++interior;
     interior_thin += attr(p, "thin", i) != 0;
   }
@@ -94,12 +95,12 @@ TEST(Sheets, BlockAtRestHasNoThinInterior) {
 
 TEST(Sheets, SingleLayerSheetIsThin) {
   const Scene s = sheet_scene();
-  Decomposition dec(PETSC_COMM_WORLD, s.grid, 3);
-  const double d0 = s.d0();
+  Decomposition dec(s.grid, 3);
+  const double d0 = s.constants.d0;
   Particles p;
   add_lattice(p, dec, {0.3, 0.3, 0.5 + 0.25 * d0}, {24, 24, 1}, {d0, d0, d0}, 1.0, 0);
-  SheetStage st(s, dec, p);
-  st.run(p);
+  SheetStage st = test::sheet_stage(s, dec, p);
+  st.pass(p);
   long long thin = 0;
   for (size_t i = 0; i < p.size(); ++i) thin += attr(p, "thin", i) != 0;
   EXPECT_EQ(dec.sum(thin), 24 * 24);
@@ -111,8 +112,8 @@ TEST(Sheets, FlagsMatchDirectEvaluation) {
   // directly in double over all particles: a jittered block, a curved
   // single-layer sheet leaving it, and scattered drops.
   const Scene s = sheet_scene();
-  Decomposition dec(PETSC_COMM_WORLD, s.grid, 3);
-  const double d0 = s.d0(), h = s.sheets.alpha1 * d0;
+  Decomposition dec(s.grid, 3);
+  const double d0 = s.constants.d0, h = test::sheet_params(s).alpha1 * d0;
   Particles p;
   std::uint64_t state = 12345;
   auto uniform = [&] {  // a fixed sequence on every rank
@@ -138,8 +139,8 @@ TEST(Sheets, FlagsMatchDirectEvaluation) {
   const AllParticles all = gather(p, dec);
   const size_t n_own = p.size();
   std::vector<Vec3> own(p.position.begin(), p.position.end());
-  SheetStage st(s, dec, p);
-  st.run(p);
+  SheetStage st = test::sheet_stage(s, dec, p);
+  st.pass(p);
   long long thin = 0, compared = 0, mismatched = 0, near_threshold = 0;
   double worst_ratio = 0;
   for (size_t i = 0; i < n_own; ++i) {
@@ -161,11 +162,11 @@ TEST(Sheets, FlagsMatchDirectEvaluation) {
     const double s1 = es.eigenvalues()(2);  // a lone drop (s1 = 0) is not a sheet: ratio 1
     const double ratio = s1 > 0 ? std::max(0.0, es.eigenvalues()(0)) / s1 : 1.0;
     // A ratio within round-off (1e-12) of alpha2 may go either way.
-    if (std::abs(ratio - s.sheets.alpha2) < 1e-12) {
+    if (std::abs(ratio - test::sheet_params(s).alpha2) < 1e-12) {
       ++near_threshold;
       continue;
     }
-    const bool t = ratio <= s.sheets.alpha2;
+    const bool t = ratio <= test::sheet_params(s).alpha2;
     ++compared;
     thin += t;
     mismatched += t != (attr(p, "thin", i) != 0);
@@ -174,7 +175,7 @@ TEST(Sheets, FlagsMatchDirectEvaluation) {
     // evaluation must find far from thin.
     const double got = attr(p, "sigma_ratio", i);
     if (got == 1.0)
-      EXPECT_GT(ratio, 2 * s.sheets.alpha2) << "interior shortcut on a particle near a sheet";
+      EXPECT_GT(ratio, 2 * test::sheet_params(s).alpha2) << "interior shortcut on a particle near a sheet";
     else
       worst_ratio = std::max(worst_ratio, std::abs(got - ratio));
   }
@@ -190,8 +191,8 @@ TEST(Sheets, StretchedBlockThinOnlyOnTheRim) {
   // of the centre, one layer out to 16 d0, as a column spreading on the
   // floor, paper Figure 3): the rim is thin, the thick middle is not.
   const Scene s = sheet_scene();
-  Decomposition dec(PETSC_COMM_WORLD, s.grid, 3);
-  const double d0 = s.d0();
+  Decomposition dec(s.grid, 3);
+  const double d0 = s.constants.d0;
   const Vec3 c{0.5, 0.5, 0.5};
   Particles lattice, p;
   add_lattice(lattice, dec, c - Vec3{16 * d0, 2 * d0, 16 * d0}, {33, 5, 33}, {d0, d0, d0}, 1.0, 0);
@@ -200,15 +201,15 @@ TEST(Sheets, StretchedBlockThinOnlyOnTheRim) {
     const Vec3& x = lattice.position[i];
     if (std::abs(x.y - c.y) < 1e-9 || cheb(x) <= 5 + 1e-9) p.push_back(x, {}, 1.0, lattice.id[i]);
   }
-  SheetStage st(s, dec, p);
-  st.run(p);
+  SheetStage st = test::sheet_stage(s, dec, p);
+  st.pass(p);
   long long thin = 0, thin_middle = 0, rim = 0, rim_thin = 0;
   for (size_t i = 0; i < p.size(); ++i) {
     const bool t = attr(p, "thin", i) != 0;
     const double r = cheb(p.position[i]);
     thin += t;
     thin_middle += t && r < 3 - 1e-9;
-    if (r > 5 + s.sheets.alpha1 + 1e-9) {  // farther than the kernel reaches from the block
+    if (r > 5 + test::sheet_params(s).alpha1 + 1e-9) {  // farther than the kernel reaches from the block
       ++rim;
       rim_thin += t;
     }
@@ -236,9 +237,9 @@ struct StretchResult {
   long long count = 0;
   std::vector<Vec3> positions;
 };
-StretchResult stretch(const Scene& s, MPI_Comm comm, bool with_stage, int steps) {
-  Decomposition dec(comm, s.grid, 3);
-  const double d0 = s.d0();
+StretchResult stretch(const Scene& s, Decomposition::Scope scope, bool with_stage, int steps) {
+  Decomposition dec(s.grid, 3, scope);
+  const double d0 = s.constants.d0;
   const Vec3 c{0.5, 0.5, 0.5 + 0.25 * d0};
   Particles p;
   const int n = 13;
@@ -247,7 +248,7 @@ StretchResult stretch(const Scene& s, MPI_Comm comm, bool with_stage, int steps)
   for (size_t i = 0; i < lattice.size(); ++i)
     if (norm(lattice.position[i] - c) <= 6 * d0 + 1e-9) p.push_back(lattice.position[i], {}, 1.0, lattice.id[i]);
   std::unique_ptr<SheetStage> st;
-  if (with_stage) st = std::make_unique<SheetStage>(s, dec, p);
+  if (with_stage) st = std::make_unique<SheetStage>(test::sheet_params(s), s.constants, dec, p);
   const double rate = 1.0, dt = 0.02;
   double R = 6 * d0;
   const double m_total = dec.sum(std::accumulate(p.mass.begin(), p.mass.end(), 0.0));
@@ -258,13 +259,13 @@ StretchResult stretch(const Scene& s, MPI_Comm comm, bool with_stage, int steps)
     }
     if (st) {
       const AllParticles before = gather(p, dec);
-      st->run(p);
+      st->pass(p);
       for (const Insertion& ins : st->last_insertions()) {
         const double d = norm(ins.pa - ins.pb);
-        EXPECT_GE(d, s.sheets.alpha3 * d0 * (1 - 1e-12));  // Eq. 5
-        EXPECT_LE(d, s.sheets.alpha4 * d0 * (1 + 1e-12));
+        EXPECT_GE(d, test::sheet_params(s).alpha3 * d0 * (1 - 1e-12));  // Eq. 5
+        EXPECT_LE(d, test::sheet_params(s).alpha4 * d0 * (1 + 1e-12));
         EXPECT_GT(dot(ins.pa - ins.pb, ins.ua - ins.ub), 0.0);                                                 // Eq. 7
-        for (const Vec3& x : before.x) EXPECT_GE(norm(x - ins.position), s.sheets.alpha3 * d0 * (1 - 1e-12));  // Eq. 6
+        for (const Vec3& x : before.x) EXPECT_GE(norm(x - ins.position), test::sheet_params(s).alpha3 * d0 * (1 - 1e-12));  // Eq. 6
       }
       const double m = dec.sum(std::accumulate(p.mass.begin(), p.mass.end(), 0.0));
       // Each insertion moves mass by /3 and *2/3 products: round-off only.
@@ -299,24 +300,24 @@ StretchResult stretch(const Scene& s, MPI_Comm comm, bool with_stage, int steps)
 TEST(Sheets, StretchedSheetKeepsHolesSmall) {
   const Scene s = sheet_scene();
   // 70 steps of 2% stretch: the spacing grows from 1 to 4 d0.
-  const StretchResult without = stretch(s, PETSC_COMM_WORLD, false, 70);
-  const StretchResult with = stretch(s, PETSC_COMM_WORLD, true, 70);
+  const StretchResult without = stretch(s, Decomposition::Scope::World, false, 70);
+  const StretchResult with = stretch(s, Decomposition::Scope::World, true, 70);
   int rank = 0;
   MPI_Comm_rank(PETSC_COMM_WORLD, &rank);
   if (rank == 0)
     std::printf(
         "figure: largest empty disc %.2f d0 without the stage, %.2f d0 with it (alpha4 = %.1f); %lld -> %lld "
         "particles\n",
-        without.empty_diameter, with.empty_diameter, s.sheets.alpha4, without.count, with.count);
-  EXPECT_GT(without.empty_diameter, s.sheets.alpha4);
-  EXPECT_LT(with.empty_diameter, s.sheets.alpha4);
+        without.empty_diameter, with.empty_diameter, test::sheet_params(s).alpha4, without.count, with.count);
+  EXPECT_GT(without.empty_diameter, test::sheet_params(s).alpha4);
+  EXPECT_LT(with.empty_diameter, test::sheet_params(s).alpha4);
   EXPECT_GT(with.count, without.count);
 }
 
 TEST(Sheets, InsertedSetIndependentOfRanks) {
   const Scene s = sheet_scene();
-  const StretchResult par = stretch(s, PETSC_COMM_WORLD, true, 50);
-  const StretchResult ser = stretch(s, PETSC_COMM_SELF, true, 50);  // every rank alone, the serial reference
+  const StretchResult par = stretch(s, Decomposition::Scope::World, true, 50);
+  const StretchResult ser = stretch(s, Decomposition::Scope::Self, true, 50);  // every rank alone, the serial reference
   ASSERT_EQ(par.count, ser.count);
   double dmax = 0;
   for (size_t i = 0; i < par.positions.size(); ++i) dmax = std::max(dmax, norm(par.positions[i] - ser.positions[i]));
@@ -334,10 +335,10 @@ void add_inserted(Particles& p, const Decomposition& dec, const Vec3& pos, std::
   if (dec.owner_of_cell(dec.cell_of(pos)) != dec.rank()) return;
   p.push_back(pos, {}, m, id);
   const size_t i = p.size() - 1;
-  p.attribute(p.find_attribute("inserted"))[i] = 1;
-  p.attribute(p.find_attribute("source_a"))[i] = static_cast<double>(a);
-  p.attribute(p.find_attribute("source_b"))[i] = static_cast<double>(b);
-  p.attribute(p.find_attribute("share_a"))[i] = 0.25;
+  p[p.require("inserted")][i] = 1;
+  p[p.require("source_a")][i] = static_cast<double>(a);
+  p[p.require("source_b")][i] = static_cast<double>(b);
+  p[p.require("share_a")][i] = 0.25;
 }
 double mass_of(const Particles& p, const Decomposition& dec, std::int64_t id) {
   double m = 0;
@@ -361,7 +362,7 @@ void expect_removal(const std::string& rule, SheetStage& st, Particles& p, const
                     std::int64_t a, std::int64_t b, double m) {
   const double total = dec.sum(std::accumulate(p.mass.begin(), p.mass.end(), 0.0));
   const double ma = mass_of(p, dec, a), mb = mass_of(p, dec, b);
-  const SheetReport r = st.run(p);
+  const SheetReport r = st.pass(p);
   const double total_after = dec.sum(std::accumulate(p.mass.begin(), p.mass.end(), 0.0));
   EXPECT_NEAR(total_after, total, 1e-14 * total);
   if (rule == "either") {
@@ -378,11 +379,11 @@ void expect_removal(const std::string& rule, SheetStage& st, Particles& p, const
 TEST(Sheets, RemovalEq13DenseAndNotThin) {
   for (const std::string rule : {"either", "both"}) {
     const Scene s = sheet_scene({"sheets.removal=\"" + rule + "\""});
-    Decomposition dec(PETSC_COMM_WORLD, s.grid, 3);
-    const double d0 = s.d0();
+    Decomposition dec(s.grid, 3);
+    const double d0 = s.constants.d0;
     Particles p;
     add_lattice(p, dec, {0.4, 0.4, 0.4}, {12, 12, 12}, {d0, d0, d0}, 1.0, 0);
-    SheetStage st(s, dec, p);
+    SheetStage st = test::sheet_stage(s, dec, p);
     // Inside the block at a lattice cell centre: 0.87 d0 from its neighbours
     // (> alpha7 d0, so Eq. 14 does not hold).
     const std::int64_t a = 6 + 12 * (6 + 12 * 6), b = a + 1, x = 100000;
@@ -394,12 +395,12 @@ TEST(Sheets, RemovalEq13DenseAndNotThin) {
 TEST(Sheets, RemovalEq14TooClose) {
   for (const std::string rule : {"either", "both"}) {
     const Scene s = sheet_scene({"sheets.removal=\"" + rule + "\""});
-    Decomposition dec(PETSC_COMM_WORLD, s.grid, 3);
-    const double d0 = s.d0();
+    Decomposition dec(s.grid, 3);
+    const double d0 = s.constants.d0;
     Particles p;
     const Vec3 lo{0.3, 0.3, 0.5 + 0.25 * d0};
     add_lattice(p, dec, lo, {20, 20, 1}, {d0, d0, d0}, 1.0, 0);  // a sheet: thin, light (Eq. 13 false)
-    SheetStage st(s, dec, p);
+    SheetStage st = test::sheet_stage(s, dec, p);
     const std::int64_t a = 10 + 20 * 10, b = a + 20, x = 100000;
     add_inserted(p, dec, lo + Vec3{10 * d0 + 0.1 * d0, 10 * d0, 0}, x, a, b, 0.6);  // 0.1 d0 from a
     expect_removal(rule, st, p, dec, x, a, b, 0.6);

@@ -2,14 +2,15 @@
 // particle count and total mass constant, no particle inside a solid or
 // outside the domain after any step, particles on the rank owning their cell.
 #include <gtest/gtest.h>
+#include <petscsys.h>
 
 #include <cmath>
 #include <map>
 
 #include "src/sim/simulation.hpp"
 #include "tests/common/test_scene.hpp"
+#include "tests/common/namespaces.hpp"
 
-using namespace ghostflip;
 
 namespace {
 const std::string kDamBreakWithSolids = test::box_scene_text("invariants", 16, "[0.3, 0.7, 1.0]", "", R"(
@@ -24,7 +25,7 @@ radius = 0.12
 )");
 
 void run_and_check(const Scene& s, int steps, double mass_rtol = 8 * 2.2e-16) {
-  Decomposition dec(PETSC_COMM_WORLD, s.grid, required_halo(s));
+  Decomposition dec(s.grid, Registry::standard().halo(s));
   Simulation sim(s, dec);
   const StepStats s0 = sim.stats();
   ASSERT_GT(s0.particles, 0);
@@ -32,7 +33,7 @@ void run_and_check(const Scene& s, int steps, double mass_rtol = 8 * 2.2e-16) {
   for (int n = 0; n < steps; ++n) {
     sim.step(sim.stable_dt());
     const StepStats st = sim.stats();
-    if (!s.thin_sheets) {
+    if (!s.has("thin_sheets")) {
       ASSERT_EQ(st.particles, s0.particles) << "step " << n;
     }
     // Masses never change; the sum differs only by summation order (Kahan
@@ -42,7 +43,7 @@ void run_and_check(const Scene& s, int steps, double mass_rtol = 8 * 2.2e-16) {
     const Particles& p = sim.particles();
     for (size_t q = 0; q < p.size(); ++q) {
       const Vec3& x = p.position[q];
-      bad += sim.solids().distance(x) < 0 || x.x < 0 || x.y < 0 || x.z < 0 || x.x >= L.x || x.y >= L.y || x.z >= L.z;
+      bad += sim.state().solids.distance(x) < 0 || x.x < 0 || x.y < 0 || x.z < 0 || x.x >= L.x || x.y >= L.y || x.z >= L.z;
       foreign += dec.owner_of_cell(dec.cell_of(x)) != dec.rank();
       nonfinite += !std::isfinite(p.velocity[q].x + p.velocity[q].y + p.velocity[q].z);
     }
@@ -95,9 +96,9 @@ TEST(MovingSolids, ThinFastPaddleLeaksNothing) {
                            "[[solid.box]]\nmin = [0.2, 0.0, " + std::to_string(0.5 - dx) + "]\nmax = [0.8, 0.6, " +
                                std::to_string(0.5 + dx) + "]\nangular_velocity = [0.0, " + std::to_string(w) +
                                ", 0.0]\npivot = [0.5, 0.3, 0.5]\n"));
-  Decomposition dec(PETSC_COMM_WORLD, s.grid, required_halo(s));
+  Decomposition dec(s.grid, Registry::standard().halo(s));
   Simulation sim(s, dec);
-  SolidGeometry paddle(s);
+  SolidGeometry paddle(s.solids, s.grid, s.has("moving_solids"));
   auto side = [&](const Vec3& x, double t) {  // -1/+1 beside the blade, 0 elsewhere
     const Vec3 b = body_frame(x, pivot, omega, t);
     const bool blade = std::abs(b.x - 0.5) < 0.3 - 2 * dx && b.y < 0.55 && std::abs(b.z - 0.5) < 3 * dx;

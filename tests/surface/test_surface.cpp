@@ -3,6 +3,7 @@
 // watertight union of the pieces on any number of ranks (open only on domain
 // walls), and a one-layer sheet without holes with anisotropic kernels.
 #include <gtest/gtest.h>
+#include <petscsys.h>
 #include <vtkCellArray.h>
 #include <vtkIdList.h>
 #include <vtkPolyData.h>
@@ -18,8 +19,8 @@
 #include "src/sim/simulation.hpp"
 #include "src/surface/surface.hpp"
 #include "tests/common/test_scene.hpp"
+#include "tests/common/namespaces.hpp"
 
-using namespace ghostflip;
 
 namespace {
 
@@ -122,10 +123,10 @@ Scene ball_scene(const std::string& top = "effects = [\"surface\"]") {
 
 TEST(Surface, SphereVolumeAndAreaWithinTwoPercent) {
   const Scene scene = ball_scene();
-  Decomposition dec(PETSC_COMM_WORLD, scene.grid, required_halo(scene));
+  Decomposition dec(scene.grid, Registry::standard().halo(scene));
   Simulation sim(scene, dec);
-  sim.reconstruct_surface();
-  const SurfaceMeasures& m = sim.surface()->measures();
+  sim.frame();
+  const SurfaceMeasures& m = sim.find<SurfaceStage>()->measures();
   const double R = 0.25, V = 4.0 / 3.0 * kPi * R * R * R, A = 4 * kPi * R * R;
   // The requirement: 2% at the default resolution (factor 2, 16 surface
   // cells per radius). Measured: volume +0.45%, area +1.6% (marching-cubes
@@ -138,10 +139,10 @@ TEST(Surface, SphereVolumeAndAreaWithinTwoPercent) {
 
 TEST(Surface, PiecesFormAClosedSurfaceAcrossSubdomainCorners) {
   const Scene scene = ball_scene();
-  Decomposition dec(PETSC_COMM_WORLD, scene.grid, required_halo(scene));
+  Decomposition dec(scene.grid, Registry::standard().halo(scene));
   Simulation sim(scene, dec);
-  sim.reconstruct_surface();
-  const GlobalMesh g = gather_mesh(sim.surface()->mesh(), dec);
+  sim.frame();
+  const GlobalMesh g = gather_mesh(sim.find<SurfaceStage>()->mesh(), dec);
   ASSERT_GT(g.triangles.size(), 1000u);
   // Away from the walls the union is closed: every edge has two triangles,
   // one connected sphere (chi = 2).
@@ -156,10 +157,10 @@ TEST(Surface, OpenOnlyOnDomainWalls) {
   // closed by the wall patches is the block's.
   const Scene scene =
       test::scene_from_text(test::box_scene_text("corner", 32, "[0.375, 0.5, 1.0]", "effects = [\"surface\"]"));
-  Decomposition dec(PETSC_COMM_WORLD, scene.grid, required_halo(scene));
+  Decomposition dec(scene.grid, Registry::standard().halo(scene));
   Simulation sim(scene, dec);
-  sim.reconstruct_surface();
-  const GlobalMesh g = gather_mesh(sim.surface()->mesh(), dec);
+  sim.frame();
+  const GlobalMesh g = gather_mesh(sim.find<SurfaceStage>()->mesh(), dec);
   const auto boundary = g.boundary_edges();
   EXPECT_GT(boundary.size(), 0u);
   long long off_wall = 0;
@@ -170,7 +171,7 @@ TEST(Surface, OpenOnlyOnDomainWalls) {
     off_wall += !shared_wall;
   }
   EXPECT_EQ(off_wall, 0);
-  const SurfaceMeasures& m = sim.surface()->measures();
+  const SurfaceMeasures& m = sim.find<SurfaceStage>()->measures();
   // 2%: the same accuracy as the sphere's (flat faces; the rounded free edge
   // loses a little).
   EXPECT_NEAR(m.volume / (0.375 * 0.5 * 1.0), 1.0, 0.02);
@@ -214,16 +215,17 @@ TEST(Surface, OneLayerSheetHasNoHolesWithAnisotropicKernels) {
   const Scene scene = test::scene_from_text(test::box_scene_text("sheet", 32, "[0.05, 0.05, 0.05]",
                                                                  "effects = [\"thin_sheets\", \"surface\"]",
                                                                  "[surface]\nanisotropic = true\n"));
-  Decomposition dec(PETSC_COMM_WORLD, scene.grid, required_halo(scene));
-  const double d0 = scene.d0(), m0 = scene.density * d0 * d0 * d0;
+  Decomposition dec(scene.grid, Registry::standard().halo(scene));
+  const double d0 = scene.constants.d0, m0 = scene.constants.m0();
   const int n = 16;  // 16 x 16 particles over 32 d0 = 0.5 m
   Particles p = sheet(dec, n, d0, 2.0, 0.25, m0);
-  SheetStage sheets(scene, dec, p);
-  const long cov = static_cast<long>(sheets.keep_covariance(p));
-  sheets.run(p, true);
+  SheetStage sheets = test::sheet_stage(scene, dec, p);
+  const SurfaceParams& params = scene.params<SurfaceParams>("surface");
+  SurfaceStage aniso(params, scene.constants, dec, p);  // adds the covariance attributes
+  sheets.find_covariance(p);
+  sheets.pass(p, true);
   EXPECT_EQ(dec.sum(static_cast<long long>(p.size())), static_cast<long long>(n) * n)
       << "the sheet stage inserted or removed";
-  SurfaceStage aniso(scene, dec, cov);
   aniso.reconstruct(p);
   const GlobalMesh g = gather_mesh(aniso.mesh(), dec);
   ASSERT_GT(g.triangles.size(), 100u);
@@ -233,7 +235,9 @@ TEST(Surface, OneLayerSheetHasNoHolesWithAnisotropicKernels) {
 
   // The isotropic kernels on the same particles tear the sheet: the test
   // case needs the anisotropic option (76 holes measured).
-  SurfaceStage iso(scene, dec, -1);
+  SurfaceParams iso_params = params;
+  iso_params.anisotropic = false;
+  SurfaceStage iso(iso_params, scene.constants, dec, p);
   iso.reconstruct(p);
   const GlobalMesh gi = gather_mesh(iso.mesh(), dec);
   EXPECT_GT(gi.holes(), 0);

@@ -1,12 +1,13 @@
 // P2G then G2P: a uniform velocity comes back exactly (both kernels), an affine
 // one exactly in the interior with the trilinear kernel on a regular seed.
 #include <gtest/gtest.h>
+#include <petscsys.h>
 
 #include <cmath>
 
 #include "src/transfer/transfer.hpp"
+#include "tests/common/namespaces.hpp"
 
-using namespace ghostflip;
 
 namespace {
 GridGeometry geometry() {
@@ -40,7 +41,7 @@ Vec3 affine(const Vec3& x) {
 double max_error(const Decomposition& dec, Particles& p, const P2GKernel& k, Vec3 (*field)(const Vec3&),
                  int margin_cells) {
   for (size_t n = 0; n < p.size(); ++n) p.velocity[n] = field(p.position[n]);
-  MacField u = MacField::make(dec), w = MacField::make(dec), zero = MacField::make(dec, 0.0);
+  MacField u = dec.make_mac(), w = dec.make_mac(), zero = dec.make_mac(0.0);
   particles_to_grid(p, p.mass, k, dec, u, w);
   extrapolate(u, dec.halo(), dec);
   Particles q = p;
@@ -66,7 +67,7 @@ Vec3 uniform(const Vec3&) {
 constexpr double kRoundoff = 5e-14;
 
 TEST(Transfer, UniformVelocityTrilinearExact) {
-  Decomposition dec(PETSC_COMM_WORLD, geometry(), 3);
+  Decomposition dec(geometry(), 3);
   Particles p = seed(dec, 0.3);
   const double err = max_error(dec, p, P2GKernel{}, uniform, 0);
   int rank = 0;
@@ -76,14 +77,14 @@ TEST(Transfer, UniformVelocityTrilinearExact) {
 }
 
 TEST(Transfer, UniformVelocitySharpExact) {
-  Decomposition dec(PETSC_COMM_WORLD, geometry(), 3);
+  Decomposition dec(geometry(), 3);
   Particles p = seed(dec, 0.3);
   P2GKernel k{Kernel::Sharp, 1.0 * dec.geometry().dx / 2, 0.1};
   EXPECT_LT(max_error(dec, p, k, uniform, 0), kRoundoff);
 }
 
 TEST(Transfer, AffineVelocityTrilinearInterior) {
-  Decomposition dec(PETSC_COMM_WORLD, geometry(), 3);
+  Decomposition dec(geometry(), 3);
   Particles p = seed(dec, 0.0, 0.0);
   // Two cells from the walls every face a particle samples has its full,
   // symmetric set of contributing particles, so the weighted mean position

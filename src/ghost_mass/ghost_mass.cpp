@@ -1,14 +1,18 @@
-#include "src/sheets/ghost_mass.hpp"
+#include "src/ghost_mass/ghost_mass.hpp"
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 
 #include "src/core/compensated_sum.hpp"
-#include "src/core/events.hpp"
 #include "src/core/simd.hpp"
 #include "src/particles/neighbour_grid.hpp"
 
-namespace ghostflip {
+namespace ghostflip::ghost_mass {
+
+using core::Vec3;
+using particles::NeighbourGrid;
+
 namespace {
 
 /// Eq. 15 at one particle (xa, ya, za) over the n points X, Y, Z (itself
@@ -29,17 +33,16 @@ GF_CLONES long long ghost_sum(const double* X, const double* Y, const double* Z,
 
 }  // namespace
 
-GhostMass::GhostMass(const Scene& scene, const Decomposition& dec, Particles& p)
-    : dec_(dec), radius_(scene.sharp_radius * scene.d0()) {
-  slot_ = p.add_attribute("ghost_mass");
-  std::copy(p.mass.begin(), p.mass.end(), p.attribute(slot_).begin());
-  CompensatedSum local;
+GhostMass::GhostMass(double radius, const Decomposition& dec, Particles& p) : dec_(dec), radius_(radius) {
+  attribute_ = p.add("ghost_mass");
+  std::copy(p.mass.begin(), p.mass.end(), p[attribute_].begin());
+  core::CompensatedSum local;
   for (double m : p.mass) local.add(m);
   sigma_target_ = dec.sum(local.value());  // Eq. 16
 }
 
-double GhostMass::run(Particles& p) {
-  Phase ph(Events::get().ghost_mass);
+double GhostMass::pass(Particles& p) {
+  core::Phase ph(event_);
   // Eq. 15: rho_G = sum_j W_smooth(p_j - p_i, alpha5 d0), no masses, halo
   // particles included. Each term is summed in fixed point (multiples of
   // 2^-50; at most a few dozen terms in [0, 1]), so rho_G has the same bits
@@ -102,7 +105,7 @@ double GhostMass::run(Particles& p) {
   dec_.sum(words, 2);
   const double total = std::ldexp(static_cast<double>(words[0]), low) + static_cast<double>(words[1]);
   // Eq. 19: m_G = rho_G,scale / sum * sigma_target.
-  auto& mg = p.attribute(slot_);
+  auto& mg = p[attribute_];
   for (size_t i = 0; i < p.size(); ++i)
     mg[i] = total > 0 ? static_cast<double>(scaled[i]) / total * sigma_target_ : 0.0;
   return rho_max;
@@ -111,9 +114,9 @@ double GhostMass::run(Particles& p) {
 GhostReport GhostMass::report(const Particles& p) const {
   // Compensated local sum: the reported sum checks Eq. 19's normalisation,
   // so its own round-off must stay far below that of m_G.
-  CompensatedSum sum;
+  core::CompensatedSum sum;
   double lo = 1e300, hi = 0;
-  for (double m : p.attribute(slot_)) {
+  for (double m : p[attribute_]) {
     sum.add(m);
     lo = std::min(lo, m);
     hi = std::max(hi, m);
@@ -121,4 +124,19 @@ GhostReport GhostMass::report(const Particles& p) const {
   return {dec_.sum(sum.value()), dec_.min(lo), dec_.max(hi)};
 }
 
-}  // namespace ghostflip
+std::string GhostMass::describe() const {
+  char b[128];
+  std::snprintf(b, sizeof b, "ghost mass (alpha5 d0 %g m, sigma_target %.9g kg)", radius_, sigma_target_);
+  return b;
+}
+
+std::vector<stage::Column> GhostMass::columns() const {
+  return {{"ghost_mass_sum"}, {"ghost_mass_min"}, {"ghost_mass_max"}};
+}
+
+std::vector<double> GhostMass::values(const stage::FluidState& s) {
+  const GhostReport g = report(s.particles);
+  return {g.sum, g.min, g.max};
+}
+
+}  // namespace ghostflip::ghost_mass

@@ -3,7 +3,11 @@
 // interface distance min(|x - x_air| - r) that places the free surface.
 #include "decomposition/decomposition.hpp"
 
-namespace ghostflip {
+namespace ghostflip::flip {
+
+using decomposition::Decomposition;
+using grid::Field;
+using particles::Particles;
 
 /// The liquid region and the air-side interface distance, per owned cell:
 /// a cell holding a particle is liquid (phi = -dx/2); an air cell gets the
@@ -12,4 +16,4 @@ namespace ghostflip {
 /// must cover one cell around the owned region. Halos filled. Collective.
 void liquid_distance(const Particles& own, const Particles& halo, double radius, const Decomposition& dec, Field& phi);
 
-}  // namespace ghostflip
+}  // namespace ghostflip::flip

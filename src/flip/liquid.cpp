@@ -1,9 +1,15 @@
-#include "src/grid/liquid.hpp"
+#include "src/flip/liquid.hpp"
 
 #include <algorithm>
 #include <cmath>
 
-namespace ghostflip {
+namespace ghostflip::flip {
+
+using core::Box3i;
+using core::floor_int;
+using core::Vec3;
+using grid::for_each;
+using grid::Stagger;
 
 void liquid_distance(const Particles& own, const Particles& halo, double radius, const Decomposition& dec, Field& phi) {
   const double dx = dec.geometry().dx;
@@ -73,4 +79,4 @@ void liquid_distance(const Particles& own, const Particles& halo, double radius,
   dec.fill_halo(phi);
 }
 
-}  // namespace ghostflip
+}  // namespace ghostflip::flip

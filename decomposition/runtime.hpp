@@ -1,0 +1,31 @@
+#pragma once
+// The parallel runtime of a process: PETSc (and MPI) initialised for its
+// lifetime, the world rank, and the one way to stop every rank at once.
+#include <string>
+
+namespace ghostflip::decomposition {
+
+class Runtime {
+ public:
+  /// Collective: initialises PETSc with these arguments (PETSc options);
+  /// throws std::runtime_error when it cannot.
+  Runtime(int& argc, char**& argv);
+  /// Collective: finalises PETSc.
+  ~Runtime();
+  Runtime(const Runtime&) = delete;
+  Runtime& operator=(const Runtime&) = delete;
+
+  int rank() const { return rank_; }
+  int size() const { return size_; }
+  /// Stops every rank with this status (MPI_Abort): for a failure on one
+  /// rank that the others cannot know of.
+  [[noreturn]] static void abort(int status);
+  /// Before initialisation (help, argument errors): whether this process is
+  /// the first rank under mpirun, so that one copy of a message is printed.
+  static bool first_process();
+
+ private:
+  int rank_ = 0, size_ = 1;
+};
+
+}  // namespace ghostflip::decomposition

@@ -1,0 +1,27 @@
+#pragma once
+// The ghostflip program: arguments, the frame loop and the exit status.
+#include <string>
+#include <vector>
+
+namespace ghostflip::app {
+
+/// The command line split into its parts (before PETSc sees it).
+struct Args {
+  std::string scene, error;
+  std::vector<std::string> overrides;  ///< key=value scene overrides
+  std::vector<char*> petsc;            ///< argv[0] + PETSc options, null-terminated
+  bool help = false, help_scene = false;
+};
+Args split_args(int argc, char** argv);
+
+/// Text of --help.
+extern const char* const kUsage;
+/// Text of --help-scene (every scene key, from the loader's own code).
+std::string scene_help();
+
+/// Loads the scene, seeds, runs every frame and writes the output; prints the
+/// start lines and a progress line per frame on rank 0. Collective. Throws
+/// core::InputError (exit 2), core::SolverDiverged (exit 3).
+void run(const Args& args, int rank);
+
+}  // namespace ghostflip::app

@@ -1,0 +1,26 @@
+#pragma once
+// The two failures a run reports by its exit status (docs/scenes.md): bad
+// input (2) and a solve that did not converge (3). Every other exception is a
+// bug or a system failure (1).
+#include <stdexcept>
+#include <string>
+
+namespace ghostflip::core {
+
+/// Bad input - a scene file, an override or an option: the message names the
+/// file (or option), the key and what is expected. Exit status 2, and nothing
+/// is written.
+class InputError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+/// A linear solve that did not converge: the run stops with exit status 3;
+/// the frames written so far are intact.
+class SolverDiverged : public std::runtime_error {
+ public:
+  SolverDiverged(const std::string& what, int its, int why) : std::runtime_error(what), iterations(its), reason(why) {}
+  int iterations, reason;
+};
+
+}  // namespace ghostflip::core

@@ -1,0 +1,26 @@
+#include "src/flip/params.hpp"
+
+namespace ghostflip::flip {
+
+FlipParams parse_flip(const config::Table& root) {
+  FlipParams p;
+  const auto t = root.table("flip", "the FLIP core: transfers, seeding, free surface");
+  if (!t) return p;
+  p.flip_ratio = t->number("flip_ratio", p.flip_ratio, {0, 1}, "FLIP/PIC blend of G2P");
+  const std::string k =
+      t->string("kernel", "trilinear", "P2G kernel (\"sharp\": the paper's W_sharp, Eq. 12)", {"trilinear", "sharp"});
+  p.kernel = k == "sharp" ? transfer::Kernel::Sharp : transfer::Kernel::Trilinear;
+  p.sharp_radius = t->number("sharp_radius", p.sharp_radius, config::positive(4),
+                             "alpha5: W_sharp and ghost density radius, units of d0");
+  p.sharp_clamp = t->number("sharp_clamp", p.sharp_clamp, config::positive(1),
+                            "W_sharp is evaluated at |r| >= sharp_clamp * h");
+  p.particles_per_axis =
+      static_cast<int>(t->integer("particles_per_cell", p.particles_per_axis, 1, 4, "particles per cell and axis"));
+  p.jitter = t->number("jitter", p.jitter, {0, 0.5}, "seed jitter, fraction of d0");
+  p.seed = t->integer("seed", p.seed, 0, 1LL << 62, "seed of the jitter");
+  p.particle_radius =
+      t->number("particle_radius", p.particle_radius, {0, 4}, "r of the free-surface distance, units of d0");
+  return p;
+}
+
+}  // namespace ghostflip::flip

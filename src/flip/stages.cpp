@@ -1,0 +1,169 @@
+#include "src/flip/stages.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+
+#include "src/flip/liquid.hpp"
+
+namespace ghostflip::flip {
+
+using core::Box3i;
+using core::Index3;
+using core::Phase;
+using core::Vec3;
+using grid::Field;
+using grid::for_each;
+using grid::Stagger;
+
+LiquidStage::LiquidStage(double radius, bool write_liquid) : radius_(radius), write_liquid_(write_liquid) {}
+
+void LiquidStage::run(FluidState& s) {
+  particles::Particles halo;
+  {
+    Phase ph(halo_);
+    halo = s.dec.gather_halo_particles(s.particles, s.constants.grid.dx);
+  }
+  Phase ph(liquid_);
+  liquid_distance(s.particles, halo, radius_, s.dec, s.phi);
+}
+
+std::vector<stage::GridOutput> LiquidStage::grid_outputs(const FluidState& s) const {
+  if (!write_liquid_) return {};
+  auto o = stage::GridOutput::named("grid", "grid", "liquid");
+  o.type = stage::GridOutput::Type::UInt8;
+  o.cells = s.constants.grid.cells;
+  o.spacing = s.constants.grid.dx;
+  o.owned = s.dec.owned(Stagger::Cell);
+  o.values.reserve(static_cast<size_t>(o.owned.volume()));
+  for_each(o.owned, [&](int i, int j, int k) { o.values.push_back(s.phi(i, j, k) < 0 ? 1.0 : 0.0); });
+  return {o};
+}
+
+ToGridStage::ToGridStage(const transfer::P2GKernel& kernel, double alpha5, int layers)
+    : kernel_(kernel), alpha5_(alpha5), layers_(layers) {}
+
+std::string ToGridStage::describe() const {
+  char b[128];
+  std::snprintf(b, sizeof b, "P2G (%s, alpha5 %g, mass %s), extrapolate",
+                kernel_.kind == transfer::Kernel::Sharp ? "sharp" : "trilinear", alpha5_, ghost_ ? "m_G" : "m");
+  return b;
+}
+
+void ToGridStage::run(FluidState& s) {
+  {
+    Phase ph(p2g_);
+    // Eq. 10 with the transfer mass; u_old holds the summed weights meanwhile.
+    transfer::particles_to_grid(s.particles, s.transfer_masses(), kernel_, s.dec, s.u, s.u_old);
+  }
+  Phase ph(extrapolate_);
+  transfer::extrapolate(s.u, layers_, s.dec);
+  for (int a = 0; a < 3; ++a) std::copy(s.u[a].data(), s.u[a].data() + s.u[a].size(), s.u_old[a].data());
+}
+
+void ForcesStage::run(FluidState& s) {
+  Phase ph(forces_);
+  for (int a = 0; a < 3; ++a) {
+    const double g = s.constants.gravity[a] * s.dt;
+    if (g == 0) continue;
+    double* u = s.u[a].data();
+    for (size_t n = 0; n < s.u[a].size(); ++n) u[n] += g;
+  }
+}
+
+std::string ToParticlesStage::describe() const {
+  char b[64];
+  std::snprintf(b, sizeof b, "G2P (flip %g)", flip_);
+  return b;
+}
+
+void ToParticlesStage::run(FluidState& s) {
+  Phase ph(g2p_);
+  transfer::grid_to_particles(s.particles, s.u, s.u_old, flip_, s.constants.grid.dx);
+}
+
+void AdvectionStage::run(FluidState& s) {
+  Phase ph(advect_);
+  // Particles end outside the solids where those are at the end of the
+  // substep. The time step keeps a solid's motion below one cell per
+  // substep (MovingSolidsStage::max_dt), so a particle the solid sweeps over
+  // is within half of a two-cell wall of the side it came from, and is
+  // pushed out there: no particle tunnels through a moving wall.
+  if (s.solids.moving()) s.solids.set_time(s.time + s.dt);
+  const double dt = s.dt, inv_dx = 1.0 / s.constants.grid.dx, margin = 1e-3 * s.constants.grid.dx;
+  particles::Particles& p = s.particles;
+  for (size_t n = 0; n < p.size(); ++n) {
+    const Vec3 x0 = p.position[n];
+    // RK2 (midpoint) through the grid velocity.
+    const Vec3 xm = x0 + (0.5 * dt) * interpolate(s.u, x0, inv_dx);
+    Vec3 x1 = x0 + dt * interpolate(s.u, xm, inv_dx);
+    // Never end inside a solid or outside the domain: else the last valid
+    // position (out of where a moving solid has gone, along its path).
+    if (!s.solids.project_out_moving(x1, x0, s.time, margin)) {
+      x1 = x0;
+      s.solids.project_out_moving(x1, x0, s.time, margin);
+    }
+    p.position[n] = x1;
+  }
+}
+
+namespace {
+/// Counting sort by owned cell (x fastest). Ties keep their order, so the
+/// sort is stable.
+void sort_by_cell(particles::Particles& p, const Decomposition& dec) {
+  const Box3i own = dec.owned(Stagger::Cell);
+  const size_t np = p.size();
+  auto key = [&](size_t i) {
+    Index3 c = dec.cell_of(p.position[i]);
+    for (int a = 0; a < 3; ++a) c[a] = std::clamp(c[a], own.lo[a], own.hi[a] - 1);
+    return (c[0] - own.lo[0]) + own.extent(0) * ((c[1] - own.lo[1]) + own.extent(1) * (c[2] - own.lo[2]));
+  };
+  std::vector<unsigned> start(static_cast<size_t>(own.volume()) + 1, 0);
+  for (size_t i = 0; i < np; ++i) ++start[key(i) + 1];
+  for (size_t c = 1; c < start.size(); ++c) start[c] += start[c - 1];
+  std::vector<unsigned> order(np);
+  for (size_t i = 0; i < np; ++i) order[start[key(i)]++] = static_cast<unsigned>(i);
+  p.permute(order);
+}
+}  // namespace
+
+void MigrationStage::run(FluidState& s) {
+  Phase ph(migrate_);
+  s.dec.migrate(s.particles);
+  sort_by_cell(s.particles, s.dec);
+}
+
+MovingSolidsStage::MovingSolidsStage(FluidState& s, double cfl) : cfl_(cfl) { s.u_solid = s.dec.make_mac(); }
+
+double MovingSolidsStage::max_dt(const FluidState& s) const {
+  const double speed = s.solids.max_speed();
+  return speed > 0 ? std::min(cfl_, 1.0) * s.constants.grid.dx / speed : std::numeric_limits<double>::infinity();
+}
+
+void MovingSolidsStage::run(FluidState& s) {
+  // The geometry at the start of the substep: face weights and the solid's
+  // velocity on every face (its normal component), the boundary condition
+  // u . n = u_solid . n of the projection. The container walls stay at rest.
+  Phase ph(solids_);
+  s.solids.set_time(s.time);
+  s.weights = solids::compute_face_weights(s.solids, s.dec);
+  const double dx = s.constants.grid.dx;
+  const Index3& n = s.constants.grid.cells;
+  for (int a = 0; a < 3; ++a) {
+    Field& us = s.u_solid[a];
+    for_each(us.ghosted(), [&](int i, int j, int k) {
+      const Index3 idx{i, j, k};
+      // Only the closed part of a face carries the solid's velocity (the
+      // projection weighs it by 1 - w): open faces and the walls keep 0.
+      if (idx[a] <= 0 || idx[a] >= n[a] || s.weights(a, i, j, k) >= 1) {
+        us(i, j, k) = 0;
+        return;
+      }
+      Vec3 x{(i + 0.5) * dx, (j + 0.5) * dx, (k + 0.5) * dx};
+      x[a] -= 0.5 * dx;  // the face centre
+      us(i, j, k) = s.solids.velocity(x)[a];
+    });
+  }
+}
+
+}  // namespace ghostflip::flip

@@ -1,0 +1,122 @@
+#pragma once
+// The FLIP core's stages, in the order a substep runs them (paper section 3,
+// step 6 and the transfer around it): the liquid region, P2G, gravity, (the
+// projection: pressure/projection.hpp), G2P, advection, migration; and the
+// effect moving_solids, which places the solids at the start of a substep.
+#include <string>
+
+#include "src/core/log.hpp"
+#include "src/flip/params.hpp"
+#include "src/stage/stage.hpp"
+
+namespace ghostflip::flip {
+
+using stage::FluidState;
+
+/// gfHaloParticles, gfLiquid: copies of the neighbours' particles within one
+/// cell, then the liquid cells and the air cells' interface distance
+/// d = min (|x - x_air| - r) (liquid.hpp). Writes the grid field liquid when
+/// asked (output.grid).
+class LiquidStage : public stage::Stage {
+ public:
+  /// radius: r (m); write_liquid: the 0/1 liquid cells go into the frames.
+  LiquidStage(double radius, bool write_liquid);
+  std::string name() const override { return "liquid"; }
+  std::string describe() const override { return "halo particles, liquid distance"; }
+  void run(FluidState& s) override;
+  std::vector<stage::GridOutput> grid_outputs(const FluidState& s) const override;
+
+ private:
+  double radius_;
+  bool write_liquid_;
+  core::Event halo_{"gfHaloParticles"}, liquid_{"gfLiquid"};
+};
+
+/// gfP2G, gfExtrapolate: P2G (Eq. 10) with the transfer mass (m_G with the
+/// ghost-mass stage), values extended `layers` faces into the air, then kept
+/// as u_old, FLIP's reference.
+class ToGridStage : public stage::Stage {
+ public:
+  ToGridStage(const transfer::P2GKernel& kernel, double alpha5, int layers);
+  std::string name() const override { return "p2g"; }
+  std::string describe() const override;
+  void connect(FluidState& s) override { ghost_ = static_cast<bool>(s.transfer_mass); }
+  void run(FluidState& s) override;
+
+ private:
+  transfer::P2GKernel kernel_;
+  double alpha5_;
+  int layers_;
+  bool ghost_ = false;
+  core::Event p2g_{"gfP2G"}, extrapolate_{"gfExtrapolate"};
+};
+
+/// gfForces: gravity, u += g dt on every face.
+class ForcesStage : public stage::Stage {
+ public:
+  std::string name() const override { return "forces"; }
+  std::string describe() const override { return "gravity"; }
+  void run(FluidState& s) override;
+
+ private:
+  core::Event forces_{"gfForces"};
+};
+
+/// gfG2P: v = flip (v + u - u_old) + (1 - flip) u, trilinear.
+class ToParticlesStage : public stage::Stage {
+ public:
+  explicit ToParticlesStage(double flip_ratio) : flip_(flip_ratio) {}
+  std::string name() const override { return "g2p"; }
+  std::string describe() const override;
+  void run(FluidState& s) override;
+
+ private:
+  double flip_;
+  core::Event g2p_{"gfG2P"};
+};
+
+/// gfAdvect: RK2 (midpoint) through the grid velocity; a particle that ends
+/// in a solid or outside the domain is pushed out (from a moving solid back
+/// along its path in the solid's frame), else kept where it was.
+class AdvectionStage : public stage::Stage {
+ public:
+  std::string name() const override { return "advection"; }
+  std::string describe() const override { return "RK2 advect"; }
+  void run(FluidState& s) override;
+
+ private:
+  core::Event advect_{"gfAdvect"};
+};
+
+/// gfMigrate: particles to the rank owning their cell, then a stable
+/// counting sort by cell, so that P2G and G2P walk memory in grid order.
+class MigrationStage : public stage::Stage {
+ public:
+  std::string name() const override { return "migration"; }
+  std::string describe() const override { return "migrate"; }
+  void run(FluidState& s) override;
+
+ private:
+  core::Event migrate_{"gfMigrate"};
+};
+
+/// gfSolids, effect moving_solids: the solids placed at the substep's start,
+/// the face weights from their distance at every grid node, and the solids'
+/// velocity on the closed part of every face (u . n = u_solid . n in the
+/// projection). Allocates the solid face velocities.
+class MovingSolidsStage : public stage::Stage {
+ public:
+  /// cfl: a solid moves at most min(cfl, 1) cells per substep (max_dt), so a
+  /// particle it sweeps over is pushed back to the side it came from.
+  MovingSolidsStage(FluidState& s, double cfl);
+  std::string name() const override { return "moving_solids"; }
+  std::string describe() const override { return "moving solids"; }
+  void run(FluidState& s) override;
+  double max_dt(const FluidState& s) const override;
+
+ private:
+  double cfl_;
+  core::Event solids_{"gfSolids"};
+};
+
+}  // namespace ghostflip::flip

@@ -1,0 +1,63 @@
+#pragma once
+// Ghost density and ghost mass (paper section 3.2, Eq. 15-19): after the sheet
+// stage has inserted particles, the mass that P2G (Eq. 10) and the density
+// (Eq. 11) use is redistributed by how densely the particles lie, so that
+// particles in sheets stop carrying near-zero mass, while the total stays
+// the mass the fluid started with.
+#include <cstdint>
+#include <vector>
+
+#include "src/core/log.hpp"
+#include "src/stage/stage.hpp"
+
+namespace ghostflip::ghost_mass {
+
+using decomposition::Decomposition;
+using particles::Particles;
+
+/// Global figures of m_G (stats.csv).
+struct GhostReport {
+  double sum = 0, min = 0, max = 0;
+};
+
+/// The stage (effect ghost_mass; the scene loader requires thin_sheets).
+/// Adds the particle attribute ghost_mass (m_G) and makes it the transfer
+/// mass of P2G and of the sheet stage's density; the stored mass
+/// (Particles::mass, m0 and the sheet stage's split bookkeeping) is left
+/// alone (the registry makes it the transfer mass as it builds the stage,
+/// before any stage connects). Columns ghost_mass_sum, ghost_mass_min, ghost_mass_max. Event gfGhostMass.
+class GhostMass : public stage::Stage {
+ public:
+  /// Collective: sigma_target (Eq. 16) is the global sum of the masses now,
+  /// the seeded m0, fixed for the run. m_G starts as the mass. radius:
+  /// alpha5 d0 (m).
+  GhostMass(double radius, const Decomposition& dec, Particles& p);
+
+  std::string name() const override { return "ghost_mass"; }
+  std::string describe() const override;
+  void run(stage::FluidState& s) override { pass(s.particles); }
+  std::vector<stage::Column> columns() const override;
+  std::vector<double> values(const stage::FluidState& s) override;
+
+  /// Eq. 15-19 for all particles (inserted ones included); returns the
+  /// global max of rho_G (Eq. 17). Collective: one halo gather, one max and
+  /// one sum reduction.
+  double pass(Particles& p);
+  /// Sum, min and max of m_G over all particles. Collective.
+  GhostReport report(const Particles& p) const;
+
+  particles::Attribute attribute() const { return attribute_; }
+  double sigma_target() const { return sigma_target_; }
+  /// rho_G of each owned particle, from the last pass (tests).
+  const std::vector<double>& ghost_density() const { return rho_; }
+
+ private:
+  const Decomposition& dec_;
+  double radius_;  ///< alpha5 d0
+  double sigma_target_ = 0;
+  particles::Attribute attribute_;
+  std::vector<double> rho_;
+  core::Event event_{"gfGhostMass"};
+};
+
+}  // namespace ghostflip::ghost_mass

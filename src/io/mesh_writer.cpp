@@ -1,0 +1,112 @@
+#include "src/io/mesh_writer.hpp"
+
+#include <vtkFieldData.h>
+#include <vtkNew.h>
+#include <vtkPolyData.h>
+#include <vtkStringArray.h>
+#include <vtkXMLPolyDataWriter.h>
+
+#include <cctype>
+#include <cstdio>
+#include <filesystem>
+#include <sstream>
+#include <stdexcept>
+
+#include "src/core/log.hpp"
+#include "src/io/files.hpp"
+
+namespace fs = std::filesystem;
+
+namespace ghostflip::io {
+
+MeshWriter::MeshWriter(const std::string& folder, const std::string& series, const Decomposition& dec,
+                       const std::string& pipeline)
+    : dec_(dec),
+      folder_(folder),
+      series_(series),
+      pipeline_(pipeline),
+      event_(("gf" + std::string(1, static_cast<char>(std::toupper(series[0]))) + series.substr(1) + "Write").c_str()) {
+  // As an XML comment: "--" may not appear inside one.
+  for (size_t at = pipeline_.find("--"); at != std::string::npos; at = pipeline_.find("--")) pipeline_.replace(at, 2, "- ");
+  int ok = 1;
+  std::string err;
+  if (dec.rank() == 0) {
+    try {
+      fs::create_directories(folder_ + "/" + series_);
+      const std::string prefix = series_ + "_", pvd = series_ + ".pvd";
+      for (const auto& e : fs::directory_iterator(folder_)) {
+        const std::string n = e.path().filename().string();
+        if (n.rfind(prefix, 0) == 0 || n == pvd || n == pvd + ".tmp") fs::remove(e.path());
+      }
+      for (const auto& e : fs::directory_iterator(folder_ + "/" + series_))
+        if (e.path().filename().string().rfind(prefix, 0) == 0) fs::remove(e.path());
+    } catch (const std::exception& e) {
+      ok = 0;
+      err = e.what();
+    }
+  }
+  if (!dec.broadcast(ok))
+    throw std::runtime_error("cannot prepare the " + series_ + " output in " + folder_ + ": " + err);
+}
+
+std::string MeshWriter::piece_name(int frame, int rank) const {
+  char b[64];
+  std::snprintf(b, sizeof b, "_%05d_%d.vtp", frame, rank);
+  return series_ + "/" + series_ + b;
+}
+
+void MeshWriter::write(vtkPolyData* mesh, int frame, double t) {
+  core::Phase ph(event_);
+  // The piece with the pipeline as field data (a shallow copy: the stage's
+  // mesh stays as it is).
+  vtkNew<vtkPolyData> piece;
+  piece->ShallowCopy(mesh);
+  vtkNew<vtkFieldData> fd;
+  vtkNew<vtkStringArray> pipe;
+  pipe->SetName("pipeline");
+  pipe->InsertNextValue(pipeline_);
+  fd->AddArray(pipe);
+  piece->SetFieldData(fd);
+  vtkNew<vtkXMLPolyDataWriter> w;
+  w->SetInputData(piece);
+  w->SetFileName((folder_ + "/" + piece_name(frame, dec_.rank())).c_str());
+  w->SetDataModeToAppended();
+  w->EncodeAppendedDataOff();  // raw binary, zlib-compressed (VTK's default compressor)
+  const long long failed = dec_.sum(static_cast<long long>(w->Write() == 1 ? 0 : 1));
+  if (failed > 0)
+    throw std::runtime_error("cannot write the " + series_ + " pieces of frame " + std::to_string(frame) + " in " +
+                             folder_ + "/" + series_ + " (" + std::to_string(failed) + " ranks failed)");
+  // Every piece is complete: rank 0 writes the summary, then the series.
+  int ok = 1;
+  std::string err;
+  char base[64];
+  std::snprintf(base, sizeof base, "_%05d.pvtp", frame);
+  const std::string pvtp = series_ + base;
+  if (dec_.rank() == 0) {
+    try {
+      std::ostringstream x;
+      x << "<?xml version=\"1.0\"?>\n<!-- pipeline: " << pipeline_ << " -->\n"
+        << "<VTKFile type=\"PPolyData\" version=\"0.1\" byte_order=\"LittleEndian\">\n"
+        << "  <PPolyData GhostLevel=\"0\">\n    <PPoints>\n"
+        << "      <PDataArray type=\"Float32\" Name=\"Points\" NumberOfComponents=\"3\"/>\n    </PPoints>\n";
+      for (int r = 0; r < dec_.size(); ++r) x << "    <Piece Source=\"" << xml_escape(piece_name(frame, r)) << "\"/>\n";
+      x << "  </PPolyData>\n</VTKFile>\n";
+      write_atomically(folder_ + "/" + pvtp, x.str());
+      frames_.emplace_back(t, pvtp);
+      std::ostringstream s;
+      s.precision(17);
+      s << "<?xml version=\"1.0\"?>\n<!-- pipeline: " << pipeline_ << " -->\n"
+        << "<VTKFile type=\"Collection\" version=\"0.1\">\n  <Collection>\n";
+      for (const auto& [time, file] : frames_)
+        s << "    <DataSet timestep=\"" << time << "\" part=\"0\" file=\"" << xml_escape(file) << "\"/>\n";
+      s << "  </Collection>\n</VTKFile>\n";
+      write_atomically(folder_ + "/" + series_ + ".pvd", s.str());
+    } catch (const std::exception& e) {
+      ok = 0;
+      err = e.what();
+    }
+  }
+  if (!dec_.broadcast(ok)) throw std::runtime_error("cannot write the " + series_ + " series in " + folder_ + ": " + err);
+}
+
+}  // namespace ghostflip::io

@@ -1,0 +1,107 @@
+#include "src/io/output.hpp"
+
+#include <filesystem>
+#include <fstream>
+#include <stdexcept>
+
+namespace ghostflip::io {
+
+std::string format_seconds(double s) {
+  char b[32];
+  if (s < 120) std::snprintf(b, sizeof b, "%.0fs", s);
+  else std::snprintf(b, sizeof b, "%dm%02ds", static_cast<int>(s) / 60, static_cast<int>(s) % 60);
+  return b;
+}
+
+Output::Output(const scene::Scene& scene, const Decomposition& dec, const sim::Simulation& sim)
+    : scene_(scene), dec_(dec), stats_path_(scene.output.folder + "/stats.csv") {
+  const std::string pipeline = sim.pipeline();
+  header_ = "frame,time,substeps,particles,total_mass,kinetic_energy,com_x,com_y,com_z,max_speed,wall_seconds";
+  for (const auto& st : sim.stages())
+    for (const stage::Column& c : st->columns()) header_ += "," + c.name;
+  if (scene.output.frames) {
+    frames_ = std::make_unique<FrameWriter>(scene, dec, pipeline);  // creates the folder
+    for (const auto& st : sim.stages())
+      for (const stage::MeshOutput& m : st->meshes())
+        meshes_.push_back(std::make_unique<MeshWriter>(scene.output.folder, m.series, dec, pipeline));
+  }
+  int ok = 1;
+  std::string err;
+  if (dec.rank() == 0) {
+    try {
+      std::filesystem::create_directories(scene.output.folder);
+      std::ofstream csv(stats_path_);
+      csv << "# " << scene.name << ": pipeline: " << pipeline << "\n" << header_ << "\n";
+      if (!csv) throw std::runtime_error("cannot write " + stats_path_);
+    } catch (const std::exception& e) {
+      ok = 0;
+      err = e.what();
+    }
+  }
+  if (!dec.broadcast(ok)) throw std::runtime_error("cannot prepare the output folder " + scene.output.folder + ": " + err);
+}
+
+void Output::frame(sim::Simulation& sim, int frame, int frames, long long substeps, double wall, double elapsed) {
+  if (frames_) {
+    // The per-frame stages first: the surface's level set may go into the HDF5 file.
+    sim.frame();
+    const double t = sim.time();
+    frames_->write(sim, frame, t);
+    size_t m = 0;
+    for (const auto& st : sim.stages())
+      for (const stage::MeshOutput& mesh : st->meshes()) meshes_[m++]->write(mesh.piece, frame, t);
+  }
+  const sim::StepStats st = sim.stats();
+  std::vector<std::vector<double>> values;
+  for (const auto& s : sim.stages()) values.push_back(s->values(sim.state()));
+  if (dec_.rank() != 0) return;
+  char b[512];
+  std::snprintf(b, sizeof b, "%d,%.9g,%lld,%lld,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.4g", frame, sim.time(), substeps,
+                st.particles, st.total_mass, st.kinetic_energy, st.com.x, st.com.y, st.com.z, st.max_speed, wall);
+  std::string row = b;
+  for (const auto& v : values)
+    for (const double x : v) {
+      std::snprintf(b, sizeof b, ",%.17g", x);
+      row += b;
+    }
+  std::ofstream f(stats_path_, std::ios::app);
+  f << row << "\n";
+  f.flush();
+  if (!f) throw std::runtime_error("cannot write " + stats_path_);
+  if (frame > 0) progress(sim, st, values, frame, frames, substeps, wall, elapsed);
+}
+
+void Output::progress(const sim::Simulation& sim, const sim::StepStats& st,
+                      const std::vector<std::vector<double>>& values, int frame, int frames, long long substeps,
+                      double wall, double elapsed) const {
+  // The frame's line, with the stages' headline columns, then one line per
+  // stage that labels other columns.
+  char b[512];
+  std::snprintf(b, sizeof b,
+                "frame %4d/%d  t=%.4f  substeps=%lld  particles=%lld  mass=%.9g  KE=%.5g  com=(%.4f,%.4f,%.4f)  "
+                "max_speed=%.4g",
+                frame, frames, sim.time(), substeps, st.particles, st.total_mass, st.kinetic_energy, st.com.x, st.com.y,
+                st.com.z, st.max_speed);
+  std::string line = b, stage_lines;
+  for (size_t n = 0; n < sim.stages().size(); ++n) {
+    const stage::Stage& s = *sim.stages()[n];
+    if (s.when() == stage::Stage::When::Frame && !frames_) continue;  // not run without frames
+    const std::vector<stage::Column> cols = s.columns();
+    std::string own;
+    for (size_t c = 0; c < cols.size(); ++c) {
+      if (cols[c].label.empty()) continue;
+      std::snprintf(b, sizeof b, "%s%s=%.*g%s%s", cols[c].headline ? "  " : " ", cols[c].label.c_str(), cols[c].digits,
+                    values[n][c], cols[c].unit.empty() ? "" : " ", cols[c].unit.c_str());
+      (cols[c].headline ? line : own) += b;
+    }
+    const std::string note = s.note();
+    if (!note.empty()) own += "  (" + note + ")";
+    if (!own.empty()) stage_lines += "           " + s.name() + ":" + own + "\n";
+  }
+  const double eta = elapsed / frame * (frames - frame);
+  std::snprintf(b, sizeof b, "  wall=%.2fs  ETA %s\n", wall, format_seconds(eta).c_str());
+  std::fputs((line + b + stage_lines).c_str(), stdout);
+  std::fflush(stdout);
+}
+
+}  // namespace ghostflip::io

@@ -1,0 +1,47 @@
+#pragma once
+// The one writer of a run, produced from the stages' declarations: frames
+// (HDF5 + XDMF, io/frame_writer.hpp), the stages' mesh series
+// (io/mesh_writer.hpp), stats.csv (the core columns, then every stage's in
+// pipeline order) and the progress line on standard output. A stage added to
+// the registry appears in all of them without a change here.
+#include <cstdio>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "src/io/frame_writer.hpp"
+#include "src/io/mesh_writer.hpp"
+#include "src/sim/simulation.hpp"
+
+namespace ghostflip::io {
+
+class Output {
+ public:
+  /// Collective. Prepares the output folder: stats.csv with its header (its
+  /// first line "# <name>: pipeline: ...", a comment readers skip), and the
+  /// frame and mesh writers when output.frames is on.
+  Output(const scene::Scene& scene, const Decomposition& dec, const sim::Simulation& sim);
+
+  /// Frame `frame` of `frames`: runs the per-frame stages and writes the
+  /// frame (with output.frames), appends its stats.csv row and prints its
+  /// progress line (rank 0). substeps, wall: the frame's substeps and their
+  /// wall time (s); elapsed: since the first frame (s), for the ETA. Collective.
+  void frame(sim::Simulation& sim, int frame, int frames, long long substeps, double wall, double elapsed);
+
+  /// The stats.csv header (core columns, then the stages').
+  const std::string& header() const { return header_; }
+
+ private:
+  void progress(const sim::Simulation& sim, const sim::StepStats& st, const std::vector<std::vector<double>>& values,
+                int frame, int frames, long long substeps, double wall, double elapsed) const;
+  const scene::Scene& scene_;
+  const Decomposition& dec_;
+  std::string stats_path_, header_;
+  std::unique_ptr<FrameWriter> frames_;
+  std::vector<std::unique_ptr<MeshWriter>> meshes_;  ///< one per stage mesh, in stages order
+};
+
+/// "42s" or "3m05s".
+std::string format_seconds(double s);
+
+}  // namespace ghostflip::io

@@ -1,0 +1,78 @@
+#include "src/pressure/projection.hpp"
+
+#include <limits>
+#include <string>
+
+#include "src/transfer/transfer.hpp"
+
+namespace ghostflip::pressure {
+
+using grid::for_each;
+using grid::Stagger;
+
+ProjectionStage::ProjectionStage(const Decomposition& dec, int layers, bool write_pressure, bool write_divergence)
+    : solver_(dec), layers_(layers), write_pressure_(write_pressure), write_divergence_(write_divergence) {}
+
+void ProjectionStage::run(stage::FluidState& s) {
+  try {
+    last_ = solver_.project(s.u, s.phi, s.weights, s.q, solid_velocity(s));
+  } catch (const core::SolverDiverged& e) {
+    throw core::SolverDiverged("step " + std::to_string(s.steps + 1) + " (t = " + std::to_string(s.time + s.dt) +
+                                   " s): " + e.what(),
+                               e.iterations, e.reason);
+  }
+  ++solves_;
+  iterations_ += last_.iterations;
+  core::Phase ph(extrapolate_);
+  // Faces not next to a liquid cell get values extrapolated from the liquid
+  // (every particle lies in a liquid cell, so it only samples those).
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  for (int a = 0; a < 3; ++a) {
+    Field& ua = s.u[a];
+    for_each(ua.ghosted(), [&](int i, int j, int k) {
+      if (s.weights(a, i, j, k) <= 0) return;
+      core::Index3 lo{i, j, k};
+      lo[a] -= 1;
+      const bool l = s.phi.ghosted().contains(lo[0], lo[1], lo[2]) && s.phi(lo[0], lo[1], lo[2]) < 0;
+      const bool h = s.phi.ghosted().contains(i, j, k) && s.phi(i, j, k) < 0;
+      if (!l && !h) ua(i, j, k) = nan;
+    });
+  }
+  transfer::extrapolate(s.u, layers_, s.dec);
+}
+
+std::vector<stage::Column> ProjectionStage::columns() const {
+  return {{"pressure_iterations", "its/solve", "", 3, true}};
+}
+
+std::vector<double> ProjectionStage::values(const stage::FluidState&) {
+  const double mean = solves_ ? static_cast<double>(iterations_) / static_cast<double>(solves_) : 0.0;
+  solves_ = iterations_ = 0;
+  return {mean};
+}
+
+std::vector<stage::GridOutput> ProjectionStage::grid_outputs(const stage::FluidState& s) const {
+  std::vector<stage::GridOutput> out;
+  auto cell_field = [&](const char* name, auto&& value) {
+    auto o = stage::GridOutput::named("grid", "grid", name);
+    o.cells = s.constants.grid.cells;
+    o.spacing = s.constants.grid.dx;
+    o.owned = s.dec.owned(Stagger::Cell);
+    o.values.reserve(static_cast<size_t>(o.owned.volume()));
+    for_each(o.owned, [&](int i, int j, int k) { o.values.push_back(value(i, j, k)); });
+    out.push_back(std::move(o));
+  };
+  if (write_pressure_) {
+    // p = q rho / dt of the last substep.
+    const double scale = s.dt > 0 ? s.constants.density / s.dt : 0;
+    cell_field("pressure", [&](int i, int j, int k) { return s.q(i, j, k) * scale; });
+  }
+  if (write_divergence_) {
+    Field div = s.dec.make_field(Stagger::Cell, 0.0);
+    solver_.divergence(s.u, s.phi, s.weights, div, solid_velocity(s));
+    cell_field("divergence", [&](int i, int j, int k) { return div(i, j, k); });
+  }
+  return out;
+}
+
+}  // namespace ghostflip::pressure

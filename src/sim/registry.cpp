@@ -1,0 +1,191 @@
+#include "src/sim/registry.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+
+#include "src/flip/stages.hpp"
+#include "src/ghost_mass/ghost_mass.hpp"
+#include "src/pressure/projection.hpp"
+#include "src/sheets/sheets.hpp"
+#include "src/surface/surface.hpp"
+
+namespace ghostflip::sim {
+
+namespace {
+
+/// Cells covering a length (a kernel or halo-particle radius).
+int cells(double length, const scene::Scene& s) { return static_cast<int>(std::ceil(length / s.grid.dx)); }
+
+/// Faces of extrapolation into the air: a particle moves at most cfl cells
+/// in a substep and interpolation reaches one more; the halo bounds it.
+int extrapolation_layers(const scene::Scene& s, const stage::FluidState& st) {
+  return std::min(st.dec.halo(), static_cast<int>(std::ceil(s.time.cfl)) + 2);
+}
+
+Entry core_stage(std::string name, std::function<std::unique_ptr<stage::Stage>(const scene::Scene&, stage::FluidState&)> make,
+                 std::function<int(const scene::Scene&)> halo = nullptr) {
+  Entry e;
+  e.name = std::move(name);
+  e.make = std::move(make);
+  e.halo = std::move(halo);
+  return e;
+}
+
+Entry moving_solids() {
+  Entry e;
+  e.name = "moving_solids";
+  e.effect = true;
+  e.spec = {e.name, "solids move as their velocity, angular_velocity or keyframes say", "", {},
+            [](const config::Table*, const scene::ParseContext& ctx) -> std::shared_ptr<const stage::StageParams> {
+              if (ctx.solids.moving.empty() && !ctx.root.describing())
+                ctx.root.error("effects",
+                               "effect \"moving_solids\" with no solid that moves (give a solid a velocity, an "
+                               "angular_velocity or keyframes)");
+              return nullptr;
+            }};
+  e.make = [](const scene::Scene& s, stage::FluidState& st) {
+    return std::make_unique<flip::MovingSolidsStage>(st, s.time.cfl);
+  };
+  return e;
+}
+
+Entry thin_sheets() {
+  Entry e;
+  e.name = "thin_sheets";
+  e.effect = true;
+  e.spec = {e.name, "thin-sheet preservation (paper section 3.1, Eq. 1-9, 13-14)", "sheets", {},
+            [](const config::Table* t, const scene::ParseContext&) -> std::shared_ptr<const stage::StageParams> {
+              return std::make_shared<sheets::SheetParams>(sheets::parse_sheets(t));
+            }};
+  // Its halo particles reach alpha1 d0 beyond the owned region.
+  e.halo = [](const scene::Scene& s) {
+    return cells(s.params<sheets::SheetParams>("thin_sheets").alpha1 * s.constants.d0, s);
+  };
+  e.make = [](const scene::Scene& s, stage::FluidState& st) {
+    return std::make_unique<sheets::SheetStage>(s.params<sheets::SheetParams>("thin_sheets"), s.constants, st.dec,
+                                                st.particles);
+  };
+  return e;
+}
+
+Entry ghost_mass() {
+  Entry e;
+  e.name = "ghost_mass";
+  e.effect = true;
+  e.spec = {e.name, "ghost density and ghost mass (paper section 3.2, Eq. 15-19)", "", {"thin_sheets"}, nullptr};
+  e.halo = [](const scene::Scene& s) { return cells(s.flip.sharp_radius * s.constants.d0, s); };
+  e.make = [](const scene::Scene& s, stage::FluidState& st) {
+    auto g = std::make_unique<ghost_mass::GhostMass>(s.flip.sharp_radius * s.constants.d0, st.dec, st.particles);
+    st.transfer_mass = g->attribute();  // P2G and the sheet stage's density weigh by m_G
+    return g;
+  };
+  return e;
+}
+
+Entry surface() {
+  Entry e;
+  e.name = "surface";
+  e.effect = true;
+  e.spec = {e.name, "surface level set and mesh per written frame (paper section 4, step 7)", "surface", {},
+            [](const config::Table* t, const scene::ParseContext& ctx) -> std::shared_ptr<const stage::StageParams> {
+              return std::make_shared<surface::SurfaceParams>(surface::parse_surface(t, ctx.has("thin_sheets")));
+            }};
+  // Its halo particles reach the largest (stretched) kernel radius.
+  e.halo = [](const scene::Scene& s) {
+    const auto& q = s.params<surface::SurfaceParams>("surface");
+    return cells(q.kernel_radius * (q.anisotropic ? std::sqrt(q.max_stretch) : 1.0) * s.constants.d0, s);
+  };
+  e.make = [](const scene::Scene& s, stage::FluidState& st) {
+    return std::make_unique<surface::SurfaceStage>(s.params<surface::SurfaceParams>("surface"), s.constants, st.dec,
+                                                   st.particles);
+  };
+  return e;
+}
+
+std::vector<Entry> standard_entries() {
+  std::vector<Entry> v;
+  v.push_back(moving_solids());
+  v.push_back(thin_sheets());
+  v.push_back(ghost_mass());
+  v.push_back(core_stage("liquid", [](const scene::Scene& s, stage::FluidState&) {
+    return std::make_unique<flip::LiquidStage>(s.flip.particle_radius * s.constants.d0, s.output.liquid);
+  }));
+  v.push_back(core_stage(
+      "p2g",
+      [](const scene::Scene& s, stage::FluidState& st) {
+        const transfer::P2GKernel k{s.flip.kernel, s.flip.sharp_radius * s.constants.d0, s.flip.sharp_clamp};
+        return std::make_unique<flip::ToGridStage>(k, s.flip.sharp_radius, extrapolation_layers(s, st));
+      },
+      // W_sharp reaches alpha5 d0 from a particle, plus its cell.
+      [](const scene::Scene& s) {
+        return s.flip.kernel == transfer::Kernel::Sharp ? cells(s.flip.sharp_radius * s.constants.d0, s) + 1 : 0;
+      }));
+  v.push_back(core_stage("forces", [](const scene::Scene&, stage::FluidState&) {
+    return std::make_unique<flip::ForcesStage>();
+  }));
+  v.push_back(core_stage("projection", [](const scene::Scene& s, stage::FluidState& st) {
+    return std::make_unique<pressure::ProjectionStage>(st.dec, extrapolation_layers(s, st), s.output.pressure,
+                                                       s.output.divergence);
+  }));
+  v.push_back(core_stage("g2p", [](const scene::Scene& s, stage::FluidState&) {
+    return std::make_unique<flip::ToParticlesStage>(s.flip.flip_ratio);
+  }));
+  v.push_back(core_stage(
+      "advection", [](const scene::Scene&, stage::FluidState&) { return std::make_unique<flip::AdvectionStage>(); },
+      // A particle moves at most cfl cells in a substep and trilinear
+      // interpolation reaches one more face.
+      [](const scene::Scene& s) { return static_cast<int>(std::ceil(s.time.cfl)) + 2; }));
+  v.push_back(core_stage("migration", [](const scene::Scene&, stage::FluidState&) {
+    return std::make_unique<flip::MigrationStage>();
+  }));
+  v.push_back(surface());
+  return v;
+}
+
+}  // namespace
+
+const Registry& Registry::standard() {
+  static const Registry r = [] {
+    Registry reg;
+    reg.entries_ = standard_entries();
+    return reg;
+  }();
+  return r;
+}
+
+Registry Registry::with(Entry e, const std::string& after) const {
+  Registry r = *this;
+  auto at = std::find_if(r.entries_.begin(), r.entries_.end(), [&](const Entry& x) { return x.name == after; });
+  if (at == r.entries_.end()) throw std::logic_error("registry: no stage named " + after);
+  if (e.effect) e.spec.name = e.name;
+  r.entries_.insert(at + 1, std::move(e));
+  return r;
+}
+
+std::vector<scene::EffectSpec> Registry::effects() const {
+  std::vector<scene::EffectSpec> out;
+  for (const auto& e : entries_)
+    if (e.effect) out.push_back(e.spec);
+  return out;
+}
+
+std::vector<const Entry*> Registry::pipeline(const scene::Scene& s) const {
+  std::vector<const Entry*> out;
+  for (const auto& e : entries_)
+    if (!e.effect || s.has(e.name)) out.push_back(&e);
+  return out;
+}
+
+int Registry::halo(const scene::Scene& s) const {
+  int h = 3;
+  for (const Entry* e : pipeline(s))
+    if (e->halo) h = std::max(h, e->halo(s));
+  return h;
+}
+
+scene::Scene load_scene(const std::string& file, const std::vector<std::string>& overrides, const Registry& registry) {
+  return scene::load(file, overrides, registry.effects());
+}
+
+}  // namespace ghostflip::sim
