@@ -184,13 +184,18 @@ const void* Table::get(const char* key) const {
 
 bool Table::has(const char* key) const { return t_ && as_table(t_)->get(key); }
 
-void Table::help(const char* key, const std::string& what, const char* doc) const {
+void Table::help(const char* key, const std::string& def, const std::string& range, const char* doc) const {
   if (!describing()) return;
   std::string name = path(key);
   std::string line = "  " + name;
   line += std::string(name.size() < 30 ? 30 - name.size() : 1, ' ');
   line += doc;
-  if (!what.empty()) line += " (" + what + ")";
+  // A doc that states its own default (one computed from other keys), or
+  // that the key is required, keeps only the range.
+  const std::string d = doc;
+  std::string extra = d.find("(default") == std::string::npos && d.find("(required") == std::string::npos ? def : "";
+  if (!range.empty()) extra += (extra.empty() ? "" : ", ") + range;
+  if (!extra.empty()) line += " (" + extra + ")";
   doc_->help_.push_back(line);
 }
 
@@ -210,7 +215,7 @@ void Table::require(bool ok, const std::string& key, const std::string& expected
 }
 
 double Table::number(const char* key, std::optional<double> def, Range r, const char* doc) const {
-  help(key, (def ? "default " + format_number(*def) : std::string("required")) + ", in " + range_text(r), doc);
+  help(key, def ? "default " + format_number(*def) : std::string("required"), "in " + range_text(r), doc);
   const toml::node* n = as_node(get(key));
   if (!n) {
     if (!def && !describing()) fail(key, "a number in " + range_text(r) + " (the key is required)");
@@ -224,7 +229,7 @@ double Table::number(const char* key, std::optional<double> def, Range r, const 
 
 long long Table::integer(const char* key, long long def, long long lo, long long hi, const char* doc) const {
   const std::string range = "[" + std::to_string(lo) + ", " + std::to_string(hi) + "]";
-  help(key, "default " + std::to_string(def) + ", in " + range, doc);
+  help(key, "default " + std::to_string(def), "in " + range, doc);
   const toml::node* n = as_node(get(key));
   if (!n) return def;
   if (!n->is_integer()) fail(key, "an integer");
@@ -234,7 +239,7 @@ long long Table::integer(const char* key, long long def, long long lo, long long
 }
 
 bool Table::boolean(const char* key, bool def, const char* doc) const {
-  help(key, std::string("default ") + (def ? "true" : "false"), doc);
+  help(key, std::string("default ") + (def ? "true" : "false"), "", doc);
   const toml::node* n = as_node(get(key));
   if (!n) return def;
   if (!n->is_boolean()) fail(key, "true or false");
@@ -248,8 +253,7 @@ std::string Table::string(const char* key, const std::string& def, const char* d
     expected = "one of";
     for (const auto& a : allowed) expected += " \"" + a + "\"";
   }
-  help(key, (def.empty() ? std::string("default none") : "default \"" + def + "\"") + (allowed.empty() ? "" : "; " + expected),
-       doc);
+  help(key, def.empty() ? std::string("default none") : "default \"" + def + "\"", allowed.empty() ? "" : expected, doc);
   const toml::node* n = as_node(get(key));
   if (!n) return def;
   if (!n->is_string()) fail(key, expected);
@@ -262,7 +266,7 @@ core::Vec3 Table::vec3(const char* key, std::optional<core::Vec3> def, const cha
   auto text = [](const core::Vec3& v) {
     return "[" + format_number(v.x) + ", " + format_number(v.y) + ", " + format_number(v.z) + "]";
   };
-  help(key, def ? "default " + text(*def) : std::string("required"), doc);
+  help(key, def ? "default " + text(*def) : std::string("required"), "", doc);
   const toml::node* n = as_node(get(key));
   if (!n) {
     if (!def && !describing()) fail(key, "an array of 3 numbers (the key is required)");
@@ -285,10 +289,11 @@ core::Vec3 Table::vec3(const char* key, std::optional<core::Vec3> def, const cha
 core::Index3 Table::index3(const char* key, std::optional<core::Index3> def, long long lo, long long hi,
                            const char* doc) const {
   const std::string expected = "an array of 3 integers in [" + std::to_string(lo) + ", " + std::to_string(hi) + "]";
-  help(key, def ? "default [" + std::to_string((*def)[0]) + ", " + std::to_string((*def)[1]) + ", " +
-                      std::to_string((*def)[2]) + "]"
-                : std::string("required"),
-       doc);
+  help(key,
+       def ? "default [" + std::to_string((*def)[0]) + ", " + std::to_string((*def)[1]) + ", " +
+                 std::to_string((*def)[2]) + "]"
+           : std::string("required"),
+       "integers in [" + std::to_string(lo) + ", " + std::to_string(hi) + "]", doc);
   const toml::node* n = as_node(get(key));
   if (!n) {
     if (!def && !describing()) fail(key, expected + " (the key is required)");
@@ -312,7 +317,7 @@ std::vector<std::string> Table::strings(const char* key, const char* doc, const 
   std::string names;
   for (const auto& a : allowed) names += (names.empty() ? "\"" : ", \"") + a + "\"";
   const std::string expected = allowed.empty() ? "an array of strings" : allowed_text.empty() ? "names among " + names : allowed_text;
-  help(key, allowed.empty() ? "default []" : "default []; any of " + names, doc);
+  help(key, "default []", allowed.empty() ? "" : "any of " + names, doc);
   const toml::node* n = as_node(get(key));
   std::vector<std::string> out;
   if (!n) return out;

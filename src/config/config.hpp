@@ -72,7 +72,7 @@ class Table {
   // the modules reading their keys do not compile the TOML parser.
   Table(Document* doc, const void* t, std::string path) : doc_(doc), t_(t), path_(std::move(path)) {}
   const void* get(const char* key) const;
-  void help(const char* key, const std::string& what, const char* doc) const;
+  void help(const char* key, const std::string& def, const std::string& range, const char* doc) const;
   Document* doc_;
   const void* t_;  ///< the toml::table; null in help mode and for absent tables
   std::string path_;

@@ -116,7 +116,7 @@ void read_effects(const config::Table& root, Scene& s, const std::vector<EffectS
 
 void read_scene(config::Document& doc, Scene& s, const std::vector<EffectSpec>& specs) {
   const config::Table root = doc.root();
-  s.name = root.string("name", "", "scene name (required); the default output folder is out/<name>");
+  s.name = root.string("name", "", "scene name (required; the default output folder is out/<name>)");
   root.require(!s.name.empty(), "name", "a non-empty string naming the scene");
   root.string("profile", "", "a [profiles.<name>] table whose keys replace the scene's (profile=paper: Table 2's sizes)");
   s.profile = doc.profile();

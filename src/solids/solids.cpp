@@ -22,7 +22,7 @@ SolidParams parse_solids(const config::Table& root) {
     for (int a = 0; a < 3; ++a) b.require(sb.lo[a] < sb.hi[a], "max", "greater than min on every axis");
     sb.velocity = b.vec3("velocity", zero, "translation velocity (m/s)", speed);
     sb.angular_velocity = b.vec3("angular_velocity", zero, "rotation rate about the pivot (rad/s)", spin);
-    sb.pivot = b.vec3("pivot", 0.5 * (sb.lo + sb.hi), "centre of rotation (default the box's centre)");
+    sb.pivot = b.vec3("pivot", 0.5 * (sb.lo + sb.hi), "centre of rotation (default the box's centre, m)");
     sb.axis = b.vec3("axis", up, "default rotation axis of the keyframes", speed);
     b.require(norm(sb.axis) > 0, "axis", "a non-zero vector");
     if (norm(sb.axis) > 0) sb.axis = (1.0 / norm(sb.axis)) * sb.axis;
