@@ -38,8 +38,8 @@ Decomposition::Decomposition(const GridGeometry& geometry, int halo, Scope scope
     for (int r = 0; r < procs_[a]; ++r) {
       if (lr[a][r] < halo)
         throw core::InputError("decomposition: a rank owns " + std::to_string(lr[a][r]) + " cells along axis " +
-                                 std::to_string(a) + ", fewer than the halo width " + std::to_string(halo) +
-                                 "; use fewer ranks or more cells");
+                               std::to_string(a) + ", fewer than the halo width " + std::to_string(halo) +
+                               "; use fewer ranks or more cells");
       cell_starts_[a][r + 1] = cell_starts_[a][r] + static_cast<int>(lr[a][r]);
     }
   }

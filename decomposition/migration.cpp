@@ -18,7 +18,7 @@ void Decomposition::exchange(const std::vector<std::vector<char>>& send, std::ve
   recv.assign(n, {});
   if (n == 0) return;
   std::vector<long long> scount(n), rcount(n);
-  std::vector<MPI_Request> req(2 * n);
+  std::vector<MPI_Request> req(2 * static_cast<size_t>(n));
   for (int s = 0; s < n; ++s) {
     scount[s] = static_cast<long long>(send[s].size());
     MPI_Irecv(&rcount[s], 1, MPI_LONG_LONG, neighbours_[s], 101, native_->comm, &req[s]);
@@ -29,11 +29,13 @@ void Decomposition::exchange(const std::vector<std::vector<char>>& send, std::ve
   for (int s = 0; s < n; ++s) {
     recv[s].resize(static_cast<size_t>(rcount[s]));
     if (rcount[s] > 0)
-      MPI_Irecv(recv[s].data(), static_cast<int>(rcount[s]), MPI_BYTE, neighbours_[s], 102, native_->comm, &req[nreq++]);
+      MPI_Irecv(recv[s].data(), static_cast<int>(rcount[s]), MPI_BYTE, neighbours_[s], 102, native_->comm,
+                &req[nreq++]);
   }
   for (int s = 0; s < n; ++s)
     if (scount[s] > 0)
-      MPI_Isend(send[s].data(), static_cast<int>(scount[s]), MPI_BYTE, neighbours_[s], 102, native_->comm, &req[nreq++]);
+      MPI_Isend(send[s].data(), static_cast<int>(scount[s]), MPI_BYTE, neighbours_[s], 102, native_->comm,
+                &req[nreq++]);
   MPI_Waitall(nreq, req.data(), MPI_STATUSES_IGNORE);
 }
 

@@ -19,9 +19,15 @@ struct Decomposition::Native {
   std::array<DM, 4> dm{};
 };
 
-inline const Decomposition::Native& native(const Decomposition& d) { return *d.native_; }
-inline MPI_Comm comm(const Decomposition& d) { return native(d).comm; }
-inline DM dm(const Decomposition& d, Stagger s) { return native(d).dm[static_cast<int>(s)]; }
+inline const Decomposition::Native& native(const Decomposition& d) {
+  return *d.native_;
+}
+inline MPI_Comm comm(const Decomposition& d) {
+  return native(d).comm;
+}
+inline DM dm(const Decomposition& d, Stagger s) {
+  return native(d).dm[static_cast<int>(s)];
+}
 
 /// Owner to ghost for data in the local-vector layout of any DMDA d (such as
 /// the surface grid's, NodeGrid). Collective over d's communicator.

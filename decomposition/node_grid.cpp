@@ -1,8 +1,8 @@
 #include "decomposition/node_grid.hpp"
 
-#include <stdexcept>
-
 #include <petscdmda.h>
+
+#include <stdexcept>
 
 #include "decomposition/native.hpp"
 #include "src/core/petsc.hpp"
@@ -12,7 +12,6 @@ namespace ghostflip::decomposition {
 struct NodeGrid::Native {
   core::OwnedDM dm;
 };
-
 
 NodeGrid::NodeGrid(const Decomposition& dec, int factor) : factor_(factor), native_(std::make_unique<Native>()) {
   if (factor < 1) throw std::invalid_argument("node grid factor must be at least 1");

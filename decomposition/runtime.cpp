@@ -14,7 +14,9 @@ Runtime::Runtime(int& argc, char**& argv) {
   MPI_Comm_size(PETSC_COMM_WORLD, &size_);
 }
 
-Runtime::~Runtime() { PetscFinalize(); }
+Runtime::~Runtime() {
+  PetscFinalize();
+}
 
 void Runtime::abort(int status) {
   MPI_Abort(PETSC_COMM_WORLD, status);

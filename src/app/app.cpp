@@ -59,7 +59,9 @@ Args split_args(int argc, char** argv) {
   return a;
 }
 
-std::string scene_help() { return scene::keys_help(sim::Registry::standard().effects()); }
+std::string scene_help() {
+  return scene::keys_help(sim::Registry::standard().effects());
+}
 
 namespace {
 void print_start(const scene::Scene& scene, const decomposition::Decomposition& dec, const sim::StepStats& st,
@@ -70,9 +72,9 @@ void print_start(const scene::Scene& scene, const decomposition::Decomposition& 
       "ghostflip: scene %s (%s)\n  grid %dx%dx%d, dx %.5g m, %d ranks as %dx%dx%d, halo %d\n"
       "  %lld particles, mass %.6g kg, end %.4g s at %.4g fps, cfl %.3g, max_dt %.4g s\n"
       "  pipeline: seed -> %s\n  output: %s\n",
-      scene.name.c_str(), scene.file.c_str(), g.cells[0], g.cells[1], g.cells[2], g.dx, dec.size(), pg[0], pg[1],
-      pg[2], dec.halo(), st.particles, st.total_mass, scene.time.end, scene.time.fps, scene.time.cfl,
-      scene.time.max_dt, pipeline.c_str(), scene.output.folder.c_str());
+      scene.name.c_str(), scene.file.c_str(), g.cells[0], g.cells[1], g.cells[2], g.dx, dec.size(), pg[0], pg[1], pg[2],
+      dec.halo(), st.particles, st.total_mass, scene.time.end, scene.time.fps, scene.time.cfl, scene.time.max_dt,
+      pipeline.c_str(), scene.output.folder.c_str());
   std::fflush(stdout);
 }
 }  // namespace
@@ -92,7 +94,9 @@ void run(const Args& args, int rank) {
   const scene::TimeParams& time = scene.time;
   const int frames = std::max(1, static_cast<int>(std::ceil(time.end * time.fps - 1e-9)));
   const auto t_start = std::chrono::steady_clock::now();
-  auto seconds_since = [](auto t0) { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); };
+  auto seconds_since = [](auto t0) {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  };
   out.frame(sim, 0, frames, 0, 0.0, 0.0);
   for (int frame = 1; frame <= frames; ++frame) {
     const auto f_start = std::chrono::steady_clock::now();

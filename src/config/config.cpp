@@ -16,8 +16,12 @@ struct Document::Root {
 
 namespace {
 
-const toml::table* as_table(const void* t) { return static_cast<const toml::table*>(t); }
-const toml::node* as_node(const void* n) { return static_cast<const toml::node*>(n); }
+const toml::table* as_table(const void* t) {
+  return static_cast<const toml::table*>(t);
+}
+const toml::node* as_node(const void* n) {
+  return static_cast<const toml::node*>(n);
+}
 
 std::string describe(const toml::node& n) {
   if (n.is_table()) return "a table";
@@ -40,11 +44,14 @@ std::string range_text(Range r) {
   return std::string(r.lo_open ? "(" : "[") + format_number(r.lo) + ", " + format_number(r.hi) + "]";
 }
 
-bool in_range(double v, Range r) { return std::isfinite(v) && v >= r.lo && v <= r.hi && !(r.lo_open && v == r.lo); }
+bool in_range(double v, Range r) {
+  return std::isfinite(v) && v >= r.lo && v <= r.hi && !(r.lo_open && v == r.lo);
+}
 
 void apply_override(toml::table& root, const std::string& file, const std::string& arg) {
   const auto eq = arg.find('=');
-  if (eq == std::string::npos || eq == 0) throw core::InputError("command line: override '" + arg + "': expected key=value");
+  if (eq == std::string::npos || eq == 0)
+    throw core::InputError("command line: override '" + arg + "': expected key=value");
   const std::string key = arg.substr(0, eq);
   const std::string value = arg.substr(eq + 1);
   toml::table parsed;
@@ -65,7 +72,12 @@ void apply_override(toml::table& root, const std::string& file, const std::strin
       n = t->get(part);
     }
     if (!n->is_table())
-      throw core::InputError(file + ": override '" + arg + "': '" + part + "' is not a table in the scene");
+      throw core::InputError(std::string(file)
+                                 .append(": override '")
+                                 .append(arg)
+                                 .append("': '")
+                                 .append(part)
+                                 .append("' is not a table in the scene"));
     t = n->as_table();
   }
   if (toml::node* existing = t->get(rest); existing && existing->is_table())
@@ -131,8 +143,8 @@ Document::Document(const std::string& file, const std::vector<std::string>& over
       std::string names;
       if (all)
         for (auto&& [k, v] : *all) names += (names.empty() ? "" : ", ") + std::string(k.str());
-      throw core::InputError(file + ": key 'profile': no table [profiles." + profile_ + "] in the scene (profiles: " +
-                             (names.empty() ? "none" : names) + ")");
+      throw core::InputError(file + ": key 'profile': no table [profiles." + profile_ +
+                             "] in the scene (profiles: " + (names.empty() ? "none" : names) + ")");
     }
     const toml::table chosen = *pt;
     merge_tables(root, chosen);
@@ -143,7 +155,9 @@ Document::Document(const std::string& file, const std::vector<std::string>& over
 
 Document::~Document() = default;
 
-Table Document::root() { return Table(this, describing_ ? nullptr : &root_->t, ""); }
+Table Document::root() {
+  return Table(this, describing_ ? nullptr : &root_->t, "");
+}
 
 void Document::check_unknown() const {
   // Walks the document; arrays of tables name their elements key[e].
@@ -170,8 +184,12 @@ std::string Document::resolved() const {
 
 // --- Table ---
 
-bool Table::describing() const { return doc_->describing_; }
-const std::string& Table::file() const { return doc_->file_; }
+bool Table::describing() const {
+  return doc_->describing_;
+}
+const std::string& Table::file() const {
+  return doc_->file_;
+}
 std::string Table::path(const std::string& key) const {
   if (key.empty()) return path_;
   return path_.empty() ? key : path_ + "." + key;
@@ -182,7 +200,9 @@ const void* Table::get(const char* key) const {
   return t_ ? as_table(t_)->get(key) : nullptr;
 }
 
-bool Table::has(const char* key) const { return t_ && as_table(t_)->get(key); }
+bool Table::has(const char* key) const {
+  return t_ && as_table(t_)->get(key);
+}
 
 void Table::help(const char* key, const std::string& def, const std::string& range, const char* doc) const {
   if (!describing()) return;
@@ -253,7 +273,8 @@ std::string Table::string(const char* key, const std::string& def, const char* d
     expected = "one of";
     for (const auto& a : allowed) expected += " \"" + a + "\"";
   }
-  help(key, def.empty() ? std::string("default none") : "default \"" + def + "\"", allowed.empty() ? "" : expected, doc);
+  help(key, def.empty() ? std::string("default none") : "default \"" + def + "\"", allowed.empty() ? "" : expected,
+       doc);
   const toml::node* n = as_node(get(key));
   if (!n) return def;
   if (!n->is_string()) fail(key, expected);
@@ -316,7 +337,9 @@ std::vector<std::string> Table::strings(const char* key, const char* doc, const 
                                         const std::string& allowed_text) const {
   std::string names;
   for (const auto& a : allowed) names += (names.empty() ? "\"" : ", \"") + a + "\"";
-  const std::string expected = allowed.empty() ? "an array of strings" : allowed_text.empty() ? "names among " + names : allowed_text;
+  const std::string expected = allowed.empty()        ? "an array of strings"
+                               : allowed_text.empty() ? "names among " + names
+                                                      : allowed_text;
   help(key, "default []", allowed.empty() ? "" : "any of " + names, doc);
   const toml::node* n = as_node(get(key));
   std::vector<std::string> out;

@@ -22,7 +22,9 @@ struct Range {
   bool lo_open = false;
 };
 /// (lo, hi]: positive up to hi.
-inline Range positive(double hi) { return {0, hi, true}; }
+inline Range positive(double hi) {
+  return {0, hi, true};
+}
 
 class Document;
 

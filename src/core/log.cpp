@@ -24,7 +24,11 @@ Event::Event(const char* name) {
   id_ = e;
 }
 
-void Event::begin() const { PetscLogEventBegin(static_cast<PetscLogEvent>(id_), 0, 0, 0, 0); }
-void Event::end() const { PetscLogEventEnd(static_cast<PetscLogEvent>(id_), 0, 0, 0, 0); }
+void Event::begin() const {
+  PetscLogEventBegin(static_cast<PetscLogEvent>(id_), 0, 0, 0, 0);
+}
+void Event::end() const {
+  PetscLogEventEnd(static_cast<PetscLogEvent>(id_), 0, 0, 0, 0);
+}
 
 }  // namespace ghostflip::core

@@ -12,8 +12,8 @@ FlipParams parse_flip(const config::Table& root) {
   p.kernel = k == "sharp" ? transfer::Kernel::Sharp : transfer::Kernel::Trilinear;
   p.sharp_radius = t->number("sharp_radius", p.sharp_radius, config::positive(4),
                              "alpha5: W_sharp and ghost density radius, units of d0");
-  p.sharp_clamp = t->number("sharp_clamp", p.sharp_clamp, config::positive(1),
-                            "W_sharp is evaluated at |r| >= sharp_clamp * h");
+  p.sharp_clamp =
+      t->number("sharp_clamp", p.sharp_clamp, config::positive(1), "W_sharp is evaluated at |r| >= sharp_clamp * h");
   p.particles_per_axis =
       static_cast<int>(t->integer("particles_per_cell", p.particles_per_axis, 1, 4, "particles per cell and axis"));
   p.jitter = t->number("jitter", p.jitter, {0, 0.5}, "seed jitter, fraction of d0");

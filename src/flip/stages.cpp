@@ -133,7 +133,9 @@ void MigrationStage::run(FluidState& s) {
   sort_by_cell(s.particles, s.dec);
 }
 
-MovingSolidsStage::MovingSolidsStage(FluidState& s, double cfl) : cfl_(cfl) { s.u_solid = s.dec.make_mac(); }
+MovingSolidsStage::MovingSolidsStage(FluidState& s, double cfl) : cfl_(cfl) {
+  s.u_solid = s.dec.make_mac();
+}
 
 double MovingSolidsStage::max_dt(const FluidState& s) const {
   const double speed = s.solids.max_speed();

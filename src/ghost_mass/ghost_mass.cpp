@@ -26,7 +26,7 @@ GF_CLONES long long ghost_sum(const double* X, const double* Y, const double* Z,
   for (size_t k = 0; k < n; ++k) {
     const double dx = xa - X[k], dy = ya - Y[k], dz = za - Z[k];
     const double w = std::max(0.0, 1 - (dx * dx + dy * dy + dz * dz) * inv_r2);
-    total += static_cast<long long>(w * 0x1p50 + 0.5);
+    total += static_cast<long long>(w * 0x1p50 + 0.5);  // NOLINT(bugprone-incorrect-roundings): w >= 0
   }
   return total;
 }
@@ -97,6 +97,7 @@ double GhostMass::pass(Particles& p) {
   std::vector<long long> scaled(p.size());
   long long words[2] = {0, 0};
   for (size_t i = 0; i < p.size(); ++i) {
+    // NOLINTNEXTLINE(bugprone-incorrect-roundings): the value is >= 0, so + 1/2 and truncation round to nearest
     scaled[i] = rho_max > 0 ? static_cast<long long>(std::ldexp(rho_[i] / rho_max, bits) + 0.5) : 0;
     words[0] += scaled[i] >> low;
     words[1] += scaled[i] & ((1LL << low) - 1);

@@ -103,10 +103,10 @@ void write_particles(hid_t g, const particles::Particles& p, const Decomposition
   const long long count = static_cast<long long>(p.size());
   const long long offset = dec.exscan(count), total = dec.sum(count);
   static_assert(sizeof(core::Vec3) == 3 * sizeof(double));
-  write_rows(g, "position", H5T_NATIVE_DOUBLE, reinterpret_cast<const double*>(p.position.data()), count, offset,
-             total, 3, xfer);
-  write_rows(g, "velocity", H5T_NATIVE_DOUBLE, reinterpret_cast<const double*>(p.velocity.data()), count, offset,
-             total, 3, xfer);
+  write_rows(g, "position", H5T_NATIVE_DOUBLE, reinterpret_cast<const double*>(p.position.data()), count, offset, total,
+             3, xfer);
+  write_rows(g, "velocity", H5T_NATIVE_DOUBLE, reinterpret_cast<const double*>(p.velocity.data()), count, offset, total,
+             3, xfer);
   write_rows(g, "mass", H5T_NATIVE_DOUBLE, p.mass.data(), count, offset, total, 1, xfer);
   write_rows(g, "id", H5T_NATIVE_INT64, p.id.data(), count, offset, total, 1, xfer);
   std::vector<int> owner(p.size(), dec.rank());
@@ -197,7 +197,8 @@ void FrameWriter::write(const sim::Simulation& sim, int frame, double t) {
   Record r{frame, t, dec_.sum(static_cast<long long>(p.size())), name, {}, {}};
   for (size_t a = 0; a < p.attribute_count(); ++a)
     if (p.attribute_written(a)) r.attributes.push_back(p.attribute_name(a));
-  for (const GridOutput& o : fields) r.fields.push_back({o.series, o.group, o.name, o.centring, o.type, o.cells, o.spacing});
+  for (const GridOutput& o : fields)
+    r.fields.push_back({o.series, o.group, o.name, o.centring, o.type, o.cells, o.spacing});
   frames_.push_back(std::move(r));
   if (dec_.rank() == 0) write_xdmf();
 }
@@ -209,9 +210,8 @@ std::string FrameWriter::xdmf_particles(const Record& f) const {
   const long long np = f.particles;
   auto item = [&](const std::string& path_in, const char* type, int prec, int width) {
     std::ostringstream s;
-    s << "<DataItem Dimensions=\"" << np << (width > 1 ? " " + std::to_string(width) : "") << "\" NumberType=\""
-      << type << "\" Precision=\"" << prec << "\" Format=\"HDF\">" << f.file << ":/particles/" << path_in
-      << "</DataItem>";
+    s << "<DataItem Dimensions=\"" << np << (width > 1 ? " " + std::to_string(width) : "") << "\" NumberType=\"" << type
+      << "\" Precision=\"" << prec << "\" Format=\"HDF\">" << f.file << ":/particles/" << path_in << "</DataItem>";
     return s.str();
   };
   auto attribute = [&](const std::string& name, const char* kind, const char* type, int prec, int width) {

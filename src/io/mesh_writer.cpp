@@ -27,7 +27,8 @@ MeshWriter::MeshWriter(const std::string& folder, const std::string& series, con
       pipeline_(pipeline),
       event_(("gf" + std::string(1, static_cast<char>(std::toupper(series[0]))) + series.substr(1) + "Write").c_str()) {
   // As an XML comment: "--" may not appear inside one.
-  for (size_t at = pipeline_.find("--"); at != std::string::npos; at = pipeline_.find("--")) pipeline_.replace(at, 2, "- ");
+  for (size_t at = pipeline_.find("--"); at != std::string::npos; at = pipeline_.find("--"))
+    pipeline_.replace(at, 2, "- ");
   int ok = 1;
   std::string err;
   if (dec.rank() == 0) {
@@ -106,7 +107,8 @@ void MeshWriter::write(vtkPolyData* mesh, int frame, double t) {
       err = e.what();
     }
   }
-  if (!dec_.broadcast(ok)) throw std::runtime_error("cannot write the " + series_ + " series in " + folder_ + ": " + err);
+  if (!dec_.broadcast(ok))
+    throw std::runtime_error("cannot write the " + series_ + " series in " + folder_ + ": " + err);
 }
 
 }  // namespace ghostflip::io

@@ -8,8 +8,10 @@ namespace ghostflip::io {
 
 std::string format_seconds(double s) {
   char b[32];
-  if (s < 120) std::snprintf(b, sizeof b, "%.0fs", s);
-  else std::snprintf(b, sizeof b, "%dm%02ds", static_cast<int>(s) / 60, static_cast<int>(s) % 60);
+  if (s < 120)
+    std::snprintf(b, sizeof b, "%.0fs", s);
+  else
+    std::snprintf(b, sizeof b, "%dm%02ds", static_cast<int>(s) / 60, static_cast<int>(s) % 60);
   return b;
 }
 
@@ -38,7 +40,8 @@ Output::Output(const scene::Scene& scene, const Decomposition& dec, const sim::S
       err = e.what();
     }
   }
-  if (!dec.broadcast(ok)) throw std::runtime_error("cannot prepare the output folder " + scene.output.folder + ": " + err);
+  if (!dec.broadcast(ok))
+    throw std::runtime_error("cannot prepare the output folder " + scene.output.folder + ": " + err);
 }
 
 void Output::frame(sim::Simulation& sim, int frame, int frames, long long substeps, double wall, double elapsed) {

@@ -42,13 +42,17 @@ struct PressureSolver::System {
 namespace {
 /// The flux (per unit area) through a face with open fraction w: the
 /// fluid's over the open part, the solid's (u_solid . n) over the rest.
-inline double face_flux(double w, double u, double u_solid) { return w * u + (1 - w) * u_solid; }
+inline double face_flux(double w, double u, double u_solid) {
+  return w * u + (1 - w) * u_solid;
+}
 
 /// Ghost-fluid fraction: where between a liquid centre and an air centre the
 /// surface lies, from the air cell's interface distance d (section 4 of the
 /// paper: the surface is d from the air centre, so theta = 1 - d/dx),
 /// clamped away from 0 to keep the matrix well conditioned.
-inline double theta(double d_air, double dx, double theta_min) { return std::clamp(1.0 - d_air / dx, theta_min, 1.0); }
+inline double theta(double d_air, double dx, double theta_min) {
+  return std::clamp(1.0 - d_air / dx, theta_min, 1.0);
+}
 
 /// Calls f(axis, face, neighbour cell, outward sign) for the six faces of
 /// cell (i,j,k): for axis a the low face is (i,j,k) and the high face
@@ -121,8 +125,7 @@ void PressureSolver::setup_geometric_mg() {
   GF_PETSC(DMDAGetOwnershipRanges(cell, &r[0], &r[1], &r[2]));
   const Index3& n = dec_.geometry().cells;
   GF_PETSC(DMDACreate3d(decomposition::comm(dec_), DM_BOUNDARY_NONE, DM_BOUNDARY_NONE, DM_BOUNDARY_NONE,
-                        DMDA_STENCIL_STAR, n[0], n[1], n[2], m, nn, p, 1, 1, r[0], r[1], r[2],
-                        native_->mg_dm.out()));
+                        DMDA_STENCIL_STAR, n[0], n[1], n[2], m, nn, p, 1, 1, r[0], r[1], r[2], native_->mg_dm.out()));
   GF_PETSC(DMSetUp(native_->mg_dm));
   GF_PETSC(DMDASetInterpolationType(native_->mg_dm, DMDA_Q0));
   // Levels: halve while every extent (global and per rank) stays even and
@@ -191,15 +194,17 @@ void PressureSolver::assemble(System& sys, const MacField& u, const Field& phi, 
     if (is_unknown({i, j, k}))
       for_faces(i, j, k, [&](int a, const Index3& f, const Index3& nb, double) {
         if (w(a, f[0], f[1], f[2]) <= 0 || !in_domain(nb)) return;
-        if (!is_unknown(nb)) ++sys.surface_faces;
-        else if (own.contains(nb[0], nb[1], nb[2])) ++d_nnz[r];
-        else ++o_nnz[r];
+        if (!is_unknown(nb))
+          ++sys.surface_faces;
+        else if (own.contains(nb[0], nb[1], nb[2]))
+          ++d_nnz[r];
+        else
+          ++o_nnz[r];
       });
     ++r;  // identity rows (geometric multigrid layout) have the diagonal only
   });
   const MPI_Comm comm = decomposition::comm(dec_);
-  GF_PETSC(MatCreateAIJ(comm, sys.local, sys.local, sys.rows, sys.rows, 0, d_nnz.data(), 0, o_nnz.data(),
-                        sys.A.out()));
+  GF_PETSC(MatCreateAIJ(comm, sys.local, sys.local, sys.rows, sys.rows, 0, d_nnz.data(), 0, o_nnz.data(), sys.A.out()));
   GF_PETSC(MatSetOption(sys.A, MAT_SPD, PETSC_TRUE));
   GF_PETSC(MatCreateVecs(sys.A, sys.x.out(), sys.b.out()));
   PetscScalar *bb, *xx;
@@ -231,7 +236,7 @@ void PressureSolver::assemble(System& sys, const MacField& u, const Field& phi, 
       });
       bb[r] = -dx * div;
       xx[r] = q(i, j, k);  // warm start from the last solve
-    } else {  // identity row (geometric multigrid layout)
+    } else {               // identity row (geometric multigrid layout)
       diag = 1;
       bb[r] = 0;
       xx[r] = 0;

@@ -17,9 +17,9 @@ void ProjectionStage::run(stage::FluidState& s) {
   try {
     last_ = solver_.project(s.u, s.phi, s.weights, s.q, solid_velocity(s));
   } catch (const core::SolverDiverged& e) {
-    throw core::SolverDiverged("step " + std::to_string(s.steps + 1) + " (t = " + std::to_string(s.time + s.dt) +
-                                   " s): " + e.what(),
-                               e.iterations, e.reason);
+    throw core::SolverDiverged(
+        "step " + std::to_string(s.steps + 1) + " (t = " + std::to_string(s.time + s.dt) + " s): " + e.what(),
+        e.iterations, e.reason);
   }
   ++solves_;
   iterations_ += last_.iterations;

@@ -118,7 +118,8 @@ void read_scene(config::Document& doc, Scene& s, const std::vector<EffectSpec>& 
   const config::Table root = doc.root();
   s.name = root.string("name", "", "scene name (required; the default output folder is out/<name>)");
   root.require(!s.name.empty(), "name", "a non-empty string naming the scene");
-  root.string("profile", "", "a [profiles.<name>] table whose keys replace the scene's (profile=paper: Table 2's sizes)");
+  root.string("profile", "",
+              "a [profiles.<name>] table whose keys replace the scene's (profile=paper: Table 2's sizes)");
   s.profile = doc.profile();
   read_domain(root, s);
   read_time_and_physics(root, s);

@@ -21,10 +21,10 @@ namespace ghostflip::scene {
 using core::Vec3;
 
 struct TimeParams {
-  double end = 1;         ///< simulated end time (s)
-  double fps = 30;        ///< frames per second written
-  double cfl = 1;         ///< CFL number of the adaptive substeps
-  double max_dt = 0.006;  ///< largest substep (s), the paper's time step
+  double end = 1;           ///< simulated end time (s)
+  double fps = 30;          ///< frames per second written
+  double cfl = 1;           ///< CFL number of the adaptive substeps
+  double max_dt = 0.006;    ///< largest substep (s), the paper's time step
   long long max_steps = 0;  ///< stop after this many substeps (0: no limit)
 };
 
@@ -43,8 +43,8 @@ struct FluidParams {
 };
 
 struct OutputParams {
-  std::string folder;  ///< default out/<name>
-  bool frames = true;  ///< HDF5 + XDMF per frame
+  std::string folder;                                         ///< default out/<name>
+  bool frames = true;                                         ///< HDF5 + XDMF per frame
   bool pressure = false, divergence = false, liquid = false;  ///< grid fields per frame (output.grid)
 };
 
@@ -58,9 +58,9 @@ struct ParseContext {
 
 /// An effect as the scene loader sees it (sim/registry.cpp lists them).
 struct EffectSpec {
-  std::string name;     ///< as in the scene's effects = [...]
-  std::string summary;  ///< for --help-scene
-  std::string table;    ///< its TOML table, empty for none
+  std::string name;                ///< as in the scene's effects = [...]
+  std::string summary;             ///< for --help-scene
+  std::string table;               ///< its TOML table, empty for none
   std::vector<std::string> needs;  ///< effects it requires
   /// Reads the effect's table (null: absent; a help-mode table lists its
   /// keys). Null parse: the effect has no parameters.
@@ -68,7 +68,7 @@ struct EffectSpec {
 };
 
 struct Scene {
-  std::string file;      ///< where it was read from
+  std::string file;  ///< where it was read from
   std::string name;
   std::string profile;   ///< the [profiles.<name>] applied, empty for none
   std::string resolved;  ///< the scene after profile and overrides, as TOML (stored in outputs)

@@ -103,7 +103,8 @@ struct SheetStage::Candidate {
 SheetParams parse_sheets(const config::Table* t) {
   SheetParams q;
   if (!t) return q;
-  q.alpha1 = t->number("alpha1", q.alpha1, config::positive(10), "W_smooth radius of covariance and density, units of d0");
+  q.alpha1 =
+      t->number("alpha1", q.alpha1, config::positive(10), "W_smooth radius of covariance and density, units of d0");
   q.alpha2 = t->number("alpha2", q.alpha2, config::positive(1), "thin when sigma3 <= alpha2 sigma1");
   q.alpha4 = t->number("alpha4", q.alpha4, config::positive(q.alpha1), "maximum pair distance, units of d0, <= alpha1");
   q.alpha3 = t->number("alpha3", q.alpha3, config::positive(q.alpha4),
@@ -314,8 +315,8 @@ struct SinglePrecision {
     }
   }
   /// The copies of the slots in `runs`, concatenated into gx, gy, gz, gm.
-  size_t gather(const std::vector<std::pair<unsigned, unsigned>>& runs, std::vector<float>& gx,
-                std::vector<float>& gy, std::vector<float>& gz, std::vector<float>& gm) const {
+  size_t gather(const std::vector<std::pair<unsigned, unsigned>>& runs, std::vector<float>& gx, std::vector<float>& gy,
+                std::vector<float>& gz, std::vector<float>& gm) const {
     size_t n = 0;
     for (const auto& [s0, s1] : runs) n += s1 - s0;
     gx.resize(n);
@@ -335,27 +336,17 @@ struct SinglePrecision {
 };
 }  // namespace
 
-void SheetStage::anisotropy(Particles& p, const Neighbours& nb, bool exact_ratio) {
-  // Eq. 1-4: weighted mean and covariance of the neighbours under W_smooth of
-  // radius alpha1 d0, then its eigenvalues sigma1 >= sigma2 >= sigma3; the
-  // covariance is taken about the weighted mean (Eq. 2). Eq. 11: density.
-  //
+std::vector<char> SheetStage::settle_interior(Particles& p, const Neighbours& nb) {
   // Interior shortcut: a particle whose kernel ball lies in cells that all
   // hold particles is inside the bulk, where the neighbourhood is full and
   // isotropic: not thin (ratio 1). Its density is only needed for removal
   // (Eq. 13), so it is computed for inserted particles only. This skips the
   // O(alpha1^3) neighbour sum for the bulk, which is most of the liquid.
-  const double h = prm_.alpha1 * d0_;
-  const NeighbourGrid& grid = nb.grid;
-  density_.assign(p.size(), 0.0);
   auto& thin = p[thin_];
   auto& ratio = p[ratio_];
   const auto& inserted = p[inserted_];
   Box3i box;
   const std::vector<unsigned char> interior = interior_cells(nb, box);
-  const bool keep_cov = covariance_[0] && exact_ratio;
-  if (keep_cov)
-    for (const Attribute a : covariance_) std::fill(p[a].begin(), p[a].end(), 0.0);
   std::vector<char> need(p.size(), 0);
   for (size_t i = 0; i < p.size(); ++i) {
     const long long c = box_cell(p.position[i], box, dx_);
@@ -367,21 +358,40 @@ void SheetStage::anisotropy(Particles& p, const Neighbours& nb, bool exact_ratio
       need[i] = 1;
     }
   }
-  // The others, bucket by bucket (half-radius buckets): the neighbours of
-  // a bucket are gathered once and serve every particle in it, in single
-  // precision (twice the SIMD lanes). Single precision decides only where it
-  // cannot change the answer: with sums of n <~ 10^3 terms the moments carry
-  // a relative error below n 2^-24 ~ 6e-5, the coordinates one below
-  // 2^-23 E/h (E/h <= 512, SinglePrecision), and the ratio, after the mean is
-  // removed (sigma1 >= trace/3, E|d|^2 <= 3 trace for a neighbourhood whose
-  // ratio is near alpha2), an error below 10 x their sum ~ 1e-3 (measured:
-  // 3e-6, test FlagsMatchDirectEvaluation). A particle whose single-precision
-  // ratio lies within 2e-3 of alpha2 is recomputed in double, and so is an
-  // inserted particle whose density is near the removal threshold (Eq. 13):
-  // within 1e-4 rho0 of alpha6 rho0, several times the worst-case
-  // single-precision error n 2^-24 rho of n <~ 10^3 positive terms. The thin
-  // flags and the removals are therefore those of the double computation;
-  // the densities and ratios carry ~1e-5 relative error.
+  return need;
+}
+
+// After the bulk shortcut (settle_interior), bucket by bucket (half-radius
+// buckets): the neighbours of a bucket are gathered once and serve every
+// particle in it, in single precision (twice the SIMD lanes). Single precision decides only where it
+// cannot change the answer: with sums of n <~ 10^3 terms the moments carry
+// a relative error below n 2^-24 ~ 6e-5, the coordinates one below
+// 2^-23 E/h (E/h <= 512, SinglePrecision), and the ratio, after the mean is
+// removed (sigma1 >= trace/3, E|d|^2 <= 3 trace for a neighbourhood whose
+// ratio is near alpha2), an error below 10 x their sum ~ 1e-3 (measured:
+// 3e-6, test FlagsMatchDirectEvaluation). A particle whose single-precision
+// ratio lies within 2e-3 of alpha2 is recomputed in double, and so is an
+// inserted particle whose density is near the removal threshold (Eq. 13):
+// within 1e-4 rho0 of alpha6 rho0, several times the worst-case
+// single-precision error n 2^-24 rho of n <~ 10^3 positive terms. The thin
+// flags and the removals are therefore those of the double computation;
+// the densities and ratios carry ~1e-5 relative error.
+void SheetStage::anisotropy(Particles& p, const Neighbours& nb, bool exact_ratio) {
+  // Eq. 1-4: weighted mean and covariance of the neighbours under W_smooth of
+  // radius alpha1 d0, then its eigenvalues sigma1 >= sigma2 >= sigma3; the
+  // covariance is taken about the weighted mean (Eq. 2). Eq. 11: density.
+  const double h = prm_.alpha1 * d0_;
+  const NeighbourGrid& grid = nb.grid;
+  density_.assign(p.size(), 0.0);
+  auto& thin = p[thin_];
+  auto& ratio = p[ratio_];
+  const auto& inserted = p[inserted_];
+  const bool keep_cov = covariance_[0] && exact_ratio;
+  if (keep_cov)
+    for (const Attribute a : covariance_) std::fill(p[a].begin(), p[a].end(), 0.0);
+  const std::vector<char> need = settle_interior(p, nb);
+  // The others, bucket by bucket, in single precision where that cannot
+  // change the answer (see above).
   const double inv_h2 = 1.0 / (h * h);
   const float inv_h2f = static_cast<float>(inv_h2);
   std::vector<double> mass(nb.pts.size());
@@ -400,7 +410,8 @@ void SheetStage::anisotropy(Particles& p, const Neighbours& nb, bool exact_ratio
   const NeighbourGrid::Stencil near = grid.stencil(h);
   for (size_t c = 0; c < grid.buckets(); ++c) {
     bool any = false;
-    for (unsigned s = grid.begin(c); s < grid.end(c) && !any; ++s) any = grid.index(s) < p.size() && need[grid.index(s)];
+    for (unsigned s = grid.begin(c); s < grid.end(c) && !any; ++s)
+      any = grid.index(s) < p.size() && need[grid.index(s)];
     if (!any) continue;
     runs.clear();
     grid.near_bucket(c, near, [&](unsigned s0, unsigned s1) { runs.emplace_back(s0, s1); });
@@ -461,8 +472,8 @@ long long SheetStage::remove(Particles& p, const Neighbours& nb, std::vector<cha
       if (pts.attr(inserted_, j) == 0 || pts.id(j) < p.id[i]) eq14 = true;
     });
     if (prm_.removal_both ? (eq13 && eq14) : (eq13 || eq14))
-      append(mine, Removal{p.id[i], static_cast<std::int64_t>(p[src_a_][i]),
-                           static_cast<std::int64_t>(p[src_b_][i]), p.mass[i], p[share_][i]});
+      append(mine, Removal{p.id[i], static_cast<std::int64_t>(p[src_a_][i]), static_cast<std::int64_t>(p[src_b_][i]),
+                           p.mass[i], p[share_][i]});
   }
   auto all = unpack<Removal>(dec_.allgather(mine));
   if (all.empty()) return 0;
@@ -519,8 +530,8 @@ struct ThinPairs {
   std::vector<std::int64_t> id;
   std::vector<double> vx, vy, vz;
 
-  ThinPairs(const Points& pts, const Particles& own, const Particles& halo, Attribute thin, const std::vector<char>& dead,
-            std::pair<Vec3, Vec3> region, double h4)
+  ThinPairs(const Points& pts, const Particles& own, const Particles& halo, Attribute thin,
+            const std::vector<char>& dead, std::pair<Vec3, Vec3> region, double h4)
       : grid(collect(pts, own, halo, thin, dead, region), 0.5 * h4) {
     const size_t nt = index.size();
     id.resize(nt);
@@ -664,7 +675,8 @@ std::vector<SheetStage::Candidate> SheetStage::candidates(Particles& p, const Ne
     const unsigned i = thin.index[thin.grid.index(si)], j = thin.index[thin.grid.index(sj)];
     Candidate cand{m, xi, xj, pts.v(i), pts.v(j), 0, pts.m(i), pts.m(j), thin.id[si], thin.id[sj]};
     long long rho = 0;
-    nb.grid.query(m, h1, [&](unsigned k, double e2) {  // terms >= 0: rounding is a cast of t + 1/2
+    nb.grid.query(m, h1, [&](unsigned k, double e2) {
+      // NOLINTNEXTLINE(bugprone-incorrect-roundings): terms >= 0, so + 1/2 and truncation round to nearest
       if (!dead[k]) rho += static_cast<long long>(pts.dm(k) * w_smooth(e2, h1) * inv_unit + 0.5);
     });
     cand.rho = static_cast<double>(rho) * unit;
@@ -693,6 +705,7 @@ std::vector<size_t> SheetStage::select(const std::vector<Candidate>& all, long l
   // alpha3 d0 of each chosen one; restart from the lowest left.
   const double h3 = prm_.alpha3 * d0_, h4 = prm_.alpha4 * d0_;
   std::vector<const Vec3*> cpos;
+  cpos.reserve(all.size());
   for (const auto& c : all) cpos.push_back(&c.m);
   NeighbourGrid cgrid(cpos, h4);
   std::vector<char> alive(all.size(), 1);
@@ -736,6 +749,7 @@ void SheetStage::insert(Particles& p, const std::vector<Candidate>& all, const s
   std::unordered_map<std::int64_t, size_t> local;  // only the sources
   {
     std::vector<std::int64_t> src;
+    src.reserve(M.size());
     for (const auto& kv : M) src.push_back(kv.first);
     const IdSet w(src.begin(), src.end());
     for (size_t i = 0; i < p.size(); ++i)
@@ -839,12 +853,9 @@ void SheetStage::run(stage::FluidState& s) {
 }
 
 std::vector<stage::Column> SheetStage::columns() const {
-  return {{"thin", "thin", "", 12},
-          {"inserted", "inserted", "", 12},
-          {"removed", "removed", "", 12},
-          {"budget_reached"},
-          {"inserted_mass_min"},
-          {"inserted_mass_mean"}};
+  return {{"thin", "thin", "", 12},       {"inserted", "inserted", "", 12},
+          {"removed", "removed", "", 12}, {"budget_reached"},
+          {"inserted_mass_min"},          {"inserted_mass_mean"}};
 }
 
 std::vector<double> SheetStage::values(const stage::FluidState& s) {
@@ -867,12 +878,10 @@ std::vector<double> SheetStage::values(const stage::FluidState& s) {
   n_ins = dec_.sum(n_ins);
   const double ins_total = dec_.sum(ins_sum.value());
   ins_min = dec_.min(ins_min);
-  std::vector<double> v = {static_cast<double>(dec_.sum(thin)),
-                           static_cast<double>(frame_inserted_),
-                           static_cast<double>(frame_removed_),
-                           frame_budget_ ? 1.0 : 0.0,
-                           n_ins > 0 ? ins_min : 0.0,
-                           n_ins > 0 ? ins_total / static_cast<double>(n_ins) : 0.0};
+  std::vector<double> v = {
+      static_cast<double>(dec_.sum(thin)), static_cast<double>(frame_inserted_),
+      static_cast<double>(frame_removed_), frame_budget_ ? 1.0 : 0.0,
+      n_ins > 0 ? ins_min : 0.0,           n_ins > 0 ? ins_total / static_cast<double>(n_ins) : 0.0};
   last_budget_ = frame_budget_;
   frame_inserted_ = frame_removed_ = 0;
   frame_budget_ = false;

@@ -103,6 +103,9 @@ class SheetStage : public stage::Stage {
   struct Neighbours;  // own + halo particles and one grid over them, shared by the passes of a run
   struct Candidate;
   void anisotropy(Particles& p, const Neighbours& nb, bool exact_ratio);
+  /// The bulk shortcut of anisotropy(): settles the particles in interior
+  /// cells (ratio 1, not thin, density rho0); returns which still need the sums.
+  std::vector<char> settle_interior(Particles& p, const Neighbours& nb);
   /// Cells of a box around the owned region whose 2R+1 cube of cells all hold
   /// a particle (the bulk interior), for the shortcut of anisotropy().
   std::vector<unsigned char> interior_cells(const Neighbours& nb, core::Box3i& box) const;

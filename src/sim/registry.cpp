@@ -15,7 +15,9 @@ namespace ghostflip::sim {
 namespace {
 
 /// Cells covering a length (a kernel or halo-particle radius).
-int cells(double length, const scene::Scene& s) { return static_cast<int>(std::ceil(length / s.grid.dx)); }
+int cells(double length, const scene::Scene& s) {
+  return static_cast<int>(std::ceil(length / s.grid.dx));
+}
 
 /// Faces of extrapolation into the air: a particle moves at most cfl cells
 /// in a substep and interpolation reaches one more; the halo bounds it.
@@ -23,7 +25,8 @@ int extrapolation_layers(const scene::Scene& s, const stage::FluidState& st) {
   return std::min(st.dec.halo(), static_cast<int>(std::ceil(s.time.cfl)) + 2);
 }
 
-Entry core_stage(std::string name, std::function<std::unique_ptr<stage::Stage>(const scene::Scene&, stage::FluidState&)> make,
+Entry core_stage(std::string name,
+                 std::function<std::unique_ptr<stage::Stage>(const scene::Scene&, stage::FluidState&)> make,
                  std::function<int(const scene::Scene&)> halo = nullptr) {
   Entry e;
   e.name = std::move(name);
@@ -36,7 +39,10 @@ Entry moving_solids() {
   Entry e;
   e.name = "moving_solids";
   e.effect = true;
-  e.spec = {e.name, "solids move as their velocity, angular_velocity or keyframes say", "", {},
+  e.spec = {e.name,
+            "solids move as their velocity, angular_velocity or keyframes say",
+            "",
+            {},
             [](const config::Table*, const scene::ParseContext& ctx) -> std::shared_ptr<const stage::StageParams> {
               if (ctx.solids.moving.empty() && !ctx.root.describing())
                 ctx.root.error("effects",
@@ -54,7 +60,10 @@ Entry thin_sheets() {
   Entry e;
   e.name = "thin_sheets";
   e.effect = true;
-  e.spec = {e.name, "thin-sheet preservation (paper section 3.1, Eq. 1-9, 13-14)", "sheets", {},
+  e.spec = {e.name,
+            "thin-sheet preservation (paper section 3.1, Eq. 1-9, 13-14)",
+            "sheets",
+            {},
             [](const config::Table* t, const scene::ParseContext&) -> std::shared_ptr<const stage::StageParams> {
               return std::make_shared<sheets::SheetParams>(sheets::parse_sheets(t));
             }};
@@ -87,7 +96,10 @@ Entry surface() {
   Entry e;
   e.name = "surface";
   e.effect = true;
-  e.spec = {e.name, "surface level set and mesh per written frame (paper section 4, step 7)", "surface", {},
+  e.spec = {e.name,
+            "surface level set and mesh per written frame (paper section 4, step 7)",
+            "surface",
+            {},
             [](const config::Table* t, const scene::ParseContext& ctx) -> std::shared_ptr<const stage::StageParams> {
               return std::make_shared<surface::SurfaceParams>(surface::parse_surface(t, ctx.has("thin_sheets")));
             }};
@@ -121,9 +133,8 @@ std::vector<Entry> standard_entries() {
       [](const scene::Scene& s) {
         return s.flip.kernel == transfer::Kernel::Sharp ? cells(s.flip.sharp_radius * s.constants.d0, s) + 1 : 0;
       }));
-  v.push_back(core_stage("forces", [](const scene::Scene&, stage::FluidState&) {
-    return std::make_unique<flip::ForcesStage>();
-  }));
+  v.push_back(core_stage(
+      "forces", [](const scene::Scene&, stage::FluidState&) { return std::make_unique<flip::ForcesStage>(); }));
   v.push_back(core_stage("projection", [](const scene::Scene& s, stage::FluidState& st) {
     return std::make_unique<pressure::ProjectionStage>(st.dec, extrapolation_layers(s, st), s.output.pressure,
                                                        s.output.divergence);
@@ -136,9 +147,8 @@ std::vector<Entry> standard_entries() {
       // A particle moves at most cfl cells in a substep and trilinear
       // interpolation reaches one more face.
       [](const scene::Scene& s) { return static_cast<int>(std::ceil(s.time.cfl)) + 2; }));
-  v.push_back(core_stage("migration", [](const scene::Scene&, stage::FluidState&) {
-    return std::make_unique<flip::MigrationStage>();
-  }));
+  v.push_back(core_stage(
+      "migration", [](const scene::Scene&, stage::FluidState&) { return std::make_unique<flip::MigrationStage>(); }));
   v.push_back(surface());
   return v;
 }

@@ -80,7 +80,7 @@ void Simulation::seed() {
       for (int c = 0; c < ppa; ++c)
         for (int b = 0; b < ppa; ++b)
           for (int a = 0; a < ppa; ++a) {
-            const std::int64_t id = cell * ppa * ppa * ppa + a + ppa * (b + ppa * c);
+            const std::int64_t id = cell * ppa * ppa * ppa + a + static_cast<std::int64_t>(ppa) * (b + ppa * c);
             const int sub[3] = {a, b, c};
             const int idx[3] = {i, j, k};
             Vec3 x, v;
@@ -89,8 +89,10 @@ void Simulation::seed() {
               x[ax] = idx[ax] * dx + (sub[ax] + 0.5 + jit) * d0;
             }
             if (!in_fluid(scene_.fluid, x, v) || state_.solids.distance(x) <= 0) continue;
-            if (pass == 0) ++count;
-            else p.push_back(x, v, m0, id);
+            if (pass == 0)
+              ++count;
+            else
+              p.push_back(x, v, m0, id);
           }
     });
     if (pass == 0) p.reserve(count);

@@ -27,8 +27,9 @@ SolidParams parse_solids(const config::Table& root) {
     b.require(norm(sb.axis) > 0, "axis", "a non-zero vector");
     if (norm(sb.axis) > 0) sb.axis = (1.0 / norm(sb.axis)) * sb.axis;
     for (const config::Table& k :
-         b.tables("keyframes", "a keyframed path instead of velocity/angular_velocity; between keyframes of "
-                               "different axes the orientation turns the shortest way at a constant rate")) {
+         b.tables("keyframes",
+                  "a keyframed path instead of velocity/angular_velocity; between keyframes of "
+                  "different axes the orientation turns the shortest way at a constant rate")) {
       SolidKeyframe key;
       key.time = k.number("time", std::nullopt, {0, 1e6}, "time of the keyframe (s)");
       key.offset = k.vec3("offset", zero, "translation from the t = 0 placement (m)", speed);

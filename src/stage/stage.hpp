@@ -80,7 +80,11 @@ inline constexpr std::array<const char*, 6> kCovariance = {"covariance_xx", "cov
 /// One stats.csv column of a stage, and how the progress line shows it.
 struct Column {
   Column(std::string name_, std::string label_ = "", std::string unit_ = "", int digits_ = 5, bool headline_ = false)
-      : name(std::move(name_)), label(std::move(label_)), unit(std::move(unit_)), digits(digits_), headline(headline_) {}
+      : name(std::move(name_)),
+        label(std::move(label_)),
+        unit(std::move(unit_)),
+        digits(digits_),
+        headline(headline_) {}
   std::string name;       ///< stats.csv header
   std::string label;      ///< in the progress line ("thin"); empty: not shown
   std::string unit;       ///< after the value in the progress line ("m^2")

@@ -14,7 +14,6 @@
 #include <cmath>
 #include <cstdio>
 
-
 namespace ghostflip::surface {
 
 using core::Box3i;
@@ -27,21 +26,21 @@ SurfaceParams parse_surface(const config::Table* t, bool sheets) {
   q.anisotropic = sheets;  // kernels shaped by the sheet stage's covariance: by default whenever it runs
   if (!t) return q;
   q.factor = static_cast<int>(t->integer("factor", q.factor, 1, 8, "surface cells per FLIP cell and axis"));
-  q.kernel_radius = t->number("kernel_radius", q.kernel_radius, {0.5, 8, true},
-                              "R of the Zhu-Bridson averaging kernel, units of d0");
+  q.kernel_radius =
+      t->number("kernel_radius", q.kernel_radius, {0.5, 8, true}, "R of the Zhu-Bridson averaging kernel, units of d0");
   q.radius = t->number("radius", q.radius, {0, q.kernel_radius},
                        "particle radius r, units of d0; 0: calibrated so that a flat block of seeded particles has "
                        "its surface on its face");
   q.anisotropic = t->boolean("anisotropic", q.anisotropic,
                              "kernels shaped by the sheet stage's covariance (default: whether \"thin_sheets\" runs)");
-  q.max_stretch = t->number("max_stretch", q.max_stretch, {1, 100}, "k_r, the largest eigenvalue ratio a kernel follows");
+  q.max_stretch =
+      t->number("max_stretch", q.max_stretch, {1, 100}, "k_r, the largest eigenvalue ratio a kernel follows");
   q.write_level_set = t->boolean("write_level_set", q.write_level_set, "the surface-grid level set into the frames");
   t->require(!q.anisotropic || sheets, "anisotropic",
              "false, or effect \"thin_sheets\" in effects (effect \"surface\" with anisotropic kernels reuses the "
              "covariance of the sheet stage)");
   return q;
 }
-
 
 double calibrated_radius(double R) {
   // Units of d0. The block's face is the plane z = 0, its particle layers lie
@@ -109,7 +108,8 @@ SurfaceStage::SurfaceStage(const SurfaceParams& params, const stage::Constants& 
   // substep before a written frame (computed exactly there); frame 0 comes
   // before any sheet pass: its covariance is zero, its kernels isotropic.
   if (prm_.anisotropic)
-    for (size_t q = 0; q < covariance_.size(); ++q) covariance_[q] = p.add(stage::kCovariance[q], particles::Output::Hidden);
+    for (size_t q = 0; q < covariance_.size(); ++q)
+      covariance_[q] = p.add(stage::kCovariance[q], particles::Output::Hidden);
   R_ = prm_.kernel_radius * d0_;
   r_ = (prm_.radius > 0 ? prm_.radius : calibrated_radius(prm_.kernel_radius)) * d0_;
   max_axis_ = anisotropic() ? std::sqrt(prm_.max_stretch) : 1.0;
@@ -121,8 +121,8 @@ std::string SurfaceStage::describe() const {
   char b[256], kind[64] = "isotropic";
   if (anisotropic()) std::snprintf(kind, sizeof kind, "anisotropic k_r %g", prm_.max_stretch);
   const double d0 = d0_;
-  std::snprintf(b, sizeof b, "surface (factor %d, h %.4g m, R %.3g d0, r %.3g d0, %s)", grid_.factor(),
-                grid_.spacing(), R_ / d0, r_ / d0, kind);
+  std::snprintf(b, sizeof b, "surface (factor %d, h %.4g m, R %.3g d0, r %.3g d0, %s)", grid_.factor(), grid_.spacing(),
+                R_ / d0, r_ / d0, kind);
   return b;
 }
 
@@ -188,15 +188,16 @@ inline void splat(const Vec3& x, const double* m, double reach, const Box3i& ob,
   }
 }
 
-/// Every particle, and its mirror images in the domain walls it lies within
-/// reach of: a wall is not a free surface, so the level set must not close
-/// there. With the images the liquid continues through the wall, phi stays
-/// negative on it and the mesh ends open at the wall, perpendicular to it.
 /// A particle's kernel metric (xx, yy, zz, xy, xz, yz) and its longest axis.
 struct Metric {
   double m[6] = {1, 1, 1, 0, 0, 0}, axis = 1;
 };
 
+/// Splats the particles `which` of p, and their mirror images in the domain
+/// walls they lie within reach of: a wall is not a free surface, so the
+/// level set must not close there. With the images the liquid continues
+/// through the wall, phi stays negative on it and the mesh ends open at the
+/// wall, perpendicular to it.
 template <bool Aniso>
 void splat_particles(const Particles& p, const std::vector<Metric>& metric, const std::vector<unsigned>& which,
                      const Box3i& ob, double h, double R, double max_axis, const Vec3& L, std::vector<double>& acc) {
@@ -324,7 +325,7 @@ void SurfaceStage::extract() {
   const Box3i ob = grid_.owned();
   const Index3& nc = grid_.cells();
   int ext[6];
-  for (int a = 0; a < 3; ++a) {
+  for (size_t a = 0; a < 3; ++a) {
     ext[2 * a] = ob.lo[a];
     ext[2 * a + 1] = std::min(ob.hi[a], nc[a]);
   }
@@ -352,11 +353,17 @@ void SurfaceStage::extract() {
   fe->Update();
   mesh_ = vtkSmartPointer<vtkPolyData>::New();
   mesh_->ShallowCopy(fe->GetOutput());
+  measure();
+}
 
+void SurfaceStage::measure() {
   // Area and the divergence-theorem volume (1/3 of the integral of x.n).
   // Where the liquid touches a wall at x_a = L_a the mesh is open; the patch
   // of wall it leaves (phi < 0 there) closes it and adds L_a/3 times its
   // area. Walls at x_a = 0 add nothing (x.n = 0 on them).
+  const Box3i ob = grid_.owned();
+  const Index3& nc = grid_.cells();
+  const double h = grid_.spacing();
   double sums[2] = {0, 0};
   vtkCellArray* polys = mesh_->GetPolys();
   vtkNew<vtkIdList> ids;
@@ -413,7 +420,8 @@ void SurfaceStage::extract() {
 }
 
 std::vector<stage::Column> SurfaceStage::columns() const {
-  return {{"surface_triangles", "triangles", "", 12}, {"surface_area", "area", "m^2"}, {"surface_volume", "volume", "m^3"}};
+  return {
+      {"surface_triangles", "triangles", "", 12}, {"surface_area", "area", "m^2"}, {"surface_volume", "volume", "m^3"}};
 }
 
 std::vector<double> SurfaceStage::values(const stage::FluidState&) {

@@ -32,9 +32,9 @@ using particles::Particles;
 /// Zhu & Bridson (2005) on a grid `factor` times finer than the FLIP grid,
 /// and its isosurface.
 struct SurfaceParams : stage::StageParams {
-  int factor = 2;                ///< surface cells per FLIP cell and axis (the paper: 256^3 over 128^3)
-  double kernel_radius = 2.0;    ///< R of the averaging kernel, units of d0
-  double radius = 0;             ///< particle radius r, units of d0; 0: calibrated so a flat block's surface lies on its face
+  int factor = 2;              ///< surface cells per FLIP cell and axis (the paper: 256^3 over 128^3)
+  double kernel_radius = 2.0;  ///< R of the averaging kernel, units of d0
+  double radius = 0;  ///< particle radius r, units of d0; 0: calibrated so a flat block's surface lies on its face
   bool anisotropic = false;      ///< kernels shaped by the sheet stage's covariance (needs thin_sheets)
   double max_stretch = 4.0;      ///< k_r: largest ratio of covariance eigenvalues the kernel follows
   bool write_level_set = false;  ///< the surface-grid level set into the HDF5 frames
@@ -60,8 +60,7 @@ struct SurfaceMeasures {
 class SurfaceStage : public stage::Stage {
  public:
   /// Collective.
-  SurfaceStage(const SurfaceParams& params, const stage::Constants& constants, const Decomposition& dec,
-               Particles& p);
+  SurfaceStage(const SurfaceParams& params, const stage::Constants& constants, const Decomposition& dec, Particles& p);
   ~SurfaceStage();
   SurfaceStage(const SurfaceStage&) = delete;
   SurfaceStage& operator=(const SurfaceStage&) = delete;
@@ -93,6 +92,8 @@ class SurfaceStage : public stage::Stage {
  private:
   void level_set(const Particles& own, const Particles& halo);
   void extract();
+  /// Area and volume of the mesh (measures_). Collective.
+  void measure();
 
   SurfaceParams prm_;
   double d0_;

@@ -32,9 +32,9 @@ inline double w_sharp(double r2, double h, double clamp) {
 
 /// P2G (Eq. 10): u_f = sum_i m_i u_i W(p_i - x_f) / sum_i m_i W(p_i - x_f).
 /// `mass` is the per-particle mass used as the factor: the stored mass, or
-/// the ghost mass m_G with the ghost-mass stage (stage::FluidState::transfer_masses). On return u holds the velocity where the weight is
-/// positive and NaN elsewhere (marking faces without data), and weight the
-/// summed weights; both with halos filled. Collective (halo sums).
+/// the ghost mass m_G with the ghost-mass stage (stage::FluidState::transfer_masses). On return u holds the velocity
+/// where the weight is positive and NaN elsewhere (marking faces without data), and weight the summed weights; both
+/// with halos filled. Collective (halo sums).
 void particles_to_grid(const Particles& p, const std::vector<double>& mass, const P2GKernel& kernel,
                        const Decomposition& dec, MacField& u, MacField& weight);
 

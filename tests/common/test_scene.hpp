@@ -13,12 +13,13 @@
 
 namespace ghostflip::test {
 
-inline scene::Scene scene_from_text(const std::string& toml, const std::vector<std::string>& overrides = {}) {
+inline scene::Scene scene_from_text(const std::string& toml, const std::vector<std::string>& overrides = {},
+                                    const sim::Registry& registry = sim::Registry::standard()) {
   char path[] = "/tmp/ghostflip_test_sceneXXXXXX";
   const int fd = mkstemp(path);
   if (fd >= 0) close(fd);
   { std::ofstream(path) << toml; }
-  scene::Scene s = sim::load_scene(path, overrides);
+  scene::Scene s = sim::load_scene(path, overrides, registry);
   std::remove(path);
   return s;
 }

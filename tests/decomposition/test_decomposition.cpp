@@ -12,7 +12,6 @@
 #include "decomposition/decomposition.hpp"
 #include "tests/common/namespaces.hpp"
 
-
 namespace {
 GridGeometry geometry() {
   return GridGeometry{{16, 12, 20}, 0.05};

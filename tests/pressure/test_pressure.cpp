@@ -9,9 +9,8 @@
 #include <string>
 
 #include "src/pressure/pressure.hpp"
-#include "tests/common/test_scene.hpp"
 #include "tests/common/namespaces.hpp"
-
+#include "tests/common/test_scene.hpp"
 
 namespace {
 const std::string kBox = test::box_scene_text("box", 12, "[1.0, 1.0, 1.0]");  // 12^3 cells, all liquid

@@ -1,12 +1,13 @@
 // Scene loading: keys, defaults, overrides and the error messages of bad input.
 #include "tests/common/test_scene.hpp"
-#include "tests/common/namespaces.hpp"
 
 #include <gtest/gtest.h>
 #include <petscsys.h>
 
-using scene::Scene;
+#include "tests/common/namespaces.hpp"
+
 using ghostflip::test::scene_from_text;
+using scene::Scene;
 
 namespace {
 const char* kMinimal = R"(
@@ -75,7 +76,7 @@ TEST(Scene, ProfilesReplaceKeysAndOverridesWin) {
   EXPECT_EQ(plain.profile, "");
   const Scene paper = scene_from_text(text, {"profile=paper"});
   EXPECT_DOUBLE_EQ(paper.grid.dx, 1.0 / 32);  // the profile's cells
-  EXPECT_DOUBLE_EQ(paper.time.fps, 60.0);          // merged into [time] ...
+  EXPECT_DOUBLE_EQ(paper.time.fps, 60.0);     // merged into [time] ...
   EXPECT_DOUBLE_EQ(paper.time.end, 2.0);      // ... whose other keys stay
   EXPECT_EQ(paper.profile, "paper");
   const Scene both = scene_from_text(text, {"profile=paper", "domain.cells=[16,8,16]"});

@@ -13,9 +13,8 @@
 
 #include "src/ghost_mass/ghost_mass.hpp"
 #include "src/sheets/sheets.hpp"
-#include "tests/common/test_scene.hpp"
 #include "tests/common/namespaces.hpp"
-
+#include "tests/common/test_scene.hpp"
 
 namespace {
 // 32^3 cells of 1/32 m: d0 = 1/64 m; alpha5 d0 = d0.

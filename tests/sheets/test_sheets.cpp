@@ -15,9 +15,8 @@
 #include <tuple>
 
 #include "src/sheets/sheets.hpp"
-#include "tests/common/test_scene.hpp"
 #include "tests/common/namespaces.hpp"
-
+#include "tests/common/test_scene.hpp"
 
 namespace {
 // 32^3 cells of 1/32 m: d0 = 1/64 m; alpha1 d0 = 4 d0 = 2 cells.
@@ -264,8 +263,9 @@ StretchResult stretch(const Scene& s, Decomposition::Scope scope, bool with_stag
         const double d = norm(ins.pa - ins.pb);
         EXPECT_GE(d, test::sheet_params(s).alpha3 * d0 * (1 - 1e-12));  // Eq. 5
         EXPECT_LE(d, test::sheet_params(s).alpha4 * d0 * (1 + 1e-12));
-        EXPECT_GT(dot(ins.pa - ins.pb, ins.ua - ins.ub), 0.0);                                                 // Eq. 7
-        for (const Vec3& x : before.x) EXPECT_GE(norm(x - ins.position), test::sheet_params(s).alpha3 * d0 * (1 - 1e-12));  // Eq. 6
+        EXPECT_GT(dot(ins.pa - ins.pb, ins.ua - ins.ub), 0.0);  // Eq. 7
+        for (const Vec3& x : before.x)
+          EXPECT_GE(norm(x - ins.position), test::sheet_params(s).alpha3 * d0 * (1 - 1e-12));  // Eq. 6
       }
       const double m = dec.sum(std::accumulate(p.mass.begin(), p.mass.end(), 0.0));
       // Each insertion moves mass by /3 and *2/3 products: round-off only.

@@ -8,9 +8,8 @@
 #include <map>
 
 #include "src/sim/simulation.hpp"
-#include "tests/common/test_scene.hpp"
 #include "tests/common/namespaces.hpp"
-
+#include "tests/common/test_scene.hpp"
 
 namespace {
 const std::string kDamBreakWithSolids = test::box_scene_text("invariants", 16, "[0.3, 0.7, 1.0]", "", R"(
@@ -43,7 +42,8 @@ void run_and_check(const Scene& s, int steps, double mass_rtol = 8 * 2.2e-16) {
     const Particles& p = sim.particles();
     for (size_t q = 0; q < p.size(); ++q) {
       const Vec3& x = p.position[q];
-      bad += sim.state().solids.distance(x) < 0 || x.x < 0 || x.y < 0 || x.z < 0 || x.x >= L.x || x.y >= L.y || x.z >= L.z;
+      bad +=
+          sim.state().solids.distance(x) < 0 || x.x < 0 || x.y < 0 || x.z < 0 || x.x >= L.x || x.y >= L.y || x.z >= L.z;
       foreign += dec.owner_of_cell(dec.cell_of(x)) != dec.rank();
       nonfinite += !std::isfinite(p.velocity[q].x + p.velocity[q].y + p.velocity[q].z);
     }

@@ -18,9 +18,8 @@
 #include "src/sheets/sheets.hpp"
 #include "src/sim/simulation.hpp"
 #include "src/surface/surface.hpp"
-#include "tests/common/test_scene.hpp"
 #include "tests/common/namespaces.hpp"
-
+#include "tests/common/test_scene.hpp"
 
 namespace {
 

@@ -8,7 +8,6 @@
 #include "src/transfer/transfer.hpp"
 #include "tests/common/namespaces.hpp"
 
-
 namespace {
 GridGeometry geometry() {
   return GridGeometry{{16, 16, 16}, 1.0 / 16};
