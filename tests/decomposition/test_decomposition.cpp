@@ -122,13 +122,13 @@ TEST(Decomposition, HaloParticlesAreTheNeighboursWithinRadius) {
   std::vector<double> mine(3 * p.size());
   for (size_t q = 0; q < p.size(); ++q)
     for (int a = 0; a < 3; ++a) mine[3 * q + a] = p.position[q][a];
-  std::vector<double> all(3 * 400 * dec.size());
+  std::vector<double> all(static_cast<size_t>(3 * 400) * dec.size());
   MPI_Allgather(mine.data(), 3 * 400, MPI_DOUBLE, all.data(), 3 * 400, MPI_DOUBLE, PETSC_COMM_WORLD);
   std::multiset<std::tuple<double, double, double>> expected, got;
   for (int r = 0; r < dec.size(); ++r) {
     if (r == dec.rank()) continue;
     for (int q = 0; q < 400; ++q) {
-      const double* x = &all[3 * (r * 400 + q)];
+      const double* x = &all[3 * (static_cast<size_t>(r) * 400 + q)];
       bool in = true;
       for (int a = 0; a < 3; ++a) in = in && x[a] >= lo[a] - radius && x[a] < hi[a] + radius;
       // Only neighbours send (a rank two subdomains away is farther than the radius here).

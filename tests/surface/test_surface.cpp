@@ -194,7 +194,7 @@ Particles sheet(const Decomposition& dec, int n, double d0, double spacing, doub
   };
   for (int k = 0; k < n; ++k)
     for (int i = 0; i < n; ++i) {
-      const std::uint64_t id = static_cast<std::uint64_t>(i + n * k);
+      const std::uint64_t id = static_cast<std::uint64_t>(i) + static_cast<std::uint64_t>(n) * k;
       const Vec3 x{0.3 + i * spacing * d0 + jitter * d0 * hash(3 * id), 0.5 + jitter * d0 * hash(3 * id + 1),
                    0.3 + k * spacing * d0 + jitter * d0 * hash(3 * id + 2)};
       if (dec.owns(x)) p.push_back(x, {}, mass, static_cast<std::int64_t>(id));
