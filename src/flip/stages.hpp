@@ -3,6 +3,7 @@
 // step 6 and the transfer around it): the liquid region, P2G, gravity, (the
 // projection: pressure/projection.hpp), G2P, advection, migration; and the
 // effect moving_solids, which places the solids at the start of a substep.
+#include <cmath>
 #include <string>
 
 #include "src/core/log.hpp"
@@ -38,6 +39,10 @@ class LiquidStage : public stage::Stage {
 class ToGridStage : public stage::Stage {
  public:
   ToGridStage(const transfer::P2GKernel& kernel, double alpha5, int layers);
+  /// Ghost cells it needs: W_sharp reaches h from a particle, plus its cell (none for trilinear).
+  static int halo_cells(const transfer::P2GKernel& k, double dx) {
+    return k.kind == transfer::Kernel::Sharp ? static_cast<int>(std::ceil(k.h / dx)) + 1 : 0;
+  }
   std::string name() const override { return "p2g"; }
   std::string describe() const override;
   void connect(FluidState& s) override { ghost_ = static_cast<bool>(s.transfer_mass); }
@@ -80,6 +85,9 @@ class ToParticlesStage : public stage::Stage {
 /// along its path in the solid's frame), else kept where it was.
 class AdvectionStage : public stage::Stage {
  public:
+  /// Ghost cells it needs: a particle moves at most cfl cells in a substep
+  /// and trilinear interpolation reaches one more face.
+  static int halo_cells(double cfl) { return static_cast<int>(std::ceil(cfl)) + 2; }
   std::string name() const override { return "advection"; }
   std::string describe() const override { return "RK2 advect"; }
   void run(FluidState& s) override;

@@ -4,6 +4,7 @@
 // (Eq. 11) use is redistributed by how densely the particles lie, so that
 // particles in sheets stop carrying near-zero mass, while the total stays
 // the mass the fluid started with.
+#include <cmath>
 #include <cstdint>
 #include <vector>
 
@@ -32,6 +33,8 @@ class GhostMass : public stage::Stage {
   /// the seeded m0, fixed for the run. m_G starts as the mass. radius:
   /// alpha5 d0 (m).
   GhostMass(double radius, const Decomposition& dec, Particles& p);
+  /// Ghost cells it needs: its halo particles reach the radius (alpha5 d0).
+  static int halo_cells(double radius, double dx) { return static_cast<int>(std::ceil(radius / dx)); }
 
   std::string name() const override { return "ghost_mass"; }
   std::string describe() const override;

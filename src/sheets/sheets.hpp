@@ -5,6 +5,7 @@
 // insert a minimal set of them greedily (Eq. 8-9), and remove inserted
 // particles that are no longer needed (Eq. 13-14), giving their mass back.
 #include <array>
+#include <cmath>
 #include <cstdint>
 #include <functional>
 #include <vector>
@@ -66,6 +67,10 @@ class SheetStage : public stage::Stage {
  public:
   /// Collective (ids and rho0 are global).
   SheetStage(const SheetParams& params, const stage::Constants& constants, const Decomposition& dec, Particles& p);
+  /// Ghost cells it needs: its halo particles reach alpha1 d0 beyond the owned region.
+  static int halo_cells(const SheetParams& params, const stage::Constants& c) {
+    return static_cast<int>(std::ceil(params.alpha1 * c.d0 / c.grid.dx));
+  }
 
   std::string name() const override { return "thin_sheets"; }
   std::string describe() const override;

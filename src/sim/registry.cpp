@@ -14,9 +14,9 @@ namespace ghostflip::sim {
 
 namespace {
 
-/// Cells covering a length (a kernel or halo-particle radius).
-int cells(double length, const scene::Scene& s) {
-  return static_cast<int>(std::ceil(length / s.grid.dx));
+/// The P2G kernel of a scene's [flip] table.
+transfer::P2GKernel p2g_kernel(const scene::Scene& s) {
+  return {s.flip.kernel, s.flip.sharp_radius * s.constants.d0, s.flip.sharp_clamp};
 }
 
 /// Faces of extrapolation into the air: a particle moves at most cfl cells
@@ -67,9 +67,8 @@ Entry thin_sheets() {
             [](const config::Table* t, const scene::ParseContext&) -> std::shared_ptr<const stage::StageParams> {
               return std::make_shared<sheets::SheetParams>(sheets::parse_sheets(t));
             }};
-  // Its halo particles reach alpha1 d0 beyond the owned region.
   e.halo = [](const scene::Scene& s) {
-    return cells(s.params<sheets::SheetParams>("thin_sheets").alpha1 * s.constants.d0, s);
+    return sheets::SheetStage::halo_cells(s.params<sheets::SheetParams>("thin_sheets"), s.constants);
   };
   e.make = [](const scene::Scene& s, stage::FluidState& st) {
     return std::make_unique<sheets::SheetStage>(s.params<sheets::SheetParams>("thin_sheets"), s.constants, st.dec,
@@ -83,7 +82,9 @@ Entry ghost_mass() {
   e.name = "ghost_mass";
   e.effect = true;
   e.spec = {e.name, "ghost density and ghost mass (paper section 3.2, Eq. 15-19)", "", {"thin_sheets"}, nullptr};
-  e.halo = [](const scene::Scene& s) { return cells(s.flip.sharp_radius * s.constants.d0, s); };
+  e.halo = [](const scene::Scene& s) {
+    return ghost_mass::GhostMass::halo_cells(s.flip.sharp_radius * s.constants.d0, s.grid.dx);
+  };
   e.make = [](const scene::Scene& s, stage::FluidState& st) {
     auto g = std::make_unique<ghost_mass::GhostMass>(s.flip.sharp_radius * s.constants.d0, st.dec, st.particles);
     st.transfer_mass = g->attribute();  // P2G and the sheet stage's density weigh by m_G
@@ -103,10 +104,8 @@ Entry surface() {
             [](const config::Table* t, const scene::ParseContext& ctx) -> std::shared_ptr<const stage::StageParams> {
               return std::make_shared<surface::SurfaceParams>(surface::parse_surface(t, ctx.has("thin_sheets")));
             }};
-  // Its halo particles reach the largest (stretched) kernel radius.
   e.halo = [](const scene::Scene& s) {
-    const auto& q = s.params<surface::SurfaceParams>("surface");
-    return cells(q.kernel_radius * (q.anisotropic ? std::sqrt(q.max_stretch) : 1.0) * s.constants.d0, s);
+    return surface::SurfaceStage::halo_cells(s.params<surface::SurfaceParams>("surface"), s.constants);
   };
   e.make = [](const scene::Scene& s, stage::FluidState& st) {
     return std::make_unique<surface::SurfaceStage>(s.params<surface::SurfaceParams>("surface"), s.constants, st.dec,
@@ -126,13 +125,9 @@ std::vector<Entry> standard_entries() {
   v.push_back(core_stage(
       "p2g",
       [](const scene::Scene& s, stage::FluidState& st) {
-        const transfer::P2GKernel k{s.flip.kernel, s.flip.sharp_radius * s.constants.d0, s.flip.sharp_clamp};
-        return std::make_unique<flip::ToGridStage>(k, s.flip.sharp_radius, extrapolation_layers(s, st));
+        return std::make_unique<flip::ToGridStage>(p2g_kernel(s), s.flip.sharp_radius, extrapolation_layers(s, st));
       },
-      // W_sharp reaches alpha5 d0 from a particle, plus its cell.
-      [](const scene::Scene& s) {
-        return s.flip.kernel == transfer::Kernel::Sharp ? cells(s.flip.sharp_radius * s.constants.d0, s) + 1 : 0;
-      }));
+      [](const scene::Scene& s) { return flip::ToGridStage::halo_cells(p2g_kernel(s), s.grid.dx); }));
   v.push_back(core_stage(
       "forces", [](const scene::Scene&, stage::FluidState&) { return std::make_unique<flip::ForcesStage>(); }));
   v.push_back(core_stage("projection", [](const scene::Scene& s, stage::FluidState& st) {
@@ -144,9 +139,7 @@ std::vector<Entry> standard_entries() {
   }));
   v.push_back(core_stage(
       "advection", [](const scene::Scene&, stage::FluidState&) { return std::make_unique<flip::AdvectionStage>(); },
-      // A particle moves at most cfl cells in a substep and trilinear
-      // interpolation reaches one more face.
-      [](const scene::Scene& s) { return static_cast<int>(std::ceil(s.time.cfl)) + 2; }));
+      [](const scene::Scene& s) { return flip::AdvectionStage::halo_cells(s.time.cfl); }));
   v.push_back(core_stage(
       "migration", [](const scene::Scene&, stage::FluidState&) { return std::make_unique<flip::MigrationStage>(); }));
   v.push_back(surface());

@@ -12,6 +12,7 @@
 #include <vtkSmartPointer.h>
 
 #include <array>
+#include <cmath>
 #include <memory>
 #include <string>
 
@@ -61,6 +62,11 @@ class SurfaceStage : public stage::Stage {
  public:
   /// Collective.
   SurfaceStage(const SurfaceParams& params, const stage::Constants& constants, const Decomposition& dec, Particles& p);
+  /// Ghost cells it needs: its halo particles reach the largest (stretched) kernel radius.
+  static int halo_cells(const SurfaceParams& q, const stage::Constants& c) {
+    return static_cast<int>(
+        std::ceil(q.kernel_radius * (q.anisotropic ? std::sqrt(q.max_stretch) : 1.0) * c.d0 / c.grid.dx));
+  }
   ~SurfaceStage();
   SurfaceStage(const SurfaceStage&) = delete;
   SurfaceStage& operator=(const SurfaceStage&) = delete;
