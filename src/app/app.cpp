@@ -60,7 +60,7 @@ Args split_args(int argc, char** argv) {
 }
 
 std::string scene_help() {
-  return scene::keys_help(sim::Registry::standard().effects());
+  return scene::keys_help(sim::Registry::standard().specs());
 }
 
 namespace {

@@ -83,18 +83,19 @@ void read_output(const config::Table& root, Scene& s) {
 
 /// effects = [...], the dependencies between effects and the solids that
 /// move, then each named effect's table.
-void read_effects(const config::Table& root, Scene& s, const std::vector<EffectSpec>& specs) {
+void read_effects(const config::Table& root, Scene& s, const std::vector<StageSpec>& specs) {
   std::vector<std::string> names;
   std::string listed;
+  std::string doc = "stages to run, any of:";
   for (const auto& e : specs) {
+    if (!e.effect) continue;
     names.push_back(e.name);
     listed += (listed.empty() ? "\"" : ", \"") + e.name + "\"";
+    doc += "\n      " + e.name + ": " + e.summary;
   }
-  std::string doc = "stages to run, any of:";
-  for (const auto& e : specs) doc += "\n      " + e.name + ": " + e.summary;
   s.effects = root.strings("effects", doc.c_str(), names, "effect names among " + listed);
   for (const auto& e : specs) {
-    if (!s.has(e.name)) continue;
+    if (!e.effect || !s.has(e.name)) continue;
     for (const auto& need : e.needs)
       if (!s.has(need)) root.error("effects", "effect \"" + e.name + "\" needs effect \"" + need + "\"");
   }
@@ -103,18 +104,19 @@ void read_effects(const config::Table& root, Scene& s, const std::vector<EffectS
                "moves (velocity, angular_velocity or keyframes), which needs effect \"moving_solids\" in effects");
   const ParseContext ctx{root, s.effects, s.solids};
   for (const auto& e : specs) {
-    const bool named = s.has(e.name);
+    const bool runs = s.runs(e);
     std::optional<config::Table> t;
     if (!e.table.empty()) {
-      if (!root.describing() && root.has(e.table.c_str()) && !named)
+      if (!root.describing() && root.has(e.table.c_str()) && !runs)
         root.error(e.table, "only with effects = [\"" + e.name + "\", ...]");
-      t = root.table(e.table.c_str(), ("parameters of effect \"" + e.name + "\"").c_str());
+      const std::string what = e.effect ? "parameters of effect \"" + e.name + "\"" : e.summary;
+      t = root.table(e.table.c_str(), what.c_str());
     }
-    if (e.parse && (named || root.describing())) s.stage_params[e.name] = e.parse(t ? &*t : nullptr, ctx);
+    if (e.parse && (runs || root.describing())) s.stage_params[e.name] = e.parse(t ? &*t : nullptr, ctx);
   }
 }
 
-void read_scene(config::Document& doc, Scene& s, const std::vector<EffectSpec>& specs) {
+void read_scene(config::Document& doc, Scene& s, const std::vector<StageSpec>& specs) {
   const config::Table root = doc.root();
   s.name = root.string("name", "", "scene name (required; the default output folder is out/<name>)");
   root.require(!s.name.empty(), "name", "a non-empty string naming the scene");
@@ -142,7 +144,7 @@ bool Scene::has(const std::string& effect) const {
   return std::find(effects.begin(), effects.end(), effect) != effects.end();
 }
 
-Scene load(const std::string& file, const std::vector<std::string>& overrides, const std::vector<EffectSpec>& effects) {
+Scene load(const std::string& file, const std::vector<std::string>& overrides, const std::vector<StageSpec>& effects) {
   config::Document doc(file, overrides);
   Scene s;
   s.file = file;
@@ -152,7 +154,7 @@ Scene load(const std::string& file, const std::vector<std::string>& overrides, c
   return s;
 }
 
-std::string keys_help(const std::vector<EffectSpec>& effects) {
+std::string keys_help(const std::vector<StageSpec>& effects) {
   config::Document doc;
   Scene s;
   read_scene(doc, s, effects);

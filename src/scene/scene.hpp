@@ -56,14 +56,17 @@ struct ParseContext {
   bool has(const std::string& effect) const;
 };
 
-/// An effect as the scene loader sees it (sim/registry.cpp lists them).
-struct EffectSpec {
-  std::string name;                ///< as in the scene's effects = [...]
+/// A stage as the scene loader sees it (sim/registry.cpp lists them): an
+/// effect, which runs where the scene's `effects` names it, or a core stage,
+/// which always runs; either may have a TOML table of its own.
+struct StageSpec {
+  std::string name;                ///< the stage's name (an effect's as in effects = [...])
+  bool effect = false;             ///< named in `effects` to run (else a core stage)
   std::string summary;             ///< for --help-scene
   std::string table;               ///< its TOML table, empty for none
   std::vector<std::string> needs;  ///< effects it requires
-  /// Reads the effect's table (null: absent; a help-mode table lists its
-  /// keys). Null parse: the effect has no parameters.
+  /// Reads the stage's table (null: absent; a help-mode table lists its
+  /// keys). Null parse: the stage has no parameters.
   std::function<std::shared_ptr<const stage::StageParams>(const config::Table* table, const ParseContext& ctx)> parse;
 };
 
@@ -82,8 +85,10 @@ struct Scene {
   std::vector<std::string> effects;  ///< the effects named, in the scene's order
 
   bool has(const std::string& effect) const;
-  /// The parameters an effect's parser returned (the effect must be named
-  /// and have a parser).
+  /// Whether a stage runs: every core stage, and the effects named.
+  bool runs(const StageSpec& spec) const { return !spec.effect || has(spec.name); }
+  /// The parameters a stage's parser returned (an effect must be named; the
+  /// stage must have a parser).
   template <class P>
   const P& params(const std::string& effect) const {
     return dynamic_cast<const P&>(*stage_params.at(effect));
@@ -93,10 +98,10 @@ struct Scene {
 
 /// Reads and checks a scene (config::Document: profile, then overrides).
 /// Throws core::InputError. Not collective: every rank reads the file itself.
-Scene load(const std::string& file, const std::vector<std::string>& overrides, const std::vector<EffectSpec>& effects);
+Scene load(const std::string& file, const std::vector<std::string>& overrides, const std::vector<StageSpec>& stages);
 
 /// Every scene key with its meaning, default and range (the loader's own
 /// reading code run in help mode).
-std::string keys_help(const std::vector<EffectSpec>& effects);
+std::string keys_help(const std::vector<StageSpec>& effects);
 
 }  // namespace ghostflip::scene

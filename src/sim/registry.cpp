@@ -29,7 +29,7 @@ Entry core_stage(std::string name,
                  std::function<std::unique_ptr<stage::Stage>(const scene::Scene&, stage::FluidState&)> make,
                  std::function<int(const scene::Scene&)> halo = nullptr) {
   Entry e;
-  e.name = std::move(name);
+  e.spec.name = std::move(name);
   e.make = std::move(make);
   e.halo = std::move(halo);
   return e;
@@ -37,9 +37,8 @@ Entry core_stage(std::string name,
 
 Entry moving_solids() {
   Entry e;
-  e.name = "moving_solids";
-  e.effect = true;
-  e.spec = {e.name,
+  e.spec = {"moving_solids",
+            true,
             "solids move as their velocity, angular_velocity or keyframes say",
             "",
             {},
@@ -58,9 +57,8 @@ Entry moving_solids() {
 
 Entry thin_sheets() {
   Entry e;
-  e.name = "thin_sheets";
-  e.effect = true;
-  e.spec = {e.name,
+  e.spec = {"thin_sheets",
+            true,
             "thin-sheet preservation (paper section 3.1, Eq. 1-9, 13-14)",
             "sheets",
             {},
@@ -79,9 +77,8 @@ Entry thin_sheets() {
 
 Entry ghost_mass() {
   Entry e;
-  e.name = "ghost_mass";
-  e.effect = true;
-  e.spec = {e.name, "ghost density and ghost mass (paper section 3.2, Eq. 15-19)", "", {"thin_sheets"}, nullptr};
+  e.spec = {"ghost_mass",    true,   "ghost density and ghost mass (paper section 3.2, Eq. 15-19)", "",
+            {"thin_sheets"}, nullptr};
   e.halo = [](const scene::Scene& s) {
     return ghost_mass::GhostMass::halo_cells(s.flip.sharp_radius * s.constants.d0, s.grid.dx);
   };
@@ -95,9 +92,8 @@ Entry ghost_mass() {
 
 Entry surface() {
   Entry e;
-  e.name = "surface";
-  e.effect = true;
-  e.spec = {e.name,
+  e.spec = {"surface",
+            true,
             "surface level set and mesh per written frame (paper section 4, step 7)",
             "surface",
             {},
@@ -159,24 +155,22 @@ const Registry& Registry::standard() {
 
 Registry Registry::with(Entry e, const std::string& after) const {
   Registry r = *this;
-  auto at = std::find_if(r.entries_.begin(), r.entries_.end(), [&](const Entry& x) { return x.name == after; });
+  auto at = std::find_if(r.entries_.begin(), r.entries_.end(), [&](const Entry& x) { return x.spec.name == after; });
   if (at == r.entries_.end()) throw std::logic_error("registry: no stage named " + after);
-  if (e.effect) e.spec.name = e.name;
   r.entries_.insert(at + 1, std::move(e));
   return r;
 }
 
-std::vector<scene::EffectSpec> Registry::effects() const {
-  std::vector<scene::EffectSpec> out;
-  for (const auto& e : entries_)
-    if (e.effect) out.push_back(e.spec);
+std::vector<scene::StageSpec> Registry::specs() const {
+  std::vector<scene::StageSpec> out;
+  for (const auto& e : entries_) out.push_back(e.spec);
   return out;
 }
 
 std::vector<const Entry*> Registry::pipeline(const scene::Scene& s) const {
   std::vector<const Entry*> out;
   for (const auto& e : entries_)
-    if (!e.effect || s.has(e.name)) out.push_back(&e);
+    if (s.runs(e.spec)) out.push_back(&e);
   return out;
 }
 
@@ -188,7 +182,7 @@ int Registry::halo(const scene::Scene& s) const {
 }
 
 scene::Scene load_scene(const std::string& file, const std::vector<std::string>& overrides, const Registry& registry) {
-  return scene::load(file, overrides, registry.effects());
+  return scene::load(file, overrides, registry.specs());
 }
 
 }  // namespace ghostflip::sim

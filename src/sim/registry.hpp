@@ -16,11 +16,9 @@ namespace ghostflip::sim {
 
 /// One stage of the registry.
 struct Entry {
-  std::string name;
-  /// An effect runs only where the scene names it (its spec: summary, table,
-  /// needs, parser); a core stage (effect = false) always runs.
-  bool effect = false;
-  scene::EffectSpec spec;
+  /// Its name, whether it is an effect (runs only where the scene names it)
+  /// or a core stage (always runs), its table and parser.
+  scene::StageSpec spec;
   /// Ghost layers (cells) of the grid fields the stage needs; 0: none.
   std::function<int(const scene::Scene&)> halo;
   /// Builds the stage for a scene. Collective.
@@ -36,8 +34,8 @@ class Registry {
   Registry with(Entry e, const std::string& after) const;
 
   const std::vector<Entry>& entries() const { return entries_; }
-  /// The effects, for the scene loader.
-  std::vector<scene::EffectSpec> effects() const;
+  /// Every stage's spec, for the scene loader.
+  std::vector<scene::StageSpec> specs() const;
   /// The entries a scene runs, in order.
   std::vector<const Entry*> pipeline(const scene::Scene& s) const;
   /// The halo width of a scene: the largest the stages it runs need (at

@@ -49,8 +49,8 @@ class AboveStage : public stage::Stage {
 
 sim::Entry above_entry() {
   sim::Entry e;
-  e.name = "above";
-  e.effect = true;
+  e.spec.name = "above";
+  e.spec.effect = true;
   e.spec.summary = "marks the particles above a height";
   e.spec.table = "above";
   e.spec.parse = [](const config::Table* t, const scene::ParseContext&) {
@@ -118,7 +118,7 @@ TEST(Pipeline, ExampleStageAppearsEverywhereWithoutDriverChanges) {
   // Its attribute in the frames (the XDMF lists what the HDF5 file holds).
   EXPECT_NE(r.xdmf.find("<Attribute Name=\"above\""), std::string::npos);
   // Its key in the help, and its table validated as any other.
-  EXPECT_NE(scene::keys_help(reg.effects()).find("above.height"), std::string::npos);
+  EXPECT_NE(scene::keys_help(reg.specs()).find("above.height"), std::string::npos);
   EXPECT_THROW(test::scene_from_text(test::box_scene_text("pipe", 16, "[0.25, 0.5, 1.0]", "effects = [\"above\"]"),
                                      {"above.height=-1"}, reg),
                core::InputError);
