@@ -192,6 +192,32 @@ GF_CLONES void accumulate(Moments& r, const float* X, const float* Y, const floa
   accumulate_in<float>(r, X, Y, Z, M, n, xi, yi, zi, inv_h2);
 }
 
+/// Adds to mo the moments (Eq. 1-3, 11) of the liquid a solid stands for: a
+/// half-space of particles at the seeded spacing d0 and mass m0 beyond the
+/// plane at distance d from the particle, n the plane's normal out of the
+/// solid, integrated as a continuum over W_smooth's ball of radius h. With
+/// u the depth below the particle, a slice of the ball at u in [d, h] holds
+/// int (1 - r^2/h^2) dA = pi (h^2 - u^2)^2 / (2 h^2) of weight, and
+/// pi (h^2 - u^2)^3 / (12 h^2) of second moment along each in-plane axis.
+/// Two planes through the particle (d = 0 on both sides) give the full
+/// ball, int (1 - r^2/h^2) dV = 8 pi h^3 / 15 (test SupportOfTwoHalfSpaces...).
+void add_half_space(Moments& mo, double d, const Vec3& n, double h, double d0, double m0) {
+  const double h2 = h * h, c = M_PI / (2 * h2 * d0 * d0 * d0);
+  auto I0 = [&](double u) { return h2 * h2 * u - 2 * h2 * u * u * u / 3 + std::pow(u, 5) / 5; };
+  auto I2 = [&](double u) { return h2 * h2 * u * u * u / 3 - 2 * h2 * std::pow(u, 5) / 5 + std::pow(u, 7) / 7; };
+  auto J = [&](double u) {
+    return h2 * h2 * h2 * u - h2 * h2 * u * u * u + 3 * h2 * std::pow(u, 5) / 5 - std::pow(u, 7) / 7;
+  };
+  const double ws = c * (I0(h) - I0(d));
+  const double first = c * std::pow(h2 - d * d, 3) / 6;  // int u w over the slices, along -n
+  const double normal = c * (I2(h) - I2(d)), lateral = c / 6 * (J(h) - J(d));
+  mo.ws += ws;
+  mo.rho += m0 * ws;
+  for (int a = 0; a < 3; ++a) mo.m1[a] -= first * n[a];
+  const int ia[6] = {0, 1, 2, 0, 0, 1}, ib[6] = {0, 1, 2, 1, 2, 2};  // xx yy zz xy xz yz
+  for (int q = 0; q < 6; ++q) mo.m2[q] += (normal - lateral) * n[ia[q]] * n[ib[q]] + (ia[q] == ib[q] ? lateral : 0.0);
+}
+
 /// The weighted covariance about the weighted mean (Eq. 1, 2); ws > 0.
 Eigen::Matrix3d covariance(const Moments& s) {
   const Eigen::Vector3d mean(s.m1[0] / s.ws, s.m1[1] / s.ws, s.m1[2] / s.ws);
@@ -406,6 +432,13 @@ void SheetStage::anisotropy(Particles& p, const Neighbours& nb, bool exact_ratio
     for (const auto& [s0, s1] : runs) accumulate(mo, X + s0, Y + s0, Z + s0, mass.data() + s0, s1 - s0, xi, inv_h2);
     return mo;
   };
+  // The liquid the solids and walls stand for (add_half_space), in both
+  // precisions' sums: a film on a wall has a full neighbourhood on that side.
+  auto support = [&](size_t i, Moments& mo) {
+    if (solids_)
+      solids_->support_planes(p.position[i], h,
+                              [&](double d, const Vec3& nrm) { add_half_space(mo, d, nrm, h, d0_, m0_); });
+  };
   constexpr double margin = 2e-3;
   const NeighbourGrid::Stencil near = grid.stencil(h);
   for (size_t c = 0; c < grid.buckets(); ++c) {
@@ -423,6 +456,7 @@ void SheetStage::anisotropy(Particles& p, const Neighbours& nb, bool exact_ratio
       double r = 0;
       if (f.single) {
         accumulate(mo, gx.data(), gy.data(), gz.data(), gm.data(), n, f.x[s], f.y[s], f.z[s], inv_h2f);
+        support(i, mo);
         if (mo.ws <= 0) {
           r = 1.0;
         } else {
@@ -436,6 +470,7 @@ void SheetStage::anisotropy(Particles& p, const Neighbours& nb, bool exact_ratio
       const bool near_eq13 = inserted[i] != 0 && std::abs(mo.rho - prm_.alpha6 * rho0_) < 1e-4 * rho0_;
       if (!f.single || near_eq13 || std::abs(r - prm_.alpha2) < margin) {
         mo = exact(s);
+        support(i, mo);
         r = stretch_ratio(mo);
       }
       density_[i] = mo.rho;
@@ -671,7 +706,7 @@ std::vector<SheetStage::Candidate> SheetStage::candidates(Particles& p, const Ne
     }
     if (thin.grid.any_closer(m, h3, [](unsigned) { return true; })) return;
     if (nb.grid.any_closer(m, h3, [&](unsigned k) { return !dead[k]; })) return;
-    if (valid_position_ && !valid_position_(m)) return;
+    if (solids_ && solids_->distance(m) <= 1e-3 * dx_) return;  // not into a solid or a wall
     const unsigned i = thin.index[thin.grid.index(si)], j = thin.index[thin.grid.index(sj)];
     Candidate cand{m, xi, xj, pts.v(i), pts.v(j), 0, pts.m(i), pts.m(j), thin.id[si], thin.id[sj]};
     long long rho = 0;
@@ -839,9 +874,7 @@ void SheetStage::connect(stage::FluidState& s) {
   // P2G; the surface stage's covariance attributes, where it added them.
   density_mass_ = s.transfer_mass;
   find_covariance(s.particles);
-  const double margin = 1e-3 * s.constants.grid.dx;
-  const solids::SolidGeometry& solids = s.solids;
-  valid_position_ = [&solids, margin](const Vec3& x) { return solids.distance(x) > margin; };
+  solids_ = &s.solids;
 }
 
 void SheetStage::run(stage::FluidState& s) {

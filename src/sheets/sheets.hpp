@@ -7,7 +7,6 @@
 #include <array>
 #include <cmath>
 #include <cstdint>
-#include <functional>
 #include <vector>
 
 #include "src/config/config.hpp"
@@ -94,8 +93,11 @@ class SheetStage : public stage::Stage {
   /// Fill the covariance attributes (stage::kCovariance) of p where another
   /// stage added them (connect() does this in a pipeline).
   void find_covariance(const Particles& p);
-  /// Where a new particle may go (the stage run by the pipeline excludes solids).
-  void set_valid_position(std::function<bool(const Vec3&)> f) { valid_position_ = std::move(f); }
+  /// The solids and container walls: they support the particles near them
+  /// (the covariance and density see the solid as filled with liquid at
+  /// rest, so a film lying on a wall is not a sheet), and no particle is
+  /// inserted into them. Null (tests of free sheets): no walls at all.
+  void set_solids(const solids::SolidGeometry* s) { solids_ = s; }
 
   /// Rest density rho0 (Eq. 11 in the seeded lattice).
   double rho0() const { return rho0_; }
@@ -134,7 +136,7 @@ class SheetStage : public stage::Stage {
   std::array<Attribute, 6> covariance_{};  ///< filled when another stage added them (stage::kCovariance)
   std::vector<double> density_;
   std::vector<Insertion> last_;
-  std::function<bool(const Vec3&)> valid_position_;
+  const solids::SolidGeometry* solids_ = nullptr;
   long long frame_inserted_ = 0, frame_removed_ = 0;  // since the last values()
   bool frame_budget_ = false, last_budget_ = false;
   core::Event covariance_event_{"gfSheetCovariance"}, removal_event_{"gfSheetRemoval"},

@@ -308,6 +308,18 @@ double SolidGeometry::distance(const Vec3& x) const {
   return d;
 }
 
+Vec3 SolidGeometry::solid_gradient(const Vec3& x) const {
+  const double h = 1e-3 * dx_;
+  Vec3 g;
+  for (int a = 0; a < 3; ++a) {
+    Vec3 p = x, m = x;
+    p[a] += h;
+    m[a] -= h;
+    g[a] = (solid_distance(p) - solid_distance(m)) / (2 * h);
+  }
+  return g;
+}
+
 Vec3 SolidGeometry::gradient(const Vec3& x) const {
   const double h = 1e-3 * dx_;
   Vec3 g;

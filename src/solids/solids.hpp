@@ -4,6 +4,7 @@
 // face weights of the variational boundary (Batty, Bertails & Bridson 2007),
 // and projection of particles out of solids. Boxes and spheres move only with
 // the effect moving_solids (flip/moving_solids.hpp updates the geometry).
+#include <algorithm>
 #include <array>
 #include <string>
 #include <vector>
@@ -71,6 +72,32 @@ class SolidGeometry {
   /// not (the caller then keeps the last valid position).
   bool project_out(Vec3& x, double margin) const;
   bool has_solids() const { return !boxes_.empty() || !spheres_.empty(); }
+  /// The solid's local planes that support a particle at x: calls f(d, n)
+  /// for every container wall within h of x and, where a solid is within h,
+  /// for the tangent plane of the nearest one (its distance gradient), with
+  /// d >= 0 the distance from x to the plane and n the unit normal pointing
+  /// out of the solid. The solid lies where (y - x) . n < -d. Not collective.
+  template <class F>
+  void support_planes(const Vec3& x, double h, F&& f) const {
+    for (int a = 0; a < 3; ++a) {
+      Vec3 n;
+      if (x[a] < h) {
+        n[a] = 1;
+        f(std::max(x[a], 0.0), n);
+      }
+      if (size_[a] - x[a] < h) {
+        n = Vec3{};
+        n[a] = -1;
+        f(std::max(size_[a] - x[a], 0.0), n);
+      }
+    }
+    if (!has_solids()) return;
+    const double d = solid_distance(x);
+    if (d >= h) return;
+    const Vec3 g = solid_gradient(x);
+    const double gn = norm(g);
+    if (gn > 0) f(std::max(d, 0.0), (1.0 / gn) * g);
+  }
 
   /// Moving solids (effect moving_solids): the geometry at time t, rigidly
   /// moved from its t = 0 placement (boxes translate and rotate about their
@@ -91,6 +118,8 @@ class SolidGeometry {
 
  private:
   Vec3 gradient(const Vec3& x) const;
+  /// Gradient of solid_distance (central differences).
+  Vec3 solid_gradient(const Vec3& x) const;
   /// A box's rigid motion at time t: x(t) = pivot + translation + R(axis,
   /// angle) (x(0) - pivot), and its velocity (linear, angular).
   struct Motion {
