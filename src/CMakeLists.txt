@@ -35,7 +35,7 @@ ghostflip_module(stage SOURCES stage/stage.cpp DEPS gf_solids)
 ghostflip_module(transfer SOURCES transfer/transfer.cpp DEPS gf_decomposition)
 ghostflip_module(flip SOURCES flip/params.cpp flip/liquid.cpp flip/stages.cpp DEPS gf_stage gf_transfer gf_config)
 ghostflip_module(pressure SOURCES pressure/pressure.cpp pressure/projection.cpp DEPS gf_stage gf_transfer)
-ghostflip_module(sheets SOURCES sheets/sheets.cpp DEPS gf_stage gf_config Eigen3::Eigen)
+ghostflip_module(sheets SOURCES sheets/sheets.cpp sheets/support.cpp DEPS gf_stage gf_config Eigen3::Eigen)
 ghostflip_module(ghost_mass SOURCES ghost_mass/ghost_mass.cpp DEPS gf_stage)
 ghostflip_module(surface SOURCES surface/surface.cpp DEPS gf_stage gf_config Eigen3::Eigen ${VTK_MODULES})
 # the scene, the pipeline, output, the program

@@ -17,6 +17,8 @@
 #include "src/core/compensated_sum.hpp"
 #include "src/core/simd.hpp"
 #include "src/particles/neighbour_grid.hpp"
+#include "src/sheets/moments.hpp"
+#include "src/sheets/support.hpp"
 
 namespace ghostflip::sheets {
 
@@ -146,9 +148,6 @@ namespace {
 /// Y, Z, masses M). W_smooth = max(0, 1 - r^2/h^2) gives the points beyond h
 /// weight zero, so the loop has no branch and vectorises (the reductions may
 /// be reordered: round-off only); the entry points below are GF_CLONES.
-struct Moments {
-  double ws = 0, rho = 0, m1[3] = {0, 0, 0}, m2[6] = {0, 0, 0, 0, 0, 0};  // m2: xx yy zz xy xz yz
-};
 template <class T>
 __attribute__((always_inline)) inline void accumulate_in(Moments& r, const T* X, const T* Y, const T* Z, const T* M,
                                                          size_t n, T xi, T yi, T zi, T inv_h2) {
@@ -190,32 +189,6 @@ GF_CLONES void accumulate(Moments& r, const double* X, const double* Y, const do
 GF_CLONES void accumulate(Moments& r, const float* X, const float* Y, const float* Z, const float* M, size_t n,
                           float xi, float yi, float zi, float inv_h2) {
   accumulate_in<float>(r, X, Y, Z, M, n, xi, yi, zi, inv_h2);
-}
-
-/// Adds to mo the moments (Eq. 1-3, 11) of the liquid a solid stands for: a
-/// half-space of particles at the seeded spacing d0 and mass m0 beyond the
-/// plane at distance d from the particle, n the plane's normal out of the
-/// solid, integrated as a continuum over W_smooth's ball of radius h. With
-/// u the depth below the particle, a slice of the ball at u in [d, h] holds
-/// int (1 - r^2/h^2) dA = pi (h^2 - u^2)^2 / (2 h^2) of weight, and
-/// pi (h^2 - u^2)^3 / (12 h^2) of second moment along each in-plane axis.
-/// Two planes through the particle (d = 0 on both sides) give the full
-/// ball, int (1 - r^2/h^2) dV = 8 pi h^3 / 15 (test SupportOfTwoHalfSpaces...).
-void add_half_space(Moments& mo, double d, const Vec3& n, double h, double d0, double m0) {
-  const double h2 = h * h, c = M_PI / (2 * h2 * d0 * d0 * d0);
-  auto I0 = [&](double u) { return h2 * h2 * u - 2 * h2 * u * u * u / 3 + std::pow(u, 5) / 5; };
-  auto I2 = [&](double u) { return h2 * h2 * u * u * u / 3 - 2 * h2 * std::pow(u, 5) / 5 + std::pow(u, 7) / 7; };
-  auto J = [&](double u) {
-    return h2 * h2 * h2 * u - h2 * h2 * u * u * u + 3 * h2 * std::pow(u, 5) / 5 - std::pow(u, 7) / 7;
-  };
-  const double ws = c * (I0(h) - I0(d));
-  const double first = c * std::pow(h2 - d * d, 3) / 6;  // int u w over the slices, along -n
-  const double normal = c * (I2(h) - I2(d)), lateral = c / 6 * (J(h) - J(d));
-  mo.ws += ws;
-  mo.rho += m0 * ws;
-  for (int a = 0; a < 3; ++a) mo.m1[a] -= first * n[a];
-  const int ia[6] = {0, 1, 2, 0, 0, 1}, ib[6] = {0, 1, 2, 1, 2, 2};  // xx yy zz xy xz yz
-  for (int q = 0; q < 6; ++q) mo.m2[q] += (normal - lateral) * n[ia[q]] * n[ib[q]] + (ia[q] == ib[q] ? lateral : 0.0);
 }
 
 /// The weighted covariance about the weighted mean (Eq. 1, 2); ws > 0.
@@ -432,12 +405,14 @@ void SheetStage::anisotropy(Particles& p, const Neighbours& nb, bool exact_ratio
     for (const auto& [s0, s1] : runs) accumulate(mo, X + s0, Y + s0, Z + s0, mass.data() + s0, s1 - s0, xi, inv_h2);
     return mo;
   };
-  // The liquid the solids and walls stand for (add_half_space), in both
+  // The liquid the solids and walls stand for (sheets/support.hpp), in both
   // precisions' sums: a film on a wall has a full neighbourhood on that side.
+  std::vector<Plane> planes;
   auto support = [&](size_t i, Moments& mo) {
-    if (solids_)
-      solids_->support_planes(p.position[i], h,
-                              [&](double d, const Vec3& nrm) { add_half_space(mo, d, nrm, h, d0_, m0_); });
+    if (!solids_) return;
+    planes.clear();
+    solids_->support_planes(p.position[i], h, [&](double d, const Vec3& nrm) { planes.push_back({d, nrm}); });
+    add_support(mo, planes, h, d0_, m0_);
   };
   constexpr double margin = 2e-3;
   const NeighbourGrid::Stencil near = grid.stencil(h);

@@ -15,6 +15,7 @@
 #include <tuple>
 
 #include "src/sheets/sheets.hpp"
+#include "src/sheets/support.hpp"
 #include "tests/common/namespaces.hpp"
 #include "tests/common/test_scene.hpp"
 
@@ -55,6 +56,12 @@ AllParticles gather(const Particles& p, const Decomposition& dec) {
     out.m.push_back(r[3]);
   }
   return out;
+}
+
+int dec_rank() {
+  int r = 0;
+  MPI_Comm_rank(PETSC_COMM_WORLD, &r);
+  return r;
 }
 
 double attr(const Particles& p, const char* name, size_t i) {
@@ -247,7 +254,10 @@ StretchResult stretch(const Scene& s, Decomposition::Scope scope, bool with_stag
   for (size_t i = 0; i < lattice.size(); ++i)
     if (norm(lattice.position[i] - c) <= 6 * d0 + 1e-9) p.push_back(lattice.position[i], {}, 1.0, lattice.id[i]);
   std::unique_ptr<SheetStage> st;
+  // The container walls as in a run (far from the disc: they change nothing).
+  const SolidGeometry walls(s.solids, s.grid, false);
   if (with_stage) st = std::make_unique<SheetStage>(test::sheet_params(s), s.constants, dec, p);
+  if (st) st->set_solids(&walls);
   const double rate = 1.0, dt = 0.02;
   double R = 6 * d0;
   const double m_total = dec.sum(std::accumulate(p.mass.begin(), p.mass.end(), 0.0));
@@ -405,4 +415,103 @@ TEST(Sheets, RemovalEq14TooClose) {
     add_inserted(p, dec, lo + Vec3{10 * d0 + 0.1 * d0, 10 * d0, 0}, x, a, b, 0.6);  // 0.1 d0 from a
     expect_removal(rule, st, p, dec, x, a, b, 0.6);
   }
+}
+
+TEST(Sheets, FilmOnAWallIsSupportedNotThin) {
+  // A one-layer film lying on the floor (particles d0/2 above it) is, with
+  // the walls as support (the half-space of liquid they stand for), the
+  // surface of a liquid, not a sheet; the same layer in mid-air is thin,
+  // and so is the film when the stage is told of no walls.
+  const Scene s = sheet_scene();
+  Decomposition dec(s.grid, 3);
+  const double d0 = s.constants.d0, m0 = s.constants.m0();
+  const SolidGeometry walls(s.solids, s.grid, false);
+  auto thin_count = [&](double y, bool with_walls) {
+    Particles p;
+    add_lattice(p, dec, {0.3, y, 0.3}, {24, 1, 24}, {d0, d0, d0}, m0, 0);
+    SheetStage st = test::sheet_stage(s, dec, p);
+    if (with_walls) st.set_solids(&walls);
+    st.pass(p);
+    long long thin = 0;
+    for (size_t i = 0; i < p.size(); ++i) thin += attr(p, "thin", i) != 0;
+    return dec.sum(thin);
+  };
+  EXPECT_EQ(thin_count(0.5 * d0, true), 0) << "a film on the floor";
+  EXPECT_EQ(thin_count(0.5, true), 24 * 24) << "the same layer in mid-air";
+  EXPECT_EQ(thin_count(0.5 * d0, false), 24 * 24) << "the film without walls";
+}
+
+TEST(Sheets, WallSupportGivesTheBulkDensityAtAWall) {
+  // A block of the seeded lattice in a corner of the box (three walls): with
+  // the walls as support, a particle at a wall, an edge or the corner sees
+  // the density of the bulk (Eq. 11), as if the lattice went on into the
+  // walls. Against one wall the continuum half-space and the lattice's
+  // layers are the midpoint rule of the same integral (second order in
+  // d0/h); at edges and corners the overlap's quadrature (16^3 cubes over the
+  // ball) adds its own error, which converges with the grid: 3.2%, 1.2%,
+  // 0.76%, 0.72% with 8, 12, 16, 24 cubes per axis, so 0.7% is the lattice's.
+  // 1% allowed (the 16-grid's measured 0.76% plus margin). Without the walls
+  // a wall particle's density is about half the bulk's.
+  const Scene s = sheet_scene();
+  Decomposition dec(s.grid, 3);
+  const double d0 = s.constants.d0, m0 = s.constants.m0();
+  const SolidGeometry walls(s.solids, s.grid, false);
+  Particles p;
+  add_lattice(p, dec, {0.5 * d0, 0.5 * d0, 0.5 * d0}, {16, 16, 16}, {d0, d0, d0}, m0, 0);
+  SheetStage st = test::sheet_stage(s, dec, p);
+  st.set_solids(&walls);
+  st.pass(p);
+  double worst = 0;
+  long long checked = 0, thin = 0;
+  const double h = test::sheet_params(s).alpha1 * d0;
+  for (size_t i = 0; i < p.size(); ++i) {
+    const Vec3& x = p.position[i];
+    if (x.x > 16 * d0 - h || x.y > 16 * d0 - h || x.z > 16 * d0 - h) continue;  // away from the free faces
+    if (std::min({x.x, x.y, x.z}) > h) continue;                                // near a wall only
+    worst = std::max(worst, std::abs(st.density()[i] / st.rho0() - 1));
+    thin += attr(p, "thin", i) != 0;
+    ++checked;
+  }
+  worst = dec.max(worst);
+  EXPECT_GT(dec.sum(checked), 100);
+  EXPECT_EQ(dec.sum(thin), 0);
+  EXPECT_LT(worst, 0.01);
+  if (dec.rank() == 0) std::printf("figure: density at the walls within %.2e of rho0\n", worst);
+}
+
+TEST(Sheets, SupportMomentsMatchQuadrature) {
+  // The liquid a solid stands for (sheets/support.hpp) against brute-force
+  // quadrature of the same union of half-spaces (192^3 cubes, in or out, no
+  // ramp: its boundary error is about one cube's share, 1/192 of the
+  // boundary's weight): one plane at several distances, an edge and a corner
+  // of perpendicular walls, two facing walls, and a wall with a plane at 45
+  // degrees. Every moment within 1% of the ball's total weight (units of its
+  // own scale: w, w h, w h^2).
+  const double h = 1.0, d0 = 0.25, m0 = 2.0;
+  const Vec3 x{1, 0, 0}, y{0, 1, 0}, z{0, 0, 1};
+  const Vec3 diag = (1.0 / std::sqrt(2.0)) * Vec3{1, 1, 0};
+  const std::vector<std::vector<Plane>> cases = {{{0.0, y}},
+                                                 {{0.3, y}},
+                                                 {{0.9, y}},
+                                                 {{0.2, y}, {0.35, x}},
+                                                 {{0.1, y}, {0.2, x}, {0.3, z}},
+                                                 {{0.2, y}, {0.4, -1.0 * y}},
+                                                 {{0.25, y}, {0.1, diag}}};
+  const double ball = 8 * M_PI / 15 / (d0 * d0 * d0);  // the whole ball's weight
+  for (size_t c = 0; c < cases.size(); ++c) {
+    Moments a;
+    add_support(a, cases[c], h, d0, m0);
+    const Moments b = support_by_quadrature(cases[c], h, d0, m0, 192);
+    double worst = std::abs(a.ws - b.ws);
+    worst = std::max(worst, std::abs(a.rho - b.rho) / m0);
+    for (int k = 0; k < 3; ++k) worst = std::max(worst, std::abs(a.m1[k] - b.m1[k]) / h);
+    for (int k = 0; k < 6; ++k) worst = std::max(worst, std::abs(a.m2[k] - b.m2[k]) / (h * h));
+    EXPECT_LT(worst / ball, 0.01) << "case " << c;
+    if (dec_rank() == 0)
+      std::printf("support case %zu: largest difference %.2e of the ball's weight\n", c, worst / ball);
+  }
+  // Two planes through the particle facing each other: the whole ball.
+  Moments full;
+  add_support(full, {{0.0, y}, {0.0, -1.0 * y}}, h, d0, m0);
+  EXPECT_NEAR(full.ws, ball, 1e-12 * ball);
 }
