@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <array>
+#include <cctype>
 #include <cmath>
 #include <string>
 #include <vector>
@@ -21,10 +22,19 @@ using core::Phase;
 using grid::for_each;
 using grid::Stagger;
 
+/// "gfPressureBuild" from "pressure_" and "Build".
+std::string event_name(const std::string& prefix, const char* what) {
+  std::string n = prefix.substr(0, prefix.size() - (prefix.ends_with("_") ? 1 : 0));
+  if (!n.empty()) n[0] = static_cast<char>(std::toupper(n[0]));
+  return "gf" + n + what;
+}
+
 struct PressureSolver::Native {
+  explicit Native(const std::string& prefix)
+      : build(event_name(prefix, "Build").c_str()), solve(event_name(prefix, "Solve").c_str()) {}
   core::OwnedKSP ksp;
-  core::OwnedDM mg_dm;  ///< width-1 cell DMDA giving PCMG its hierarchy (geometric multigrid only)
-  core::Event build{"gfPressureBuild"}, solve{"gfPressureSolve"};
+  core::OwnedDM mg_dm;       ///< width-1 cell DMDA giving PCMG its hierarchy (geometric multigrid only)
+  core::Event build, solve;  ///< gfPressureBuild, gfPressureSolve (for the prefix pressure_)
 };
 
 /// One projection's linear system: the rows (owned liquid cells with an open
@@ -69,9 +79,9 @@ void for_faces(int i, int j, int k, F&& f) {
   }
 }
 
-void create_ksp(core::OwnedKSP& ksp, MPI_Comm comm, DM mg_dm) {
+void create_ksp(core::OwnedKSP& ksp, MPI_Comm comm, DM mg_dm, const std::string& prefix) {
   GF_PETSC(KSPCreate(comm, ksp.out()));
-  GF_PETSC(KSPSetOptionsPrefix(ksp, "pressure_"));
+  GF_PETSC(KSPSetOptionsPrefix(ksp, prefix.c_str()));
   GF_PETSC(KSPSetType(ksp, KSPCG));
   PC pc;
   GF_PETSC(KSPGetPC(ksp, &pc));
@@ -88,23 +98,26 @@ void create_ksp(core::OwnedKSP& ksp, MPI_Comm comm, DM mg_dm) {
 }
 }  // namespace
 
-PressureSolver::PressureSolver(const Decomposition& dec) : dec_(dec), native_(std::make_unique<Native>()) {
+PressureSolver::PressureSolver(const Decomposition& dec, const std::string& prefix)
+    : dec_(dec), prefix_(prefix), native_(std::make_unique<Native>(prefix)) {
+  const char* pre = prefix_.c_str();
   // -pressure_theta_min: smallest ghost-fluid fraction (see theta() above).
   PetscBool set = PETSC_FALSE;
   PetscReal theta_min = theta_min_;
-  GF_PETSC(PetscOptionsGetReal(nullptr, "pressure_", "-theta_min", &theta_min, &set));
+  GF_PETSC(PetscOptionsGetReal(nullptr, pre, "-theta_min", &theta_min, &set));
   if (set && !(theta_min > 0 && theta_min <= 1))
-    throw core::InputError("option -pressure_theta_min: expected a number in (0, 1], got " + std::to_string(theta_min));
+    throw core::InputError("option -" + prefix_ + "theta_min: expected a number in (0, 1], got " +
+                           std::to_string(theta_min));
   theta_min_ = theta_min;
   // Default: block Jacobi over ranks with ICC(0) in each block, the fastest
   // per solve in scripts/bench (docs/performance.md). Set through the options
   // database so that -pressure_sub_pc_type and friends still override it.
-  GF_PETSC(PetscOptionsHasName(nullptr, "pressure_", "-sub_pc_type", &set));
-  if (!set) GF_PETSC(PetscOptionsSetValue(nullptr, "-pressure_sub_pc_type", "icc"));
+  GF_PETSC(PetscOptionsHasName(nullptr, pre, "-sub_pc_type", &set));
+  if (!set) GF_PETSC(PetscOptionsSetValue(nullptr, ("-" + prefix_ + "sub_pc_type").c_str(), "icc"));
   char type[64] = "";
-  GF_PETSC(PetscOptionsGetString(nullptr, "pressure_", "-pc_type", type, sizeof type, &set));
+  GF_PETSC(PetscOptionsGetString(nullptr, pre, "-pc_type", type, sizeof type, &set));
   if (set && std::string(type) == PCMG) setup_geometric_mg();
-  create_ksp(native_->ksp, decomposition::comm(dec_), native_->mg_dm);
+  create_ksp(native_->ksp, decomposition::comm(dec_), native_->mg_dm, prefix_);
 }
 
 PressureSolver::~PressureSolver() = default;
@@ -144,10 +157,12 @@ void PressureSolver::setup_geometric_mg() {
     ++levels;
   }
   PetscBool set = PETSC_FALSE;
-  GF_PETSC(PetscOptionsHasName(nullptr, "pressure_", "-pc_mg_levels", &set));
-  if (!set) GF_PETSC(PetscOptionsSetValue(nullptr, "-pressure_pc_mg_levels", std::to_string(levels).c_str()));
-  GF_PETSC(PetscOptionsHasName(nullptr, "pressure_", "-pc_mg_galerkin", &set));
-  if (!set) GF_PETSC(PetscOptionsSetValue(nullptr, "-pressure_pc_mg_galerkin", "both"));
+  const char* pre = prefix_.c_str();
+  GF_PETSC(PetscOptionsHasName(nullptr, pre, "-pc_mg_levels", &set));
+  if (!set)
+    GF_PETSC(PetscOptionsSetValue(nullptr, ("-" + prefix_ + "pc_mg_levels").c_str(), std::to_string(levels).c_str()));
+  GF_PETSC(PetscOptionsHasName(nullptr, pre, "-pc_mg_galerkin", &set));
+  if (!set) GF_PETSC(PetscOptionsSetValue(nullptr, ("-" + prefix_ + "pc_mg_galerkin").c_str(), "both"));
 }
 
 grid::BasicField<char> PressureSolver::mark_unknowns(const Field& phi, const FaceWeights& w) const {
@@ -175,10 +190,9 @@ grid::BasicField<char> PressureSolver::mark_unknowns(const Field& phi, const Fac
   return unknown;
 }
 
-void PressureSolver::assemble(System& sys, const MacField& u, const Field& phi, const FaceWeights& w, const Field& q,
-                              const MacField* u_solid) const {
-  // A q = b with A_ii = sum_f w_f (+ w_f/theta to air), A_ij = -w_f,
-  // b_i = -dx * sum_f (w_f u_f + (1 - w_f) u_solid,f) . n_out (static solids: u_solid = 0).
+void PressureSolver::assemble(System& sys, const Field& phi, const FaceWeights& w, const Field& q,
+                              const Rhs& rhs) const {
+  // A q = b with A_ii = sum_f w_f (+ w_f/theta to air), A_ij = -w_f; b from rhs.
   const Box3i own = dec_.owned(Stagger::Cell);
   const Index3& n = dec_.geometry().cells;
   const double dx = dec_.geometry().dx;
@@ -217,14 +231,10 @@ void PressureSolver::assemble(System& sys, const MacField& u, const Field& phi, 
     PetscInt cols[7] = {row};
     PetscScalar vals[7];
     int nc = 1;
-    double diag = 0, div = 0;
+    double diag = 0;
     if (is_unknown({i, j, k})) {
-      for_faces(i, j, k, [&](int a, const Index3& f, const Index3& nb, double sign) {
-        // The flux through the face (face_flux); a closed face (wf = 0) has
-        // no fluid velocity to read.
+      for_faces(i, j, k, [&](int a, const Index3& f, const Index3& nb, double) {
         const double wf = w(a, f[0], f[1], f[2]);
-        const double us = u_solid ? (*u_solid)[a](f[0], f[1], f[2]) : 0.0;
-        div += sign * face_flux(wf, wf > 0 ? u[a](f[0], f[1], f[2]) : 0.0, us);
         if (wf <= 0 || !in_domain(nb)) return;
         if (is_unknown(nb)) {
           diag += wf;
@@ -234,7 +244,7 @@ void PressureSolver::assemble(System& sys, const MacField& u, const Field& phi, 
           diag += wf / theta(phi(nb[0], nb[1], nb[2]), dx, theta_min_);
         }
       });
-      bb[r] = -dx * div;
+      bb[r] = rhs(i, j, k);
       xx[r] = q(i, j, k);  // warm start from the last solve
     } else {               // identity row (geometric multigrid layout)
       diag = 1;
@@ -251,7 +261,7 @@ void PressureSolver::assemble(System& sys, const MacField& u, const Field& phi, 
   GF_PETSC(MatAssemblyEnd(sys.A, MAT_FINAL_ASSEMBLY));
 }
 
-void PressureSolver::solve(System& sys, ProjectionStats& st) {
+void PressureSolver::solve_system(System& sys, ProjectionStats& st) {
   const MPI_Comm comm = decomposition::comm(dec_);
   if (st.singular) {
     // No free surface: the pressure is fixed up to a constant over the
@@ -281,7 +291,7 @@ void PressureSolver::solve(System& sys, ProjectionStats& st) {
   // options again; it is destroyed right after, with its preconditioner (for
   // ICC a factored copy of A), so that it is not part of the step's memory peak.
   Phase ph(native_->solve);
-  if (!native_->ksp) create_ksp(native_->ksp, comm, native_->mg_dm);
+  if (!native_->ksp) create_ksp(native_->ksp, comm, native_->mg_dm, prefix_);
   GF_PETSC(KSPSetOperators(native_->ksp, sys.A, sys.A));
   GF_PETSC(KSPSolve(native_->ksp, sys.b, sys.x));
   KSPConvergedReason reason;
@@ -338,6 +348,34 @@ void PressureSolver::apply_gradient(MacField& u, const Field& phi, const FaceWei
 
 ProjectionStats PressureSolver::project(MacField& u, const Field& phi, const FaceWeights& w, Field& q,
                                         const MacField* u_solid) {
+  // b_i = -dx * sum_f (w_f u_f + (1 - w_f) u_solid,f) . n_out (static solids: u_solid = 0).
+  const double dx = dec_.geometry().dx;
+  const ProjectionStats st = solve_cells(phi, w, q, [&](int i, int j, int k) {
+    double div = 0;
+    for_faces(i, j, k, [&](int a, const Index3& f, const Index3&, double sign) {
+      // The flux through the face (face_flux); a closed face (wf = 0) has
+      // no fluid velocity to read.
+      const double wf = w(a, f[0], f[1], f[2]);
+      const double us = u_solid ? (*u_solid)[a](f[0], f[1], f[2]) : 0.0;
+      div += sign * face_flux(wf, wf > 0 ? u[a](f[0], f[1], f[2]) : 0.0, us);
+    });
+    return -dx * div;
+  });
+  if (st.unknowns > 0) apply_gradient(u, phi, w, q, u_solid);
+  return st;
+}
+
+ProjectionStats PressureSolver::solve(const Field& rhs, const Field& phi, const FaceWeights& w, Field& psi) {
+  const double dx2 = dec_.geometry().dx * dec_.geometry().dx;
+  return solve_cells(phi, w, psi, [&](int i, int j, int k) { return dx2 * rhs(i, j, k); });
+}
+
+void PressureSolver::gradient(const Field& psi, const Field& phi, const FaceWeights& w, MacField& out) const {
+  for (int a = 0; a < 3; ++a) out[a].fill(0);
+  apply_gradient(out, phi, w, psi, nullptr);
+}
+
+ProjectionStats PressureSolver::solve_cells(const Field& phi, const FaceWeights& w, Field& q, const Rhs& rhs) {
   const Box3i own = dec_.owned(Stagger::Cell);
   ProjectionStats st;
   System sys;
@@ -361,10 +399,10 @@ ProjectionStats PressureSolver::project(MacField& u, const Field& phi, const Fac
       if (full_box_ || sys.unknown(i, j, k)) sys.index(i, j, k) = static_cast<double>(next++);
     });
     dec_.fill_halo(sys.index);
-    assemble(sys, u, phi, w, q, u_solid);
+    assemble(sys, phi, w, q, rhs);
     st.singular = dec_.sum(sys.surface_faces) == 0;
   }
-  solve(sys, st);
+  solve_system(sys, st);
   // q into the cell field (air cells 0), then the pressure gradient.
   q.fill(0);
   const PetscScalar* xx;
@@ -377,7 +415,6 @@ ProjectionStats PressureSolver::project(MacField& u, const Field& phi, const Fac
   });
   GF_PETSC(VecRestoreArrayRead(sys.x, &xx));
   dec_.fill_halo(q);
-  apply_gradient(u, phi, w, q, u_solid);
   return st;
 }
 

@@ -3,7 +3,9 @@
 // variational solid weights (Batty et al. 2007) and the ghost-fluid free
 // surface (Gibou et al. 2002; Enright et al. 2003), solved by PETSc KSP under
 // the options prefix "pressure_".
+#include <functional>
 #include <memory>
+#include <string>
 
 #include "decomposition/decomposition.hpp"
 #include "src/core/error.hpp"
@@ -31,7 +33,9 @@ class PressureSolver {
   /// multigrid on the DMDA hierarchy); the KSP (CG, block Jacobi with ICC by
   /// default) takes every other -pressure_ option at each solve
   /// (KSPSetFromOptions). Throws core::InputError for a bad option value.
-  explicit PressureSolver(const Decomposition& dec);
+  /// prefix: the options prefix of the solver and its KSP ("pressure_" for
+  /// the projection; "-<prefix>theta_min" etc.).
+  explicit PressureSolver(const Decomposition& dec, const std::string& prefix = "pressure_");
   ~PressureSolver();
   PressureSolver(const PressureSolver&) = delete;
   PressureSolver& operator=(const PressureSolver&) = delete;
@@ -50,6 +54,16 @@ class PressureSolver {
   ProjectionStats project(MacField& u, const Field& phi, const FaceWeights& weights, Field& q,
                           const MacField* u_solid = nullptr);
 
+  /// Solves the same system for another right-hand side: A psi = dx^2 rhs
+  /// over the liquid cells (A ~ -dx^2 div grad: psi = 0 at the free surface
+  /// through the ghost fluid, no flux through solid faces). psi: the initial
+  /// guess in, the solution out (air cells 0, halos filled). Throws
+  /// core::SolverDiverged. Collective.
+  ProjectionStats solve(const Field& rhs, const Field& phi, const FaceWeights& weights, Field& psi);
+  /// out = -grad psi on every open face next to a liquid cell (ghost fluid
+  /// at the free surface), 0 on every other face. Not collective.
+  void gradient(const Field& psi, const Field& phi, const FaceWeights& weights, MacField& out) const;
+
   /// Discrete divergence (1/s) of u in each owned liquid cell, 0 elsewhere.
   /// Not collective.
   void divergence(const MacField& u, const Field& phi, const FaceWeights& weights, Field& div,
@@ -59,14 +73,18 @@ class PressureSolver {
   struct Native;  // the KSP and the multigrid DM (PETSc objects)
   struct System;  // one step's matrix, right-hand side and solution
   void setup_geometric_mg();
+  /// b_i of an unknown cell (i, j, k).
+  using Rhs = std::function<double(int, int, int)>;
+  /// Numbers the rows, assembles A q = b, solves and writes q (air 0, halos filled).
+  ProjectionStats solve_cells(const Field& phi, const FaceWeights& w, Field& q, const Rhs& rhs);
   grid::BasicField<char> mark_unknowns(const Field& phi, const FaceWeights& w) const;
-  void assemble(System& sys, const MacField& u, const Field& phi, const FaceWeights& w, const Field& q,
-                const MacField* u_solid) const;
-  void solve(System& sys, ProjectionStats& st);
+  void assemble(System& sys, const Field& phi, const FaceWeights& w, const Field& q, const Rhs& rhs) const;
+  void solve_system(System& sys, ProjectionStats& st);
   void apply_gradient(MacField& u, const Field& phi, const FaceWeights& w, const Field& q,
                       const MacField* u_solid) const;
 
   const Decomposition& dec_;
+  std::string prefix_;
   double theta_min_ = 1e-2;
   bool full_box_ = false;  ///< every owned cell is a row (geometric multigrid)
   std::unique_ptr<Native> native_;
