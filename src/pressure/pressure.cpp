@@ -79,7 +79,7 @@ void for_faces(int i, int j, int k, F&& f) {
   }
 }
 
-void create_ksp(core::OwnedKSP& ksp, MPI_Comm comm, DM mg_dm, const std::string& prefix) {
+void create_ksp(core::OwnedKSP& ksp, MPI_Comm comm, DM mg_dm, const std::string& prefix, double rtol) {
   GF_PETSC(KSPCreate(comm, ksp.out()));
   GF_PETSC(KSPSetOptionsPrefix(ksp, prefix.c_str()));
   GF_PETSC(KSPSetType(ksp, KSPCG));
@@ -87,7 +87,7 @@ void create_ksp(core::OwnedKSP& ksp, MPI_Comm comm, DM mg_dm, const std::string&
   GF_PETSC(KSPGetPC(ksp, &pc));
   // Default preconditioner: see docs/performance.md (pressure preconditioners).
   GF_PETSC(PCSetType(pc, PCBJACOBI));
-  GF_PETSC(KSPSetTolerances(ksp, 1e-6, 1e-30, PETSC_DEFAULT, 1000));
+  GF_PETSC(KSPSetTolerances(ksp, rtol, 1e-30, PETSC_DEFAULT, 1000));
   GF_PETSC(KSPSetInitialGuessNonzero(ksp, PETSC_TRUE));
   GF_PETSC(KSPSetNormType(ksp, KSP_NORM_UNPRECONDITIONED));
   if (mg_dm) {
@@ -98,8 +98,8 @@ void create_ksp(core::OwnedKSP& ksp, MPI_Comm comm, DM mg_dm, const std::string&
 }
 }  // namespace
 
-PressureSolver::PressureSolver(const Decomposition& dec, const std::string& prefix)
-    : dec_(dec), prefix_(prefix), native_(std::make_unique<Native>(prefix)) {
+PressureSolver::PressureSolver(const Decomposition& dec, const std::string& prefix, double rtol)
+    : dec_(dec), prefix_(prefix), rtol_(rtol), native_(std::make_unique<Native>(prefix)) {
   const char* pre = prefix_.c_str();
   // -pressure_theta_min: smallest ghost-fluid fraction (see theta() above).
   PetscBool set = PETSC_FALSE;
@@ -117,7 +117,7 @@ PressureSolver::PressureSolver(const Decomposition& dec, const std::string& pref
   char type[64] = "";
   GF_PETSC(PetscOptionsGetString(nullptr, pre, "-pc_type", type, sizeof type, &set));
   if (set && std::string(type) == PCMG) setup_geometric_mg();
-  create_ksp(native_->ksp, decomposition::comm(dec_), native_->mg_dm, prefix_);
+  create_ksp(native_->ksp, decomposition::comm(dec_), native_->mg_dm, prefix_, rtol_);
 }
 
 PressureSolver::~PressureSolver() = default;
@@ -291,7 +291,7 @@ void PressureSolver::solve_system(System& sys, ProjectionStats& st) {
   // options again; it is destroyed right after, with its preconditioner (for
   // ICC a factored copy of A), so that it is not part of the step's memory peak.
   Phase ph(native_->solve);
-  if (!native_->ksp) create_ksp(native_->ksp, comm, native_->mg_dm, prefix_);
+  if (!native_->ksp) create_ksp(native_->ksp, comm, native_->mg_dm, prefix_, rtol_);
   GF_PETSC(KSPSetOperators(native_->ksp, sys.A, sys.A));
   GF_PETSC(KSPSolve(native_->ksp, sys.b, sys.x));
   KSPConvergedReason reason;

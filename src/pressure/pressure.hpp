@@ -34,8 +34,9 @@ class PressureSolver {
   /// default) takes every other -pressure_ option at each solve
   /// (KSPSetFromOptions). Throws core::InputError for a bad option value.
   /// prefix: the options prefix of the solver and its KSP ("pressure_" for
-  /// the projection; "-<prefix>theta_min" etc.).
-  explicit PressureSolver(const Decomposition& dec, const std::string& prefix = "pressure_");
+  /// the projection; "-<prefix>theta_min" etc.); rtol: the KSP's default
+  /// relative tolerance (-<prefix>ksp_rtol overrides it).
+  explicit PressureSolver(const Decomposition& dec, const std::string& prefix = "pressure_", double rtol = 1e-6);
   ~PressureSolver();
   PressureSolver(const PressureSolver&) = delete;
   PressureSolver& operator=(const PressureSolver&) = delete;
@@ -85,6 +86,7 @@ class PressureSolver {
 
   const Decomposition& dec_;
   std::string prefix_;
+  double rtol_ = 1e-6;
   double theta_min_ = 1e-2;
   bool full_box_ = false;  ///< every owned cell is a row (geometric multigrid)
   std::unique_ptr<Native> native_;

@@ -385,9 +385,6 @@ void SheetStage::anisotropy(Particles& p, const Neighbours& nb, bool exact_ratio
   auto& thin = p[thin_];
   auto& ratio = p[ratio_];
   const auto& inserted = p[inserted_];
-  const bool keep_cov = covariance_[0] && exact_ratio;
-  if (keep_cov)
-    for (const Attribute a : covariance_) std::fill(p[a].begin(), p[a].end(), 0.0);
   const std::vector<char> need = settle_interior(p, nb);
   // The others, bucket by bucket, in single precision where that cannot
   // change the answer (see above).
@@ -449,11 +446,6 @@ void SheetStage::anisotropy(Particles& p, const Neighbours& nb, bool exact_ratio
         r = stretch_ratio(mo);
       }
       density_[i] = mo.rho;
-      if (keep_cov && mo.ws > 0) {
-        const Eigen::Matrix3d C = covariance(mo);
-        const double c6[6] = {C(0, 0), C(1, 1), C(2, 2), C(0, 1), C(0, 2), C(1, 2)};
-        for (int q = 0; q < 6; ++q) p[covariance_[q]][i] = c6[q];
-      }
       ratio[i] = r;
       thin[i] = ratio[i] <= prm_.alpha2 ? 1.0 : 0.0;
     }
@@ -840,15 +832,10 @@ std::string SheetStage::describe() const {
   return b;
 }
 
-void SheetStage::find_covariance(const Particles& p) {
-  for (size_t q = 0; q < covariance_.size(); ++q) covariance_[q] = p.find(stage::kCovariance[q]);
-}
-
 void SheetStage::connect(stage::FluidState& s) {
   // The ghost-mass stage's m_G weighs the density (Eq. 11) as it weighs
-  // P2G; the surface stage's covariance attributes, where it added them.
+  // P2G.
   density_mass_ = s.transfer_mass;
-  find_covariance(s.particles);
   solids_ = &s.solids;
 }
 

@@ -90,9 +90,6 @@ class SheetStage : public stage::Stage {
   /// paper section 3.2) instead of the stored mass, which stays the split
   /// bookkeeping. Empty: the stored mass.
   void set_density_mass(Attribute a) { density_mass_ = a; }
-  /// Fill the covariance attributes (stage::kCovariance) of p where another
-  /// stage added them (connect() does this in a pipeline).
-  void find_covariance(const Particles& p);
   /// The solids and container walls: they support the particles near them
   /// (the covariance and density see the solid as filled with liquid at
   /// rest, so a film lying on a wall is not a sheet), and no particle is
@@ -133,7 +130,6 @@ class SheetStage : public stage::Stage {
   std::int64_t next_id_ = 0;
   Attribute thin_, ratio_, inserted_, src_a_, src_b_, share_;
   Attribute density_mass_;
-  std::array<Attribute, 6> covariance_{};  ///< filled when another stage added them (stage::kCovariance)
   std::vector<double> density_;
   std::vector<Insertion> last_;
   const solids::SolidGeometry* solids_ = nullptr;

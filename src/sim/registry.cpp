@@ -7,6 +7,7 @@
 #include "src/flip/stages.hpp"
 #include "src/ghost_mass/ghost_mass.hpp"
 #include "src/pressure/projection.hpp"
+#include "src/pressure/volume.hpp"
 #include "src/sheets/sheets.hpp"
 #include "src/surface/surface.hpp"
 
@@ -90,6 +91,27 @@ Entry ghost_mass() {
   return e;
 }
 
+Entry volume() {
+  Entry e;
+  e.spec = {"volume",
+            false,
+            "volume correction: particles out of compressed regions and into voids (core)",
+            "volume",
+            {},
+            [](const config::Table* t, const scene::ParseContext&) -> std::shared_ptr<const stage::StageParams> {
+              return std::make_shared<pressure::VolumeParams>(pressure::parse_volume(t));
+            }};
+  // A particle moves by at most max_shift cells here before its advection.
+  e.halo = [](const scene::Scene& s) {
+    return flip::AdvectionStage::halo_cells(s.time.cfl) +
+           static_cast<int>(std::ceil(s.params<pressure::VolumeParams>("volume").max_shift));
+  };
+  e.make = [](const scene::Scene& s, stage::FluidState& st) {
+    return std::make_unique<pressure::VolumeStage>(s.params<pressure::VolumeParams>("volume"), st.dec);
+  };
+  return e;
+}
+
 Entry surface() {
   Entry e;
   e.spec = {"surface",
@@ -97,8 +119,8 @@ Entry surface() {
             "surface level set and mesh per written frame (paper section 4, step 7)",
             "surface",
             {},
-            [](const config::Table* t, const scene::ParseContext& ctx) -> std::shared_ptr<const stage::StageParams> {
-              return std::make_shared<surface::SurfaceParams>(surface::parse_surface(t, ctx.has("thin_sheets")));
+            [](const config::Table* t, const scene::ParseContext&) -> std::shared_ptr<const stage::StageParams> {
+              return std::make_shared<surface::SurfaceParams>(surface::parse_surface(t));
             }};
   e.halo = [](const scene::Scene& s) {
     return surface::SurfaceStage::halo_cells(s.params<surface::SurfaceParams>("surface"), s.constants);
@@ -118,6 +140,7 @@ std::vector<Entry> standard_entries() {
   v.push_back(core_stage("liquid", [](const scene::Scene& s, stage::FluidState&) {
     return std::make_unique<flip::LiquidStage>(s.flip.particle_radius * s.constants.d0, s.output.liquid);
   }));
+  v.push_back(volume());
   v.push_back(core_stage(
       "p2g",
       [](const scene::Scene& s, stage::FluidState& st) {

@@ -69,14 +69,6 @@ struct FluidState {
   long long steps = 0;          ///< substeps completed
 };
 
-/// Hidden particle attributes of each particle's neighbourhood covariance
-/// (Eq. 1-2), xx, yy, zz, xy, xz, yz: the surface stage adds them for its
-/// anisotropic kernels and the sheet stage, which computes the covariance
-/// anyway, fills them where they exist (zero where it skips a particle as
-/// bulk interior).
-inline constexpr std::array<const char*, 6> kCovariance = {"covariance_xx", "covariance_yy", "covariance_zz",
-                                                           "covariance_xy", "covariance_xz", "covariance_yz"};
-
 /// One stats.csv column of a stage, and how the progress line shows it.
 struct Column {
   Column(std::string name_, std::string label_ = "", std::string unit_ = "", int digits_ = 5, bool headline_ = false)

@@ -11,8 +11,11 @@
 #include <vtkPolyData.h>
 
 #include <Eigen/Dense>
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
+
+#include "src/particles/neighbour_grid.hpp"
 
 namespace ghostflip::surface {
 
@@ -21,9 +24,8 @@ using core::Index3;
 using core::Phase;
 using grid::for_each;
 
-SurfaceParams parse_surface(const config::Table* t, bool sheets) {
+SurfaceParams parse_surface(const config::Table* t) {
   SurfaceParams q;
-  q.anisotropic = sheets;  // kernels shaped by the sheet stage's covariance: by default whenever it runs
   if (!t) return q;
   q.factor = static_cast<int>(t->integer("factor", q.factor, 1, 8, "surface cells per FLIP cell and axis"));
   q.kernel_radius =
@@ -31,14 +33,13 @@ SurfaceParams parse_surface(const config::Table* t, bool sheets) {
   q.radius = t->number("radius", q.radius, {0, q.kernel_radius},
                        "particle radius r, units of d0; 0: calibrated so that a flat block of seeded particles has "
                        "its surface on its face");
-  q.anisotropic = t->boolean("anisotropic", q.anisotropic,
-                             "kernels shaped by the sheet stage's covariance (default: whether \"thin_sheets\" runs)");
+  q.anisotropic =
+      t->boolean("anisotropic", q.anisotropic, "kernels shaped by each particle's neighbourhood covariance");
+  q.covariance_radius = t->number("covariance_radius", q.covariance_radius, {0.5, 10, true},
+                                  "W_smooth radius of that covariance (Eq. 1-2), units of d0");
   q.max_stretch =
       t->number("max_stretch", q.max_stretch, {1, 100}, "k_r, the largest eigenvalue ratio a kernel follows");
   q.write_level_set = t->boolean("write_level_set", q.write_level_set, "the surface-grid level set into the frames");
-  t->require(!q.anisotropic || sheets, "anisotropic",
-             "false, or effect \"thin_sheets\" in effects (effect \"surface\" with anisotropic kernels reuses the "
-             "covariance of the sheet stage)");
   return q;
 }
 
@@ -104,12 +105,10 @@ SurfaceStage::SurfaceStage(const SurfaceParams& params, const stage::Constants& 
       grid_(dec, params.factor),
       phi_(grid_.make_field(0.0)),
       mesh_(vtkSmartPointer<vtkPolyData>::New()) {
-  // Anisotropic kernels read the covariance the sheet stage stores in the
-  // substep before a written frame (computed exactly there); frame 0 comes
-  // before any sheet pass: its covariance is zero, its kernels isotropic.
+  static constexpr const char* kNames[6] = {"covariance_xx", "covariance_yy", "covariance_zz",
+                                            "covariance_xy", "covariance_xz", "covariance_yz"};
   if (prm_.anisotropic)
-    for (size_t q = 0; q < covariance_.size(); ++q)
-      covariance_[q] = p.add(stage::kCovariance[q], particles::Output::Hidden);
+    for (size_t q = 0; q < covariance_.size(); ++q) covariance_[q] = p.add(kNames[q], particles::Output::Hidden);
   R_ = prm_.kernel_radius * d0_;
   r_ = (prm_.radius > 0 ? prm_.radius : calibrated_radius(prm_.kernel_radius)) * d0_;
   max_axis_ = anisotropic() ? std::sqrt(prm_.max_stretch) : 1.0;
@@ -126,9 +125,62 @@ std::string SurfaceStage::describe() const {
   return b;
 }
 
-void SurfaceStage::reconstruct(const Particles& p) {
+void SurfaceStage::covariance(Particles& p, const Field* liquid) {
+  // Eq. 1-2 with W_smooth of the covariance radius, about the weighted mean.
+  // A particle whose cell and every cell within the radius are liquid lies
+  // in the bulk, where the covariance is isotropic: it keeps zero (the
+  // identity metric) without the neighbour sum. Cells beyond a wall count as
+  // liquid: the level set mirrors the particles there.
+  const double h = prm_.covariance_radius * d0_, dx = dec_.geometry().dx;
+  const Particles halo = dec_.gather_halo_particles(p, h);
+  std::vector<const Vec3*> pos;
+  pos.reserve(p.size() + halo.size());
+  for (const Vec3& x : p.position) pos.push_back(&x);
+  for (const Vec3& x : halo.position) pos.push_back(&x);
+  const particles::NeighbourGrid grid(pos, 0.5 * h);
+  const int R = static_cast<int>(std::ceil(h / dx));
+  const Index3& n = dec_.geometry().cells;
+  auto bulk = [&](const Vec3& x) {
+    if (!liquid) return false;
+    const Index3 c = dec_.cell_of(x);
+    for (int k = c[2] - R; k <= c[2] + R; ++k)
+      for (int j = c[1] - R; j <= c[1] + R; ++j)
+        for (int i = c[0] - R; i <= c[0] + R; ++i) {
+          if (i < 0 || j < 0 || k < 0 || i >= n[0] || j >= n[1] || k >= n[2]) continue;  // beyond a wall
+          if (!liquid->ghosted().contains(i, j, k) || (*liquid)(i, j, k) >= 0) return false;
+        }
+    return true;
+  };
+  const double inv_h2 = 1 / (h * h);
+  for (size_t i = 0; i < p.size(); ++i) {
+    double c6[6] = {0, 0, 0, 0, 0, 0};
+    if (!bulk(p.position[i])) {
+      double ws = 0, m1[3] = {0, 0, 0}, m2[6] = {0, 0, 0, 0, 0, 0};
+      const Vec3 xi = p.position[i];
+      grid.query(xi, h, [&](unsigned j, double d2) {
+        const double w = 1 - d2 * inv_h2;
+        const Vec3 d = *pos[j] - xi;
+        ws += w;
+        for (int a = 0; a < 3; ++a) m1[a] += w * d[a];
+        m2[0] += w * d.x * d.x;
+        m2[1] += w * d.y * d.y;
+        m2[2] += w * d.z * d.z;
+        m2[3] += w * d.x * d.y;
+        m2[4] += w * d.x * d.z;
+        m2[5] += w * d.y * d.z;
+      });
+      const double mean[3] = {m1[0] / ws, m1[1] / ws, m1[2] / ws};
+      const int ia[6] = {0, 1, 2, 0, 0, 1}, ib[6] = {0, 1, 2, 1, 2, 2};
+      for (int q = 0; q < 6; ++q) c6[q] = m2[q] / ws - mean[ia[q]] * mean[ib[q]];
+    }
+    for (int q = 0; q < 6; ++q) p[covariance_[q]][i] = c6[q];
+  }
+}
+
+void SurfaceStage::reconstruct(Particles& p, const Field* liquid) {
   {
     Phase ph(level_set_event_);
+    if (anisotropic()) covariance(p, liquid);
     // Every owned node needs the particles within the largest kernel reach.
     const Particles halo = dec_.gather_halo_particles(p, R_ * max_axis_);
     level_set(p, halo);

@@ -11,6 +11,7 @@
 #include <vtkPolyData.h>
 #include <vtkSmartPointer.h>
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <memory>
@@ -36,13 +37,13 @@ struct SurfaceParams : stage::StageParams {
   int factor = 2;              ///< surface cells per FLIP cell and axis (the paper: 256^3 over 128^3)
   double kernel_radius = 2.0;  ///< R of the averaging kernel, units of d0
   double radius = 0;  ///< particle radius r, units of d0; 0: calibrated so a flat block's surface lies on its face
-  bool anisotropic = false;      ///< kernels shaped by the sheet stage's covariance (needs thin_sheets)
-  double max_stretch = 4.0;      ///< k_r: largest ratio of covariance eigenvalues the kernel follows
-  bool write_level_set = false;  ///< the surface-grid level set into the HDF5 frames
+  bool anisotropic = true;         ///< kernels shaped by each particle's neighbourhood covariance
+  double covariance_radius = 4.0;  ///< W_smooth radius of that covariance (Eq. 1-2), units of d0
+  double max_stretch = 4.0;        ///< k_r: largest ratio of covariance eigenvalues the kernel follows
+  bool write_level_set = false;    ///< the surface-grid level set into the HDF5 frames
 };
-/// Reads [surface] (null: absent). sheets: whether thin_sheets runs (the
-/// default of anisotropic, and required for it). Throws core::InputError.
-SurfaceParams parse_surface(const config::Table* table, bool sheets);
+/// Reads [surface] (null: absent). Throws core::InputError.
+SurfaceParams parse_surface(const config::Table* table);
 
 /// Global size of the surface of the last reconstruction.
 struct SurfaceMeasures {
@@ -54,18 +55,20 @@ struct SurfaceMeasures {
 };
 
 /// The stage (effect surface; per written frame). With anisotropic kernels
-/// it adds the Hidden covariance attributes (stage::kCovariance) that the
-/// sheet stage fills. Columns surface_triangles, surface_area,
+/// it keeps each particle's neighbourhood covariance in six Hidden
+/// attributes (so that halo copies carry it). Columns surface_triangles, surface_area,
 /// surface_volume; mesh series "surface"; with write_level_set the grid field
 /// /surface/phi (series level_set). Events gfSurfaceLevelSet, gfSurfaceMesh.
 class SurfaceStage : public stage::Stage {
  public:
   /// Collective.
   SurfaceStage(const SurfaceParams& params, const stage::Constants& constants, const Decomposition& dec, Particles& p);
-  /// Ghost cells it needs: its halo particles reach the largest (stretched) kernel radius.
+  /// Ghost cells it needs: its halo particles reach the largest (stretched)
+  /// kernel radius, and the covariance radius.
   static int halo_cells(const SurfaceParams& q, const stage::Constants& c) {
-    return static_cast<int>(
-        std::ceil(q.kernel_radius * (q.anisotropic ? std::sqrt(q.max_stretch) : 1.0) * c.d0 / c.grid.dx));
+    const double reach =
+        q.anisotropic ? std::max(q.kernel_radius * std::sqrt(q.max_stretch), q.covariance_radius) : q.kernel_radius;
+    return static_cast<int>(std::ceil(reach * c.d0 / c.grid.dx));
   }
   ~SurfaceStage();
   SurfaceStage(const SurfaceStage&) = delete;
@@ -74,14 +77,17 @@ class SurfaceStage : public stage::Stage {
   std::string name() const override { return "surface"; }
   std::string describe() const override;
   When when() const override { return When::Frame; }
-  void run(stage::FluidState& s) override { reconstruct(s.particles); }
+  void run(stage::FluidState& s) override { reconstruct(s.particles, &s.phi); }
   std::vector<stage::Column> columns() const override;
   std::vector<double> values(const stage::FluidState& s) override;
   std::vector<stage::GridOutput> grid_outputs(const stage::FluidState& s) const override;
   std::vector<stage::MeshOutput> meshes() const override { return {{"surface", mesh_}}; }
 
-  /// Level set, node halo, isosurface of this rank's block. Collective.
-  void reconstruct(const Particles& p);
+  /// Covariance (anisotropic kernels), level set, node halo, isosurface of
+  /// this rank's block. liquid: the FLIP grid's liquid cells (phi < 0, halos
+  /// filled), where the bulk's particles get isotropic kernels without their
+  /// covariance; null: every particle's covariance. Collective.
+  void reconstruct(Particles& p, const Field* liquid = nullptr);
 
   const NodeGrid& grid() const { return grid_; }
   /// phi on this rank's nodes (owned and ghost; m; negative inside).
@@ -96,6 +102,9 @@ class SurfaceStage : public stage::Stage {
   bool anisotropic() const { return static_cast<bool>(covariance_[0]); }
 
  private:
+  /// Each owned particle's covariance (Eq. 1-2, radius covariance_radius)
+  /// into the covariance attributes. Collective (one halo gather).
+  void covariance(Particles& p, const Field* liquid);
   void level_set(const Particles& own, const Particles& halo);
   void extract();
   /// Area and volume of the mesh (measures_). Collective.

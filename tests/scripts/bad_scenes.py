@@ -48,8 +48,8 @@ case("keyframes_out_of_order", base, ['effects=["moving_solids"]',
      'solid.box=[{min=[0.5,0.0,0.4],max=[0.6,0.3,0.6],keyframes=[{time=1.0},{time=0.5,angle=10.0}]}]'],
      ["key 'solid.box[0].keyframes[1].time'", "later than the keyframe before"])
 case("unknown_profile", base, ["profile=huge"], ["key 'profile'", "[profiles.huge]"])
-case("anisotropic_surface_without_sheets", base, ['effects=["surface"]', "surface.anisotropic=true"],
-     ["key 'surface.anisotropic'", "\"thin_sheets\""])
+case("volume_shift_range", base, ["volume.max_shift=0"], ["key 'volume.max_shift'", "(0, 1]"])
+case("volume_every_type", base, ["volume.every=1.5"], ["key 'volume.every'", "an integer"])
 case("surface_table_without_effect", base, ["effects=[]", "surface.factor=2"], ["key 'surface'", "effects = [\"surface\""])
 case("surface_factor_range", base, ['effects=["surface"]', "surface.factor=0"], ["key 'surface.factor'", "[1, 8]"])
 case("ghost_without_sheets", base, ['effects=["ghost_mass"]'], ["key 'effects'", "\"ghost_mass\" needs effect \"thin_sheets\""])

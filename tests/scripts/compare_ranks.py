@@ -7,7 +7,10 @@ preconditioner, so each projected velocity may differ by up to rtol relative.
 Errors of successive solves add: after s substeps the velocity differs by at
 most s*rtol relative, the kinetic energy (quadratic) by 2*s*rtol relative, and
 positions by s*rtol times the distance travelled (< the 1 m domain). The
-advection, P2G sums and reductions add round-off only (1e-15 per step)."""
+volume correction's solve (also to rtol 1e-10) moves each particle by at most
+0.25 dx a substep, so it adds at most s*rtol*0.25 dx to the positions, inside
+the same bound. The advection, P2G sums and reductions add round-off only
+(1e-15 per step)."""
 import os
 
 import gftest

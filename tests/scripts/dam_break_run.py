@@ -1,5 +1,5 @@
 """Runs the small dam break used by the cross-rank and reader tests: 24^3 cells,
-0.1 s, frames every 0.02 s, pressure solved to rtol 1e-10."""
+0.1 s, frames every 0.02 s, pressure and volume correction solved to rtol 1e-10."""
 import os
 
 import gftest
@@ -8,7 +8,7 @@ args = gftest.parse_args()
 out = gftest.fresh_dir(os.path.join(args.work, f"dam_break_np_{args.ranks}"))
 gftest.run(args, args.ranks, os.path.join(args.scenes, "dam_break.toml"),
            [f"output.folder={out}", "effects=[]", "domain.cells=[24,24,24]", "time.end=0.1", "time.fps=50"],
-           ["-pressure_ksp_rtol", "1e-10"])
+           ["-pressure_ksp_rtol", "1e-10", "-volume_ksp_rtol", "1e-10"])
 rows = gftest.read_stats(out)
 c = gftest.Checks()
 c.check(len(rows) == 6, f"6 stats rows (frame 0..5), got {len(rows)}")

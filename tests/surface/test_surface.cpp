@@ -207,10 +207,11 @@ TEST(Surface, OneLayerSheetHasNoHolesWithAnisotropicKernels) {
   // The sheet of a stretched film: one layer, in-plane spacing 2 d0 (the
   // sheet stage inserts only from alpha3 = 0.8 d0 .. alpha4 = 3.5 d0 gaps
   // with an empty midpoint, so such sheets persist), jittered by 0.25 d0.
-  // The anisotropic kernels take their shape from the sheet stage's
-  // covariance (Eq. 1-2) of the same particles. (Measured: closed up to
-  // 2.5 d0 spacing at this jitter; isotropic kernels tear from 2 d0, or from
-  // 1.5 d0 with 0.5 d0 jitter.)
+  // The anisotropic kernels take their shape from the neighbourhood
+  // covariance (Eq. 1-2) of the particles. (Measured: closed up to 2.5 d0
+  // spacing at this jitter; isotropic kernels tear from 2 d0, or from 1.5 d0
+  // with 0.5 d0 jitter.) The sheet stage runs first, as in a run: it must
+  // leave the sheet as it is.
   const Scene scene = test::scene_from_text(test::box_scene_text("sheet", 32, "[0.05, 0.05, 0.05]",
                                                                  "effects = [\"thin_sheets\", \"surface\"]",
                                                                  "[surface]\nanisotropic = true\n"));
@@ -220,8 +221,7 @@ TEST(Surface, OneLayerSheetHasNoHolesWithAnisotropicKernels) {
   Particles p = sheet(dec, n, d0, 2.0, 0.25, m0);
   SheetStage sheets = test::sheet_stage(scene, dec, p);
   const SurfaceParams& params = scene.params<SurfaceParams>("surface");
-  SurfaceStage aniso(params, scene.constants, dec, p);  // adds the covariance attributes
-  sheets.find_covariance(p);
+  SurfaceStage aniso(params, scene.constants, dec, p);
   sheets.pass(p, true);
   EXPECT_EQ(dec.sum(static_cast<long long>(p.size())), static_cast<long long>(n) * n)
       << "the sheet stage inserted or removed";

@@ -1,0 +1,134 @@
+#include "src/pressure/volume.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+
+namespace ghostflip::pressure {
+
+using core::Box3i;
+using core::Index3;
+using core::Phase;
+using core::Vec3;
+using grid::for_each;
+using grid::Stagger;
+
+VolumeParams parse_volume(const config::Table* t) {
+  VolumeParams q;
+  if (!t) return q;
+  q.correction = t->boolean("correction", q.correction, "move particles out of compressed regions (and into voids)");
+  q.tolerance = t->number("tolerance", q.tolerance, {0, 1},
+                          "no correction while every cell's relative density error is below this");
+  q.max_shift = t->number("max_shift", q.max_shift, config::positive(1),
+                          "largest displacement of a particle per correction, in cells");
+  q.every = static_cast<int>(t->integer("every", q.every, 1, 1000, "substeps between corrections"));
+  return q;
+}
+
+VolumeStage::VolumeStage(const VolumeParams& params, const Decomposition& dec)
+    : prm_(params), solver_(dec, "volume_", 1e-3) {}
+
+std::string VolumeStage::describe() const {
+  if (!prm_.correction) return "volume (off)";
+  char b[128];
+  std::snprintf(b, sizeof b, "volume correction (every %d substeps, tolerance %g, shift <= %g dx, KSP prefix volume_)",
+                prm_.every, prm_.tolerance, prm_.max_shift);
+  return b;
+}
+
+void VolumeStage::density(const stage::FluidState& s, grid::Field& rho) const {
+  const double dx = s.constants.grid.dx, inv_dx = 1 / dx;
+  const Index3& n = s.constants.grid.cells;
+  const Box3i& g = rho.ghosted();
+  rho.fill(0);
+  const particles::Particles& p = s.particles;
+  for (size_t i = 0; i < p.size(); ++i) {
+    int base[3];
+    double t[3];
+    for (int a = 0; a < 3; ++a) {
+      const double gx = p.position[i][a] * inv_dx - 0.5;  // cell centres at (i + 1/2) dx
+      base[a] = core::floor_int(gx);
+      t[a] = gx - base[a];
+    }
+    for (int c = 0; c < 8; ++c) {
+      Index3 idx;
+      double w = p.mass[i];
+      for (int a = 0; a < 3; ++a) {
+        const int up = (c >> a) & 1;
+        int k = base[a] + up;
+        if (k < 0) k = -k - 1;                // beyond a wall: its mirror cell
+        if (k >= n[a]) k = 2 * n[a] - 1 - k;  // the lattice goes on into the wall
+        idx[a] = k;
+        w *= up ? t[a] : 1 - t[a];
+      }
+      if (g.contains(idx[0], idx[1], idx[2])) rho(idx[0], idx[1], idx[2]) += w;
+    }
+  }
+  s.dec.sum_halo(rho);
+  const double scale = 1 / (s.constants.density * dx * dx * dx);
+  for (size_t k = 0; k < rho.size(); ++k) rho.data()[k] *= scale;
+}
+
+void VolumeStage::error(const stage::FluidState& s, const grid::Field& rho, grid::Field& e) const {
+  const Index3& n = s.constants.grid.cells;
+  e.fill(0);
+  for_each(s.dec.owned(Stagger::Cell), [&](int i, int j, int k) {
+    if (s.phi(i, j, k) >= 0) return;
+    // Interior: every face closed (a wall) or fully open to a liquid cell.
+    bool interior = true;
+    for (int a = 0; a < 3 && interior; ++a)
+      for (int side = 0; side < 2 && interior; ++side) {
+        Index3 f{i, j, k}, nb{i, j, k};
+        f[a] += side;
+        nb[a] += side ? 1 : -1;
+        const float wf = s.weights(a, f[0], f[1], f[2]);
+        if (wf <= 0) continue;
+        interior = wf >= 1 && nb[a] >= 0 && nb[a] < n[a] && s.phi(nb[0], nb[1], nb[2]) < 0;
+      }
+    const double err = rho(i, j, k) - 1;
+    e(i, j, k) = interior ? err : std::max(err, 0.0);
+  });
+}
+
+void VolumeStage::run(stage::FluidState& s) {
+  if (!prm_.correction || substeps_++ % prm_.every != 0) return;
+  grid::Field rho = s.dec.make_field(Stagger::Cell, 0.0), e = s.dec.make_field(Stagger::Cell, 0.0);
+  double worst = 0;
+  {
+    Phase ph(density_event_);
+    density(s, rho);
+    error(s, rho, e);
+    for_each(s.dec.owned(Stagger::Cell), [&](int i, int j, int k) { worst = std::max(worst, std::abs(e(i, j, k))); });
+    worst = s.dec.max(worst);
+  }
+  last_max_ = worst;
+  if (worst <= prm_.tolerance) return;
+  // -div grad psi = e, psi = 0 at the free surface: A psi = dx^2 e.
+  grid::Field psi = s.dec.make_field(Stagger::Cell, 0.0);
+  solver_.solve(e, s.phi, s.weights, psi);
+  ++solves_;
+  Phase ph(shift_event_);
+  grid::MacField shift = s.dec.make_mac();
+  solver_.gradient(psi, s.phi, s.weights, shift);  // -grad psi
+  const double dx = s.constants.grid.dx, inv_dx = 1 / dx, limit = prm_.max_shift * dx, margin = 1e-3 * dx;
+  particles::Particles& p = s.particles;
+  for (size_t i = 0; i < p.size(); ++i) {
+    Vec3 d = interpolate(shift, p.position[i], inv_dx);
+    const double len = norm(d);
+    if (len > limit) d = (limit / len) * d;
+    Vec3 x = p.position[i] + d;
+    if (s.solids.project_out(x, margin)) p.position[i] = x;  // else it stays where it is
+  }
+}
+
+std::vector<stage::Column> VolumeStage::columns() const {
+  return {{"volume_density_error", "density_error", "", 3}, {"volume_solves", "solves", "", 6}};
+}
+
+std::vector<double> VolumeStage::values(const stage::FluidState&) {
+  const double solves = static_cast<double>(solves_);
+  solves_ = 0;
+  return {last_max_, solves};
+}
+
+}  // namespace ghostflip::pressure
