@@ -42,17 +42,32 @@ void VolumeStage::density(const stage::FluidState& s, grid::Field& rho) const {
   const Box3i& g = rho.ghosted();
   rho.fill(0);
   const particles::Particles& p = s.particles;
+  const long long sy = rho.stride(1), sz = rho.stride(2);
   for (size_t i = 0; i < p.size(); ++i) {
     int base[3];
     double t[3];
+    bool inside = true;  // all eight cells in the domain and the held box: no folding
     for (int a = 0; a < 3; ++a) {
       const double gx = p.position[i][a] * inv_dx - 0.5;  // cell centres at (i + 1/2) dx
       base[a] = core::floor_int(gx);
       t[a] = gx - base[a];
+      inside = inside && base[a] >= std::max(g.lo[a], 0) && base[a] + 1 < std::min(g.hi[a], n[a]);
+    }
+    const double m = p.mass[i];
+    if (inside) {
+      double* r = rho.data() + rho.at(base[0], base[1], base[2]);
+      for (int dk = 0; dk < 2; ++dk)
+        for (int dj = 0; dj < 2; ++dj) {
+          const double wjk = m * (dj ? t[1] : 1 - t[1]) * (dk ? t[2] : 1 - t[2]);
+          double* q = r + dj * sy + dk * sz;
+          q[0] += (1 - t[0]) * wjk;
+          q[1] += t[0] * wjk;
+        }
+      continue;
     }
     for (int c = 0; c < 8; ++c) {
       Index3 idx;
-      double w = p.mass[i];
+      double w = m;
       for (int a = 0; a < 3; ++a) {
         const int up = (c >> a) & 1;
         int k = base[a] + up;
@@ -104,20 +119,25 @@ void VolumeStage::run(stage::FluidState& s) {
   last_max_ = worst;
   if (worst <= prm_.tolerance) return;
   // -div grad psi = e, psi = 0 at the free surface: A psi = dx^2 e.
-  grid::Field psi = s.dec.make_field(Stagger::Cell, 0.0);
-  solver_.solve(e, s.phi, s.weights, psi);
+  if (psi_.size() == 0) psi_ = s.dec.make_field(Stagger::Cell, 0.0);
+  solver_.solve(e, s.phi, s.weights, psi_);  // warm start from the last correction
   ++solves_;
   Phase ph(shift_event_);
   grid::MacField shift = s.dec.make_mac();
-  solver_.gradient(psi, s.phi, s.weights, shift);  // -grad psi
+  solver_.gradient(psi_, s.phi, s.weights, shift);  // -grad psi
   const double dx = s.constants.grid.dx, inv_dx = 1 / dx, limit = prm_.max_shift * dx, margin = 1e-3 * dx;
+  const Vec3 L = s.constants.grid.size();
+  const bool solids = s.solids.has_solids();
   particles::Particles& p = s.particles;
   for (size_t i = 0; i < p.size(); ++i) {
     Vec3 d = interpolate(shift, p.position[i], inv_dx);
     const double len = norm(d);
     if (len > limit) d = (limit / len) * d;
     Vec3 x = p.position[i] + d;
-    if (s.solids.project_out(x, margin)) p.position[i] = x;  // else it stays where it is
+    // Only a particle that may reach a wall or a solid needs the push-out.
+    bool near = solids;
+    for (int a = 0; a < 3 && !near; ++a) near = x[a] < limit + margin || L[a] - x[a] < limit + margin;
+    if (!near || s.solids.project_out(x, margin)) p.position[i] = x;  // else it stays where it is
   }
 }
 

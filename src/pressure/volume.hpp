@@ -23,7 +23,7 @@ struct VolumeParams : stage::StageParams {
   bool correction = true;    ///< correct at all
   double tolerance = 0.005;  ///< no solve while every cell's density error is below this
   double max_shift = 0.25;   ///< largest displacement of a particle per correction, in cells
-  int every = 1;             ///< substeps between corrections
+  int every = 2;             ///< substeps between corrections (1, 2 and 4 keep the same volume: docs/volume.md)
 };
 VolumeParams parse_volume(const config::Table* table);
 
@@ -54,6 +54,7 @@ class VolumeStage : public stage::Stage {
  private:
   VolumeParams prm_;
   PressureSolver solver_;
+  grid::Field psi_;  ///< the last correction's potential: the next one's initial guess
   double last_max_ = 0;
   long long solves_ = 0;  // since the last values()
   long long substeps_ = 0;

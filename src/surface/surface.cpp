@@ -1,6 +1,8 @@
 #include "src/surface/surface.hpp"
 
 #include <vtkCellArray.h>
+#include <vtkCellData.h>
+#include <vtkDataArray.h>
 #include <vtkDoubleArray.h>
 #include <vtkFlyingEdges3D.h>
 #include <vtkIdList.h>
@@ -9,11 +11,15 @@
 #include <vtkPointData.h>
 #include <vtkPoints.h>
 #include <vtkPolyData.h>
+#include <vtkPolyDataConnectivityFilter.h>
 
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <map>
+#include <stdexcept>
+#include <utility>
 
 #include "src/particles/neighbour_grid.hpp"
 
@@ -40,6 +46,8 @@ SurfaceParams parse_surface(const config::Table* t) {
   q.max_stretch =
       t->number("max_stretch", q.max_stretch, {1, 100}, "k_r, the largest eigenvalue ratio a kernel follows");
   q.write_level_set = t->boolean("write_level_set", q.write_level_set, "the surface-grid level set into the frames");
+  q.min_void = t->number("min_void", q.min_void, {0, 1e6},
+                         "closed air pockets of the mesh smaller than this many particle volumes d0^3 are removed");
   return q;
 }
 
@@ -405,7 +413,78 @@ void SurfaceStage::extract() {
   fe->Update();
   mesh_ = vtkSmartPointer<vtkPolyData>::New();
   mesh_->ShallowCopy(fe->GetOutput());
+  remove_small_voids();
   measure();
+}
+
+void SurfaceStage::remove_small_voids() {
+  // A closed component of this rank's piece that encloses air (its signed
+  // volume, with the triangles facing out of the liquid, is negative) and
+  // less than min_void particle volumes d0^3 is a gap between particles
+  // below their resolution, not a bubble (the solver has no air phase to
+  // keep one): it goes. Larger ones stay and are counted. A component that
+  // crosses to another rank's piece, or ends on a wall, is open here and
+  // stays as it is.
+  if (mesh_->GetNumberOfCells() == 0) {  // nothing here (the counts are still collective)
+    voids_ = dec_.sum(0LL);
+    dropped_ = dec_.sum(0LL);
+    return;
+  }
+  vtkNew<vtkPolyDataConnectivityFilter> conn;
+  conn->SetInputData(mesh_);
+  conn->SetExtractionModeToAllRegions();
+  conn->ColorRegionsOn();
+  conn->Update();
+  vtkPolyData* out = conn->GetOutput();
+  const int regions = conn->GetNumberOfExtractedRegions();
+  // The region of a triangle: that of its points (VTK colours the points).
+  vtkDataArray* rid = out->GetPointData()->GetArray("RegionId");
+  if (!rid) throw std::logic_error("vtkPolyDataConnectivityFilter gave no RegionId");
+  std::vector<double> volume(static_cast<size_t>(regions), 0.0);
+  std::vector<std::map<std::pair<vtkIdType, vtkIdType>, int>> edges(static_cast<size_t>(regions));
+  vtkCellArray* polys = out->GetPolys();
+  vtkNew<vtkIdList> ids;
+  vtkIdType cell = 0;
+  for (polys->InitTraversal(); polys->GetNextCell(ids); ++cell) {
+    if (ids->GetNumberOfIds() != 3) continue;
+    const auto r = static_cast<size_t>(rid->GetTuple1(ids->GetId(0)));
+    Vec3 v[3];
+    for (int k = 0; k < 3; ++k) {
+      double q[3];
+      out->GetPoint(ids->GetId(k), q);
+      v[k] = {q[0], q[1], q[2]};
+      const vtkIdType a = ids->GetId(k), b = ids->GetId((k + 1) % 3);
+      ++edges[r][{std::min(a, b), std::max(a, b)}];
+    }
+    volume[r] += dot(v[0], cross(v[1], v[2])) / 6.0;
+  }
+  const double limit = prm_.min_void * d0_ * d0_ * d0_;
+  std::vector<char> drop(static_cast<size_t>(regions), 0);
+  long long voids = 0, dropped = 0;
+  for (size_t r = 0; r < drop.size(); ++r) {
+    bool closed = true;
+    for (const auto& [e, n] : edges[r]) closed = closed && n == 2;
+    if (!closed || volume[r] >= 0) continue;
+    if (-volume[r] < limit) {
+      drop[r] = 1;
+      ++dropped;
+    } else {
+      ++voids;
+    }
+  }
+  voids_ = dec_.sum(voids);
+  dropped_ = dec_.sum(dropped);
+  if (dropped == 0) return;
+  vtkNew<vtkCellArray> kept;
+  cell = 0;
+  for (polys->InitTraversal(); polys->GetNextCell(ids); ++cell)
+    if (ids->GetNumberOfIds() == 3 && !drop[static_cast<size_t>(rid->GetTuple1(ids->GetId(0)))])
+      kept->InsertNextCell(ids);
+  vtkNew<vtkPolyData> clean;
+  clean->SetPoints(out->GetPoints());
+  clean->SetPolys(kept);
+  mesh_ = vtkSmartPointer<vtkPolyData>::New();
+  mesh_->ShallowCopy(clean);
 }
 
 void SurfaceStage::measure() {
@@ -472,12 +551,16 @@ void SurfaceStage::measure() {
 }
 
 std::vector<stage::Column> SurfaceStage::columns() const {
-  return {
-      {"surface_triangles", "triangles", "", 12}, {"surface_area", "area", "m^2"}, {"surface_volume", "volume", "m^3"}};
+  return {{"surface_triangles", "triangles", "", 12},
+          {"surface_area", "area", "m^2"},
+          {"surface_volume", "volume", "m^3"},
+          {"surface_voids", "voids", "", 12},
+          {"surface_voids_removed"}};
 }
 
 std::vector<double> SurfaceStage::values(const stage::FluidState&) {
-  return {static_cast<double>(measures_.triangles), measures_.area, measures_.volume};
+  return {static_cast<double>(measures_.triangles), measures_.area, measures_.volume, static_cast<double>(voids_),
+          static_cast<double>(dropped_)};
 }
 
 std::vector<stage::GridOutput> SurfaceStage::grid_outputs(const stage::FluidState&) const {

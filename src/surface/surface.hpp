@@ -41,6 +41,7 @@ struct SurfaceParams : stage::StageParams {
   double covariance_radius = 4.0;  ///< W_smooth radius of that covariance (Eq. 1-2), units of d0
   double max_stretch = 4.0;        ///< k_r: largest ratio of covariance eigenvalues the kernel follows
   bool write_level_set = false;    ///< the surface-grid level set into the HDF5 frames
+  double min_void = 1.0;           ///< closed air pockets smaller than this many d0^3 are removed
 };
 /// Reads [surface] (null: absent). Throws core::InputError.
 SurfaceParams parse_surface(const config::Table* table);
@@ -56,8 +57,11 @@ struct SurfaceMeasures {
 
 /// The stage (effect surface; per written frame). With anisotropic kernels
 /// it keeps each particle's neighbourhood covariance in six Hidden
-/// attributes (so that halo copies carry it). Columns surface_triangles, surface_area,
-/// surface_volume; mesh series "surface"; with write_level_set the grid field
+/// attributes (so that halo copies carry it). Columns surface_triangles,
+/// surface_area, surface_volume, surface_voids (closed air pockets of at
+/// least min_void d0^3; one that crosses between ranks' pieces is not
+/// counted) and surface_voids_removed; mesh series "surface"; with
+/// write_level_set the grid field
 /// /surface/phi (series level_set). Events gfSurfaceLevelSet, gfSurfaceMesh.
 class SurfaceStage : public stage::Stage {
  public:
@@ -96,6 +100,10 @@ class SurfaceStage : public stage::Stage {
   vtkPolyData* mesh() const { return mesh_; }
   /// Of the last reconstruction, over all ranks.
   const SurfaceMeasures& measures() const { return measures_; }
+  /// Closed air pockets of the last reconstruction kept (at least min_void
+  /// d0^3) and removed, over all ranks.
+  long long voids() const { return voids_; }
+  long long voids_removed() const { return dropped_; }
   /// Particle radius r and kernel radius R in m.
   double radius() const { return r_; }
   double kernel_radius() const { return R_; }
@@ -109,6 +117,9 @@ class SurfaceStage : public stage::Stage {
   void extract();
   /// Area and volume of the mesh (measures_). Collective.
   void measure();
+  /// Removes this piece's closed air pockets below min_void d0^3 and counts
+  /// the rest (voids_, dropped_). Collective (the counts).
+  void remove_small_voids();
 
   SurfaceParams prm_;
   double d0_;
@@ -119,6 +130,7 @@ class SurfaceStage : public stage::Stage {
   Field phi_;
   vtkSmartPointer<vtkPolyData> mesh_;
   SurfaceMeasures measures_;
+  long long voids_ = 0, dropped_ = 0;  ///< closed air pockets kept and removed, all ranks
   core::Event level_set_event_{"gfSurfaceLevelSet"}, mesh_event_{"gfSurfaceMesh"};
 };
 

@@ -246,3 +246,50 @@ TEST(Surface, OneLayerSheetHasNoHolesWithAnisotropicKernels) {
         "components, %lld holes\n",
         g.euler(), g.components(), g.holes(), gi.euler(), gi.components(), gi.holes());
 }
+
+TEST(Surface, SmallAirPocketsGoLargeOnesStay) {
+  // A block of the seeded lattice with two holes well inside it: a 2x2x2
+  // cube of particles missing (the mesh encloses 0.23 d0^3 of air there, less
+  // than one particle's volume: below the particles' resolution; one missing
+  // particle leaves no pocket at all) and a 3x3x3 one (13.3 d0^3 enclosed, an
+  // air pocket the particles do resolve). With min_void = 1 d0^3 the first
+  // goes and the second stays, counted; with min_void = 0 both stay. (The
+  // holes sit inside one rank's piece on 1, 2 and 4 ranks: a pocket that
+  // crosses pieces is open in each and neither counted nor removed.)
+  const Scene scene =
+      test::scene_from_text(test::box_scene_text("pocket", 32, "[0.01, 0.01, 0.01]", "effects = [\"surface\"]"));
+  Decomposition dec(scene.grid, Registry::standard().halo(scene));
+  const double d0 = scene.constants.d0;
+  Particles p;
+  const Vec3 lo{0.05 + 0.5 * d0, 0.05 + 0.5 * d0, 0.05 + 0.5 * d0};
+  const int n = 24;
+  std::int64_t id = 0;
+  for (int k = 0; k < n; ++k)
+    for (int j = 0; j < n; ++j)
+      for (int i = 0; i < n; ++i, ++id) {
+        const bool small = i >= 5 && i < 7 && j >= 11 && j < 13 && k >= 5 && k < 7;
+        const bool large = i >= 16 && i < 19 && j >= 11 && j < 14 && k >= 5 && k < 8;
+        const Vec3 x = lo + d0 * Vec3{double(i), double(j), double(k)};
+        if (!small && !large && dec.owns(x)) p.push_back(x, {}, scene.constants.m0(), id);
+      }
+  auto run = [&](double min_void, long long& voids, long long& removed) {
+    SurfaceParams q = scene.params<SurfaceParams>("surface");
+    q.min_void = min_void;
+    q.anisotropic = false;
+    Particles copy = p;
+    SurfaceStage st(q, scene.constants, dec, copy);
+    st.reconstruct(copy);
+    voids = st.voids();
+    removed = st.voids_removed();
+  };
+  long long voids = 0, removed = 0;
+  run(1.0, voids, removed);
+  EXPECT_EQ(voids, 1) << "the 27 d0^3 pocket stays";
+  EXPECT_GE(removed, 1) << "the one-particle gap goes";
+  long long voids0 = 0, removed0 = 0;
+  run(0.0, voids0, removed0);
+  EXPECT_GE(voids0, 2);
+  EXPECT_EQ(removed0, 0);
+  if (dec.rank() == 0)
+    std::printf("air pockets: min_void 1: %lld kept, %lld removed; min_void 0: %lld kept\n", voids, removed, voids0);
+}
