@@ -17,6 +17,7 @@ VolumeParams parse_volume(const config::Table* t) {
   VolumeParams q;
   if (!t) return q;
   q.correction = t->boolean("correction", q.correction, "move particles out of compressed regions (and into voids)");
+  q.mode = t->string("mode", q.mode, "what the correction changes", {"positions", "velocity"});
   q.tolerance = t->number("tolerance", q.tolerance, {0, 1},
                           "no correction while every cell's relative density error is below this");
   q.max_shift = t->number("max_shift", q.max_shift, config::positive(1),
@@ -31,8 +32,9 @@ VolumeStage::VolumeStage(const VolumeParams& params, const Decomposition& dec)
 std::string VolumeStage::describe() const {
   if (!prm_.correction) return "volume (off)";
   char b[128];
-  std::snprintf(b, sizeof b, "volume correction (every %d substeps, tolerance %g, shift <= %g dx, KSP prefix volume_)",
-                prm_.every, prm_.tolerance, prm_.max_shift);
+  std::snprintf(b, sizeof b,
+                "volume correction (%s, every %d substeps, tolerance %g, shift <= %g dx, KSP prefix volume_)",
+                prm_.mode.c_str(), prm_.every, prm_.tolerance, prm_.max_shift);
   return b;
 }
 
@@ -125,6 +127,13 @@ void VolumeStage::run(stage::FluidState& s) {
   Phase ph(shift_event_);
   grid::MacField shift = s.dec.make_mac();
   solver_.gradient(psi_, s.phi, s.weights, shift);  // -grad psi
+  if (prm_.mode == "velocity") {
+    // A volume source in the projection: div u gains e / dt, i.e. u += -grad psi / dt.
+    const double inv_dt = 1 / s.dt;
+    for (int a = 0; a < 3; ++a)
+      for (size_t k = 0; k < s.u[a].size(); ++k) s.u[a].data()[k] += shift[a].data()[k] * inv_dt;
+    return;
+  }
   const double dx = s.constants.grid.dx, inv_dx = 1 / dx, limit = prm_.max_shift * dx, margin = 1e-3 * dx;
   const Vec3 L = s.constants.grid.size();
   const bool solids = s.solids.has_solids();

@@ -20,14 +20,18 @@ namespace ghostflip::pressure {
 
 /// [volume]: the correction's parameters.
 struct VolumeParams : stage::StageParams {
-  bool correction = true;    ///< correct at all
+  bool correction = true;  ///< correct at all
+  /// "positions": move the particles by -grad psi (Kugelstadt et al.);
+  /// "velocity": add -grad psi / dt to the grid velocity instead (a volume
+  /// source in the projection, as FLIP codes often do), for comparison.
+  std::string mode = "positions";
   double tolerance = 0.005;  ///< no solve while every cell's density error is below this
   double max_shift = 0.25;   ///< largest displacement of a particle per correction, in cells
   int every = 2;             ///< substeps between corrections (1, 2 and 4 keep the same volume: docs/volume.md)
 };
 VolumeParams parse_volume(const config::Table* table);
 
-/// Stage `volume` (core, after the liquid cells): gfVolumeDensity (the
+/// Stage `volume` (core, after the projection): gfVolumeDensity (the
 /// density deposit), gfVolumeBuild, gfVolumeSolve (KSP prefix volume_),
 /// gfVolumeShift. Columns volume_density_error (the largest error before the
 /// correction in the frame's last substep) and volume_solves (in the frame).

@@ -455,15 +455,19 @@ void SheetStage::anisotropy(Particles& p, const Neighbours& nb, bool exact_ratio
 long long SheetStage::remove(Particles& p, const Neighbours& nb, std::vector<char>& dead) {
   // Eq. 13: rho > alpha6 rho0 and no longer thin; Eq. 14: closer than
   // alpha7 d0 to another particle (of two close inserted particles only the
-  // newer one goes, so one stays).
+  // newer one goes, so one stays). The mass goes back to the sources; when
+  // neither exists any more (they were inserted particles removed before),
+  // to the nearest seeded particle within alpha1 d0, so that no inserted
+  // particle outlives its purpose for want of a source.
   const auto& inserted = p[inserted_];
   const Points& pts = nb.pts;
   dead.assign(pts.size(), 0);
   const double h7 = prm_.alpha7 * d0_;
   struct Removal {
-    std::int64_t id, a, b;
+    std::int64_t id, a, b, near;  // near: the nearest seeded particle within alpha1 d0, or -1
     double m, share;
   };
+  const double h1 = prm_.alpha1 * d0_;
   std::vector<char> mine;
   for (size_t i = 0; i < p.size(); ++i) {
     if (inserted[i] == 0) continue;
@@ -473,9 +477,18 @@ long long SheetStage::remove(Particles& p, const Neighbours& nb, std::vector<cha
       if (j == i || d2 >= h7 * h7) return;  // Eq. 14 is strict
       if (pts.attr(inserted_, j) == 0 || pts.id(j) < p.id[i]) eq14 = true;
     });
-    if (prm_.removal_both ? (eq13 && eq14) : (eq13 || eq14))
-      append(mine, Removal{p.id[i], static_cast<std::int64_t>(p[src_a_][i]), static_cast<std::int64_t>(p[src_b_][i]),
-                           p.mass[i], p[share_][i]});
+    if (!(prm_.removal_both ? (eq13 && eq14) : (eq13 || eq14))) continue;
+    std::int64_t near = -1;
+    double best = 1e300;
+    nb.grid.query(p.position[i], h1, [&](unsigned j, double d2) {
+      if (pts.attr(inserted_, j) != 0) return;
+      if (d2 < best || (d2 == best && pts.id(j) < near)) {
+        best = d2;
+        near = pts.id(j);
+      }
+    });
+    append(mine, Removal{p.id[i], static_cast<std::int64_t>(p[src_a_][i]), static_cast<std::int64_t>(p[src_b_][i]),
+                         near, p.mass[i], p[share_][i]});
   }
   auto all = unpack<Removal>(dec_.allgather(mine));
   if (all.empty()) return 0;
@@ -488,6 +501,7 @@ long long SheetStage::remove(Particles& p, const Neighbours& nb, std::vector<cha
     wanted.insert(r.id);
     wanted.insert(r.a);
     wanted.insert(r.b);
+    wanted.insert(r.near);
   }
   std::unordered_map<std::int64_t, size_t> local;
   {
@@ -495,22 +509,24 @@ long long SheetStage::remove(Particles& p, const Neighbours& nb, std::vector<cha
     for (size_t i = 0; i < p.size(); ++i)
       if (w.contains(p.id[i])) local.emplace(p.id[i], i);
   }
-  std::vector<long long> found(2 * all.size(), 0);
+  std::vector<long long> found(3 * all.size(), 0);
   for (size_t k = 0; k < all.size(); ++k) {
-    found[2 * k] = all[k].a >= 0 && local.count(all[k].a) && !removing.count(all[k].a);
-    found[2 * k + 1] = all[k].b >= 0 && local.count(all[k].b) && !removing.count(all[k].b);
+    found[3 * k] = all[k].a >= 0 && local.count(all[k].a) && !removing.count(all[k].a);
+    found[3 * k + 1] = all[k].b >= 0 && local.count(all[k].b) && !removing.count(all[k].b);
+    found[3 * k + 2] = all[k].near >= 0 && local.count(all[k].near);
   }
   dec_.sum(found.data(), static_cast<int>(found.size()));
   std::unordered_set<std::int64_t> gone;
   long long removed = 0;
   for (size_t k = 0; k < all.size(); ++k) {
     const auto& r = all[k];
-    const bool a_ok = found[2 * k] > 0, b_ok = found[2 * k + 1] > 0;
-    if (!a_ok && !b_ok) continue;  // nowhere to return the mass: keep the particle
+    const bool a_ok = found[3 * k] > 0, b_ok = found[3 * k + 1] > 0, near_ok = found[3 * k + 2] > 0;
+    if (!a_ok && !b_ok && !near_ok) continue;  // nowhere to return the mass: keep the particle
     const double to_a = a_ok && b_ok ? r.m * r.share : (a_ok ? r.m : 0.0);
     const double to_b = a_ok && b_ok ? r.m - to_a : (b_ok ? r.m : 0.0);
     if (a_ok && local.count(r.a)) p.mass[local[r.a]] += to_a;
     if (b_ok && local.count(r.b)) p.mass[local[r.b]] += to_b;
+    if (!a_ok && !b_ok && local.count(r.near)) p.mass[local[r.near]] += r.m;
     gone.insert(r.id);
     ++removed;
   }

@@ -140,7 +140,6 @@ std::vector<Entry> standard_entries() {
   v.push_back(core_stage("liquid", [](const scene::Scene& s, stage::FluidState&) {
     return std::make_unique<flip::LiquidStage>(s.flip.particle_radius * s.constants.d0, s.output.liquid);
   }));
-  v.push_back(volume());
   v.push_back(core_stage(
       "p2g",
       [](const scene::Scene& s, stage::FluidState& st) {
@@ -153,6 +152,7 @@ std::vector<Entry> standard_entries() {
     return std::make_unique<pressure::ProjectionStage>(st.dec, extrapolation_layers(s, st), s.output.pressure,
                                                        s.output.divergence);
   }));
+  v.push_back(volume());
   v.push_back(core_stage("g2p", [](const scene::Scene& s, stage::FluidState&) {
     return std::make_unique<flip::ToParticlesStage>(s.flip.flip_ratio);
   }));

@@ -417,6 +417,30 @@ TEST(Sheets, RemovalEq14TooClose) {
   }
 }
 
+TEST(Sheets, OrphanGivesItsMassToTheNearestSeededParticle) {
+  // An inserted particle that Eq. 13 removes but whose two sources no longer
+  // exist (they were inserted particles, removed before): its mass goes to
+  // the nearest seeded particle within alpha1 d0 (a lattice point 0.87 d0
+  // away, the nearest of eight at that distance by id), instead of keeping
+  // a particle the sheet no longer needs. Mass exact to one addition.
+  const Scene s = sheet_scene();
+  Decomposition dec(s.grid, 3);
+  const double d0 = s.constants.d0;
+  Particles p;
+  add_lattice(p, dec, {0.4, 0.4, 0.4}, {12, 12, 12}, {d0, d0, d0}, 1.0, 0);
+  SheetStage st = test::sheet_stage(s, dec, p);
+  const std::int64_t x = 100000, gone_a = 90000, gone_b = 90001;
+  add_inserted(p, dec, Vec3{0.4, 0.4, 0.4} + Vec3{6.5 * d0, 6.5 * d0, 6.5 * d0}, x, gone_a, gone_b, 0.3);
+  const double total = dec.sum(std::accumulate(p.mass.begin(), p.mass.end(), 0.0));
+  const std::int64_t nearest = 6 + 12 * (6 + 12 * 6);  // the lowest id of the eight lattice points around
+  const double before = mass_of(p, dec, nearest);
+  const SheetReport r = st.pass(p);
+  EXPECT_EQ(r.removed, 1);
+  EXPECT_EQ(count_of(p, dec, x), 0);
+  EXPECT_DOUBLE_EQ(mass_of(p, dec, nearest), before + 0.3);
+  EXPECT_NEAR(dec.sum(std::accumulate(p.mass.begin(), p.mass.end(), 0.0)), total, 1e-14 * total);
+}
+
 TEST(Sheets, FilmOnAWallIsSupportedNotThin) {
   // A one-layer film lying on the floor (particles d0/2 above it) is, with
   // the walls as support (the half-space of liquid they stand for), the
