@@ -142,16 +142,26 @@ void VolumeStage::run(stage::FluidState& s) {
     Vec3 d = interpolate(shift, p.position[i], inv_dx);
     const double len = norm(d);
     if (len > limit) d = (limit / len) * d;
-    Vec3 x = p.position[i] + d;
-    // Only a particle that may reach a wall or a solid needs the push-out.
-    bool near = solids;
-    for (int a = 0; a < 3 && !near; ++a) near = x[a] < limit + margin || L[a] - x[a] < limit + margin;
-    if (!near || s.solids.project_out(x, margin)) p.position[i] = x;  // else it stays where it is
+    const Vec3 x0 = p.position[i];
+    Vec3 x = x0 + d;
+    // Never into a solid: back along the shift to where it would enter (the
+    // particle starts outside; pushing it out along the distance gradient
+    // instead could take it through a thin solid's far side or round a corner).
+    if (solids && s.solids.solid_distance(x) < margin) {
+      double lo = 0, hi = 1;
+      for (int it = 0; it < 40; ++it) {
+        const double mid = 0.5 * (lo + hi);
+        (s.solids.solid_distance(x0 + mid * d) >= margin ? lo : hi) = mid;
+      }
+      x = x0 + lo * d;
+    }
+    for (int a = 0; a < 3; ++a) x[a] = std::clamp(x[a], std::min(margin, x0[a]), std::max(L[a] - margin, x0[a]));
+    p.position[i] = x;
   }
 }
 
 std::vector<stage::Column> VolumeStage::columns() const {
-  return {{"volume_density_error", "density_error", "", 3}, {"volume_solves", "solves", "", 6}};
+  return {{"volume_density_error"}, {"volume_solves"}};
 }
 
 std::vector<double> VolumeStage::values(const stage::FluidState&) {

@@ -110,8 +110,10 @@ TEST(Pipeline, ExampleStageAppearsEverywhereWithoutDriverChanges) {
   const Outcome r = run(reg, {"effects=[\"above\"]", "above.height=0.3"}, folder);
   EXPECT_NE(r.pipeline.find("migrate, above (height 0.3"), std::string::npos) << r.pipeline;
   // Its column, after the core ones, with the value of the last frame.
-  const std::string header = r.stats.substr(r.stats.find('\n') + 1, r.stats.find('\n', r.stats.find('\n') + 1));
-  EXPECT_NE(header.find(",pressure_iterations,above_count"), std::string::npos) << header;
+  const size_t h0 = r.stats.find('\n') + 1, h1 = r.stats.find('\n', h0);
+  const std::string header = r.stats.substr(h0, h1 - h0);
+  EXPECT_NE(header.find(",pressure_iterations,"), std::string::npos) << header;
+  EXPECT_TRUE(header.ends_with(",above_count")) << header;
   const std::string last = r.stats.substr(r.stats.rfind('\n', r.stats.size() - 2) + 1);
   EXPECT_EQ(std::stoll(last.substr(last.rfind(',') + 1)), r.above) << last;
   EXPECT_GT(r.above, 0);
