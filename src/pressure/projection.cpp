@@ -25,12 +25,21 @@ void ProjectionStage::run(stage::FluidState& s) {
   iterations_ += last_.iterations;
   core::Phase ph(extrapolate_);
   // Faces not next to a liquid cell get values extrapolated from the liquid
-  // (every particle lies in a liquid cell, so it only samples those).
+  // (every particle lies in a liquid cell, so it only samples those). That
+  // includes closed faces inside a solid or beyond a wall: only a closed
+  // face next to a liquid cell carries the boundary condition u.n = u_s.n.
+  // The others at rest are tangential to the wall, where a free-slip wall
+  // leaves the liquid's velocity unconstrained; holding them at zero made
+  // every particle within half a cell of a wall sample it (and G2P's FLIP
+  // update subtract it): a film on a vertical face hung there instead of
+  // falling. A moving solid's faces keep its velocity: that is what carries
+  // the particles it sweeps (MovingSolidsStage::max_dt, no tunnelling).
   const double nan = std::numeric_limits<double>::quiet_NaN();
+  const MacField* u_solid = solid_velocity(s);
   for (int a = 0; a < 3; ++a) {
     Field& ua = s.u[a];
     for_each(ua.ghosted(), [&](int i, int j, int k) {
-      if (s.weights(a, i, j, k) <= 0) return;
+      if (s.weights(a, i, j, k) <= 0 && u_solid && (*u_solid)[a](i, j, k) != 0) return;
       core::Index3 lo{i, j, k};
       lo[a] -= 1;
       const bool l = s.phi.ghosted().contains(lo[0], lo[1], lo[2]) && s.phi(lo[0], lo[1], lo[2]) < 0;

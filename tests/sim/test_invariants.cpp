@@ -131,3 +131,34 @@ TEST(MovingSolids, ThinFastPaddleLeaksNothing) {
   EXPECT_GT(dec.sum(checked), 10000);  // many particles beside the blade, every substep
   EXPECT_LE(worst_move, 1 + 1e-12);    // cells per substep, to round-off of dt = dx / speed
 }
+
+TEST(StaticSolids, FilmOnAVerticalFaceFallsFreely) {
+  // A film one cell thick standing against the vertical face of a static
+  // box (32^3, free-slip walls), air everywhere else, falls for 0.1 s: in
+  // the inviscid model nothing holds it, so every particle's velocity is
+  // -g t. Only round-off separates the film's cells from free fall (the
+  // uniform fall is divergence free and the air pressure is zero), so 1%
+  // is a margin over the interpolation, not a tolerance the physics needs.
+  // Earlier builds held the faces inside the box at rest, which every
+  // particle within half a cell of the face sampled: the film hung there
+  // at a fraction of that speed.
+  const double dx = 1.0 / 32;
+  const Scene s = test::scene_from_text(test::box_scene_text(
+      "film", 32, "[0.1, 0.1, 0.1]", "effects = []",  // the helper's block lies inside the box: no particles
+      "[[fluid.block]]\nmin = [0.5, 0.4, 0.25]\nmax = [" + std::to_string(0.5 + dx) +
+          ", 0.8, 0.75]\n[[solid.box]]\nmin = [0.0, 0.0, 0.0]\nmax = [0.5, 1.0, 1.0]\n"));
+  Decomposition dec(s.grid, Registry::standard().halo(s));
+  Simulation sim(s, dec);
+  ASSERT_GT(sim.stats().particles, 1000);
+  while (sim.time() < 0.1 - 1e-12) sim.step(std::min(sim.stable_dt(), 0.1 - sim.time()));
+  const Particles& p = sim.particles();
+  const double expected = -9.81 * sim.time();
+  double sum = 0, slowest = -1e300;  // a rank may hold none
+  for (size_t i = 0; i < p.size(); ++i) {
+    sum += p.velocity[i].y;
+    slowest = std::max(slowest, p.velocity[i].y);
+  }
+  const double mean = dec.sum(sum) / static_cast<double>(dec.sum(static_cast<long long>(p.size())));
+  EXPECT_NEAR(mean, expected, 0.01 * std::abs(expected));
+  EXPECT_LT(dec.max(slowest), 0.99 * expected);  // no particle held back
+}
