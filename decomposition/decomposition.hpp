@@ -44,7 +44,7 @@ class Decomposition {
   /// Collective over the scope's processes. halo: ghost layers (cells) of
   /// every field; it must cover the widest stencil in use (interpolation +
   /// one CFL step of advection). Throws core::InputError when a rank would
-  /// own fewer than `halo` cells along an axis.
+  /// own fewer than `halo` cells along an axis that several ranks share.
   Decomposition(const GridGeometry& geometry, int halo, Scope scope = Scope::World);
   ~Decomposition();
   Decomposition(const Decomposition&) = delete;

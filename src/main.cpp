@@ -36,6 +36,9 @@ int main(int argc, char** argv) {
   } catch (const core::SolverDiverged& e) {
     if (runtime.rank() == 0) std::cerr << "ghostflip: error: " << e.what() << " (reason " << e.reason << ")\n";
     return 3;
+  } catch (const core::Unstable& e) {
+    if (runtime.rank() == 0) std::cerr << "ghostflip: error: " << e.what() << "\n";
+    return 3;
   } catch (const std::exception& e) {
     std::cerr << "ghostflip: error on rank " << runtime.rank() << ": " << e.what() << "\n";
     decomposition::Runtime::abort(1);

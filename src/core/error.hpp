@@ -1,6 +1,7 @@
 #pragma once
-// The two failures a run reports by its exit status (docs/scenes.md): bad
-// input (2) and a solve that did not converge (3). Every other exception is a
+// The failures a run reports by its exit status (docs/scenes.md): bad
+// input (2), and a solve that did not converge or a substep that cannot be
+// computed (3). Every other exception is a
 // bug or a system failure (1).
 #include <stdexcept>
 #include <string>
@@ -21,6 +22,14 @@ class SolverDiverged : public std::runtime_error {
  public:
   SolverDiverged(const std::string& what, int its, int why) : std::runtime_error(what), iterations(its), reason(why) {}
   int iterations, reason;
+};
+
+/// A substep that cannot be computed as asked (a particle would move beyond
+/// the ghost cells): the run stops with exit status 3, frames intact. Thrown
+/// on every rank alike.
+class Unstable : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
 };
 
 }  // namespace ghostflip::core

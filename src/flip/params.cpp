@@ -6,7 +6,9 @@ FlipParams parse_flip(const config::Table& root) {
   FlipParams p;
   const auto t = root.table("flip", "the FLIP core: transfers, seeding, free surface");
   if (!t) return p;
-  p.flip_ratio = t->number("flip_ratio", p.flip_ratio, {0, 1}, "FLIP/PIC blend of G2P");
+  p.flip_ratio = t->number("flip_ratio", p.flip_ratio, {0, 1}, "FLIP/PIC blend of G2P over ratio_time");
+  p.ratio_time = t->number("ratio_time", p.ratio_time, config::positive(1),
+                           "s: a substep dt blends with flip_ratio^(dt / ratio_time) (the paper's dt, Table 1)");
   const std::string k =
       t->string("kernel", "trilinear", "P2G kernel (\"sharp\": the paper's W_sharp, Eq. 12)", {"trilinear", "sharp"});
   p.kernel = k == "sharp" ? transfer::Kernel::Sharp : transfer::Kernel::Trilinear;

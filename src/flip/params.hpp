@@ -7,7 +7,8 @@
 namespace ghostflip::flip {
 
 struct FlipParams {
-  double flip_ratio = 0.95;  ///< FLIP/PIC blend of G2P
+  double flip_ratio = 0.95;   ///< FLIP/PIC blend of G2P over ratio_time
+  double ratio_time = 0.006;  ///< s; a substep dt blends with flip_ratio^(dt / ratio_time)
   transfer::Kernel kernel = transfer::Kernel::Trilinear;
   double sharp_radius = 1.0;     ///< alpha5: W_sharp (Eq. 12) and ghost density (Eq. 15) radius, units of d0
   double sharp_clamp = 0.1;      ///< W_sharp is evaluated at |r| >= sharp_clamp * h

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdio>
 
+#include "src/core/error.hpp"
 #include "src/flip/liquid.hpp"
 
 namespace ghostflip::flip {
@@ -73,13 +74,13 @@ void ForcesStage::run(FluidState& s) {
 
 std::string ToParticlesStage::describe() const {
   char b[64];
-  std::snprintf(b, sizeof b, "G2P (flip %g)", flip_);
+  std::snprintf(b, sizeof b, "G2P (flip %g per %g s)", flip_, ratio_time_);
   return b;
 }
 
 void ToParticlesStage::run(FluidState& s) {
   Phase ph(g2p_);
-  transfer::grid_to_particles(s.particles, s.u, s.u_old, flip_, s.constants.grid.dx);
+  transfer::grid_to_particles(s.particles, s.u, s.u_old, substep_ratio(s.dt), s.constants.grid.dx);
 }
 
 void AdvectionStage::run(FluidState& s) {
@@ -89,22 +90,81 @@ void AdvectionStage::run(FluidState& s) {
   // substep (MovingSolidsStage::max_dt), so a particle the solid sweeps over
   // is within half of a two-cell wall of the side it came from, and is
   // pushed out there: no particle tunnels through a moving wall.
-  if (s.solids.moving()) s.solids.set_time(s.time + s.dt);
-  const double dt = s.dt, inv_dx = 1.0 / s.constants.grid.dx, margin = 1e-3 * s.constants.grid.dx;
-  particles::Particles& p = s.particles;
-  for (size_t n = 0; n < p.size(); ++n) {
-    const Vec3 x0 = p.position[n];
-    // RK2 (midpoint) through the grid velocity.
-    const Vec3 xm = x0 + (0.5 * dt) * interpolate(s.u, x0, inv_dx);
-    Vec3 x1 = x0 + dt * interpolate(s.u, xm, inv_dx);
-    // Never end inside a solid or outside the domain: else the last valid
-    // position (out of where a moving solid has gone, along its path).
-    if (!s.solids.project_out_moving(x1, x0, s.time, margin)) {
-      x1 = x0;
-      s.solids.project_out_moving(x1, x0, s.time, margin);
-    }
-    p.position[n] = x1;
+  const double dx = s.constants.grid.dx, inv_dx = 1.0 / dx, margin = 1e-3 * dx;
+  // Sub-steps that keep each within cfl cells of the grid's speed bound.
+  const double cells = grid_cfl(s);
+  frame_cfl_ = std::max(frame_cfl_, cells);
+  const int sub = std::max(1, static_cast<int>(std::ceil(cells / cfl_ - 1e-12)));
+  frame_subcycles_ += sub - 1;
+  const double dt = s.dt / sub;
+  // Where this rank's ghost cells still hold every sample of the trilinear
+  // stencil: the owned box grown by reach_cells, on axes that have a
+  // neighbour rank (at the domain's walls the clamp is the wall's constant
+  // extension and the solids keep particles inside).
+  const Box3i own = s.dec.owned(Stagger::Cell);
+  const double reach = reach_cells(cfl_) * dx;
+  Vec3 lo, hi;
+  for (int a = 0; a < 3; ++a) {
+    lo[a] = own.lo[a] > 0 ? own.lo[a] * dx - reach : -1e300;
+    hi[a] = own.hi[a] < s.constants.grid.cells[a] ? own.hi[a] * dx + reach : 1e300;
   }
+  long long outran = 0;  // particles that left the ghost cells (reported collectively below)
+  auto check = [&](const Vec3& x) {
+    for (int a = 0; a < 3; ++a) outran += x[a] < lo[a] || x[a] > hi[a];
+  };
+  particles::Particles& p = s.particles;
+  // Each sub-step ends outside the solids as they stand at its end: a
+  // sub-step that ended inside a wall would sample the wall's velocity and
+  // the next could carry the particle through to its far side.
+  for (int k = 0; k < sub; ++k) {
+    const double t0 = s.time + k * dt;
+    if (s.solids.moving()) s.solids.set_time(k + 1 == sub ? s.time + s.dt : t0 + dt);
+    for (size_t n = 0; n < p.size(); ++n) {
+      const Vec3 x0 = p.position[n];
+      // RK2 (midpoint) through the grid velocity.
+      const Vec3 xm = x0 + (0.5 * dt) * interpolate(s.u, x0, inv_dx);
+      check(xm);
+      Vec3 x1 = x0 + dt * interpolate(s.u, xm, inv_dx);
+      check(x1);
+      // Never end inside a solid or outside the domain: else the last valid
+      // position (out of where a moving solid has gone, along its path).
+      if (!s.solids.project_out_moving(x1, x0, t0, margin)) {
+        x1 = x0;
+        s.solids.project_out_moving(x1, x0, t0, margin);
+      }
+      p.position[n] = x1;
+    }
+  }
+  if (const long long bad = s.dec.sum(outran); bad > 0)
+    throw core::Unstable("step " + std::to_string(s.steps + 1) + " (t = " + std::to_string(s.time + s.dt) +
+                         " s): " + std::to_string(bad) + " particle samples beyond the " +
+                         std::to_string(s.dec.halo()) + " ghost cells (the grid moves " + std::to_string(cells) +
+                         " cells in this substep, the halo holds " + std::to_string(reach_cells(cfl_)) +
+                         "); lower time.cfl");
+}
+
+double AdvectionStage::grid_cfl(const FluidState& s) const {
+  // |trilinear sample of u_a| <= max |u_a| over the faces, so the speed of
+  // any sample is at most the norm of the three maxima.
+  double m2 = 0;
+  for (int a = 0; a < 3; ++a) {
+    double m = 0;
+    const double* u = s.u[a].data();
+    for (size_t n = 0; n < s.u[a].size(); ++n) m = std::max(m, std::abs(u[n]));
+    m2 += m * m;
+  }
+  return std::sqrt(s.dec.max(m2)) * s.dt / s.constants.grid.dx;
+}
+
+std::vector<stage::Column> AdvectionStage::columns() const {
+  return {{"grid_cfl"}, {"advection_subcycles"}};  // stats.csv only
+}
+
+std::vector<double> AdvectionStage::values(const FluidState&) {
+  const std::vector<double> v{frame_cfl_, static_cast<double>(frame_subcycles_)};
+  frame_cfl_ = 0;
+  frame_subcycles_ = 0;
+  return v;
 }
 
 namespace {

@@ -70,29 +70,57 @@ class ForcesStage : public stage::Stage {
 /// gfG2P: v = flip (v + u - u_old) + (1 - flip) u, trilinear.
 class ToParticlesStage : public stage::Stage {
  public:
-  explicit ToParticlesStage(double flip_ratio) : flip_(flip_ratio) {}
+  /// G2P blends FLIP and PIC by flip_ratio per ratio_time of simulated time:
+  /// a substep dt uses flip_ratio^(dt / ratio_time). Applied per substep
+  /// with a fixed ratio, the PIC share's damping grew with the number of
+  /// substeps: halving the CFL made the liquid more viscous. With the
+  /// power, n substeps of dt damp as one of n dt (1 - flip of FLIP's
+  /// memory is lost per ratio_time whatever the step). Pure PIC (0) stays a
+  /// per-transfer average.
+  ToParticlesStage(double flip_ratio, double ratio_time) : flip_(flip_ratio), ratio_time_(ratio_time) {}
+  /// The FLIP share of a substep of dt.
+  double substep_ratio(double dt) const { return flip_ >= 1 ? 1.0 : std::pow(flip_, dt / ratio_time_); }
   std::string name() const override { return "g2p"; }
   std::string describe() const override;
   void run(FluidState& s) override;
 
  private:
-  double flip_;
+  double flip_, ratio_time_;
   core::Event g2p_{"gfG2P"};
 };
 
 /// gfAdvect: RK2 (midpoint) through the grid velocity; a particle that ends
 /// in a solid or outside the domain is pushed out (from a moving solid back
 /// along its path in the solid's frame), else kept where it was.
+///
+/// The substep's CFL bound comes from the particles' speeds before the step
+/// (Simulation::stable_dt); the projected grid velocity it advects through
+/// can be faster (at an impact). The stage bounds the grid's speed (the
+/// largest |u_a| of each axis, which bounds every trilinear sample) and
+/// splits the advection into as many RK2 sub-steps as keep each one within
+/// cfl cells. A particle that would still leave the rank's ghost cells is an
+/// error, never a silently clamped sample.
 class AdvectionStage : public stage::Stage {
  public:
-  /// Ghost cells it needs: a particle moves at most cfl cells in a substep
-  /// and trilinear interpolation reaches one more face.
-  static int halo_cells(double cfl) { return static_cast<int>(std::ceil(cfl)) + 2; }
+  explicit AdvectionStage(double cfl) : cfl_(cfl) {}
+  /// Ghost cells it needs: a substep moves a particle at most reach(cfl)
+  /// cells (cfl, and half again for a grid faster than the particles), and
+  /// trilinear interpolation reaches one more face.
+  static int halo_cells(double cfl) { return reach_cells(cfl) + 2; }
+  static int reach_cells(double cfl) { return static_cast<int>(std::ceil(1.5 * cfl)); }
   std::string name() const override { return "advection"; }
   std::string describe() const override { return "RK2 advect"; }
   void run(FluidState& s) override;
+  std::vector<stage::Column> columns() const override;
+  std::vector<double> values(const FluidState& s) override;
 
  private:
+  /// The largest grid speed bound, in cells per substep, over the substeps
+  /// since the last values() (collective: every rank computes it).
+  double grid_cfl(const FluidState& s) const;
+  double cfl_;
+  double frame_cfl_ = 0;
+  long long frame_subcycles_ = 0;
   core::Event advect_{"gfAdvect"};
 };
 

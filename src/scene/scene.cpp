@@ -23,7 +23,8 @@ void read_time_and_physics(const config::Table& root, Scene& s) {
     TimeParams& q = s.time;
     q.end = t->number("end", q.end, config::positive(1e6), "simulated end time (s)");
     q.fps = t->number("fps", q.fps, config::positive(1e6), "frames per second written");
-    q.cfl = t->number("cfl", q.cfl, config::positive(2), "CFL number of the adaptive substeps");
+    q.cfl = t->number("cfl", q.cfl, config::positive(5),
+                      "CFL number of the adaptive substeps (the ghost cells grow with it)");
     q.max_dt = t->number("max_dt", q.max_dt, config::positive(1e3), "largest substep (s; the paper's time step)");
     q.max_steps = t->integer("max_steps", 0, 0, 1000000000, "stop after this many substeps, 0 = no limit");
   }

@@ -154,10 +154,11 @@ std::vector<Entry> standard_entries() {
   }));
   v.push_back(volume());
   v.push_back(core_stage("g2p", [](const scene::Scene& s, stage::FluidState&) {
-    return std::make_unique<flip::ToParticlesStage>(s.flip.flip_ratio);
+    return std::make_unique<flip::ToParticlesStage>(s.flip.flip_ratio, s.flip.ratio_time);
   }));
   v.push_back(core_stage(
-      "advection", [](const scene::Scene&, stage::FluidState&) { return std::make_unique<flip::AdvectionStage>(); },
+      "advection",
+      [](const scene::Scene& s, stage::FluidState&) { return std::make_unique<flip::AdvectionStage>(s.time.cfl); },
       [](const scene::Scene& s) { return flip::AdvectionStage::halo_cells(s.time.cfl); }));
   v.push_back(core_stage(
       "migration", [](const scene::Scene&, stage::FluidState&) { return std::make_unique<flip::MigrationStage>(); }));

@@ -104,10 +104,14 @@ double Simulation::stable_dt() const {
   double vmax = 0;
   for (const Vec3& v : state_.particles.velocity) vmax = std::max(vmax, dot(v, v));
   vmax = std::sqrt(state_.dec.max(vmax));
-  // Bound the speed the step can reach: gravity adds |g| max_dt at most.
-  const double speed = vmax + norm(scene_.constants.gravity) * t.max_dt;
+  // The distance a particle can cover in the step: (vmax + |g| dt) dt, the
+  // speed it starts with and what gravity adds over the step. Its bound at
+  // cfl cells, g dt^2 + vmax dt = cfl dx, solved for dt (the root written
+  // without cancellation). Earlier builds added |g| max_dt to the speed, so
+  // a larger max_dt gave a smaller step.
+  const double g = norm(scene_.constants.gravity), reach = t.cfl * scene_.grid.dx;
   double dt = t.max_dt;
-  if (speed > 0) dt = std::min(dt, t.cfl * scene_.grid.dx / speed);
+  if (vmax > 0 || g > 0) dt = std::min(dt, 2 * reach / (vmax + std::sqrt(vmax * vmax + 4 * g * reach)));
   for (const auto& s : stages_) dt = std::min(dt, s->max_dt(state_));
   return dt;
 }

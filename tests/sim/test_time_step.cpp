@@ -1,0 +1,141 @@
+// The substep: its CFL bound (Simulation::stable_dt), results that do not
+// depend on how many substeps a frame takes (G2P's blend per unit time), and
+// an advection that keeps its CFL when the grid is faster than the particles.
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "src/flip/stages.hpp"
+#include "src/sim/simulation.hpp"
+#include "tests/common/namespaces.hpp"
+#include "tests/common/test_scene.hpp"
+
+namespace {
+/// A 16^3 dam break (block 0.25 x 0.5 x 1 m), plain FLIP.
+Scene dam_break(const std::vector<std::string>& overrides) {
+  return test::scene_from_text(test::box_scene_text("dt", 16, "[0.25, 0.5, 1.0]", "effects = []"), overrides);
+}
+
+/// Kinetic energy at t_end, stepping by stable_dt (the last step cut to end there).
+double kinetic_energy_at(const Scene& s, double t_end, long long* substeps = nullptr) {
+  Decomposition dec(s.grid, Registry::standard().halo(s));
+  Simulation sim(s, dec);
+  long long n = 0;
+  while (sim.time() < t_end - 1e-12) {
+    sim.step(std::min(sim.stable_dt(), t_end - sim.time()));
+    ++n;
+  }
+  if (substeps) *substeps = n;
+  return sim.stats().kinetic_energy;
+}
+}  // namespace
+
+TEST(TimeStep, BoundCoversWhatGravityAddsAndNotMore) {
+  // At rest the bound is the fall of cfl cells from rest, g dt^2 = cfl dx
+  // (v = 0 in (v + g dt) dt = cfl dx), whatever max_dt above it: earlier
+  // builds added g max_dt to the speed, so max_dt = 1000 gave a substep of
+  // 6e-6 s. Round-off of the closed form only.
+  for (const double max_dt : {1.0, 1000.0}) {
+    const Scene s = dam_break({"time.max_dt=" + std::to_string(max_dt), "time.cfl=1"});
+    Decomposition dec(s.grid, Registry::standard().halo(s));
+    Simulation sim(s, dec);
+    const double dx = 1.0 / 16, g = 9.81, dt = sim.stable_dt();
+    EXPECT_NEAR(dt, std::sqrt(dx / g), 1e-14) << "max_dt " << max_dt;
+    // After some steps the particles move: the bound's root still solves
+    // (vmax + g dt) dt = cfl dx.
+    for (int n = 0; n < 5; ++n) sim.step(sim.stable_dt());
+    const double v = sim.stats().max_speed, d = sim.stable_dt();
+    EXPECT_NEAR((v + g * d) * d, dx, 1e-13 * dx) << "max_dt " << max_dt;
+  }
+  // A small max_dt still caps it.
+  const Scene s = dam_break({"time.max_dt=0.001"});
+  Decomposition dec(s.grid, Registry::standard().halo(s));
+  Simulation sim(s, dec);
+  EXPECT_EQ(sim.stable_dt(), 0.001);
+}
+
+TEST(TimeStep, KineticEnergyDoesNotDependOnTheCfl) {
+  // The case: the dam break at t = 1/30 s, flip_ratio 0.95, at cfl 1
+  // (6 substeps) and 0.001 (about 130). Measured: 4.300 J and 4.247 J
+  // (-1.2%); pure FLIP at the same CFLs differs by 0.4% (the time
+  // integration's own O(dt) error), and the PIC share per transfer still
+  // averages a little more with more transfers: 3% covers both. With the
+  // ratio applied per substep, as earlier builds did, cfl 0.001 gave 3.53 J
+  // (-18%).
+  const double t = 1.0 / 30;
+  long long n1 = 0, n2 = 0;
+  const double coarse = kinetic_energy_at(dam_break({"time.cfl=1"}), t, &n1);
+  const double fine = kinetic_energy_at(dam_break({"time.cfl=0.001"}), t, &n2);
+  EXPECT_GT(n2, 10 * n1);  // the two runs do differ in their substeps
+  EXPECT_NEAR(fine / coarse, 1.0, 0.03);
+}
+
+TEST(TimeStep, SubstepRatioIsPerUnitTime) {
+  // flip^(dt / ratio_time): two substeps of dt keep what one of 2 dt keeps,
+  // to round-off of pow; 1 stays pure FLIP and 0 pure PIC.
+  const flip::ToParticlesStage g2p(0.95, 0.006);
+  EXPECT_NEAR(g2p.substep_ratio(0.006), 0.95, 1e-15);
+  EXPECT_NEAR(g2p.substep_ratio(0.001) * g2p.substep_ratio(0.001), g2p.substep_ratio(0.002), 1e-15);
+  EXPECT_EQ(flip::ToParticlesStage(1.0, 0.006).substep_ratio(0.1), 1.0);
+  EXPECT_EQ(flip::ToParticlesStage(0.0, 0.006).substep_ratio(0.001), 0.0);
+}
+
+TEST(TimeStep, AdvectionKeepsItsCflWhenTheGridIsFaster) {
+  // cfl 5 through max_dt 1 (the bound allows up to 5 cells per substep):
+  // the 32^3 dam break runs to its impact on the far wall, where the
+  // projected grid is faster than the particles were, without a particle
+  // leaving the ghost cells (that would throw core::Unstable), and the
+  // energy stays within the run's potential energy release.
+  const Scene s = test::scene_from_text(test::box_scene_text("cfl5", 32, "[0.25, 0.5, 1.0]", "effects = []"),
+                                        {"time.cfl=5", "time.max_dt=1"});
+  Decomposition dec(s.grid, Registry::standard().halo(s));
+  Simulation sim(s, dec);
+  EXPECT_GE(dec.halo(), flip::AdvectionStage::halo_cells(5.0));
+  double grid_cfl = 0, subcycles = 0;
+  while (sim.time() < 0.5) {
+    sim.step(sim.stable_dt());
+    const std::vector<double> v = sim.find<flip::AdvectionStage>()->values(sim.state());
+    grid_cfl = std::max(grid_cfl, v[0]);
+    subcycles += v[1];
+  }
+  // The grid did outrun the particles' bound (measured 5.6 cells per
+  // substep), and the advection split those substeps.
+  EXPECT_GT(grid_cfl, 5.0);
+  EXPECT_GT(subcycles, 0);
+  // Potential energy released at most: the block's centre of mass falls
+  // from 0.25 m to the floor at most, 125 kg * 9.81 * 0.25 = 307 J.
+  EXPECT_LT(sim.stats().kinetic_energy, 307.0);
+  EXPECT_GT(sim.stats().kinetic_energy, 10.0);
+}
+
+TEST(TimeStep, AParticleOutrunningTheGhostCellsIsAnErrorOnEveryRank) {
+  // A grid moving 20 cells in one substep along an axis the ranks split (x
+  // on one rank): on one rank the walls
+  // hold the particles (no neighbour's cells to outrun); on more, particles
+  // near a rank boundary would sample beyond the ghost cells, which the
+  // stage reports on every rank instead of clamping the samples silently.
+  const Scene s = dam_break({});
+  Decomposition dec(s.grid, Registry::standard().halo(s));
+  Simulation sim(s, dec);
+  FluidState& st = sim.state();
+  st.dt = 0.01;
+  const double dx = 1.0 / 16;
+  int axis = 0;
+  bool split = false;
+  for (int a = 2; a >= 0; --a) {
+    const Box3i own = dec.owned(Stagger::Cell);
+    if (dec.max(static_cast<long long>(own.lo[a] > 0 || own.hi[a] < 16)) > 0) {
+      axis = a;
+      split = true;
+    }
+  }
+  for (int a = 0; a < 3; ++a) st.u[a].fill(a == axis ? 20 * dx / st.dt : 0.0);
+  flip::AdvectionStage advection(s.time.cfl);
+  bool threw = false;
+  try {
+    advection.run(st);
+  } catch (const core::Unstable&) {
+    threw = true;
+  }
+  EXPECT_EQ(threw, split);
+}
