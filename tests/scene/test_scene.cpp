@@ -87,3 +87,36 @@ TEST(Scene, ProfilesReplaceKeysAndOverridesWin) {
             std::string::npos);
   EXPECT_NE(error_of(text, {"profile=1"}).find("key 'profile'"), std::string::npos);
 }
+
+TEST(Scene, Table1DefaultsAreThePapers) {
+  // Paper Table 1, as a scene that names the paper's effects gets them when
+  // it sets none of the keys (and as the parameter structs start).
+  const Scene s = scene_from_text("effects = [\"thin_sheets\", \"ghost_mass\"]\n" + std::string(kMinimal));
+  const auto& sp = s.params<sheets::SheetParams>("thin_sheets");
+  const sheets::SheetParams plain;
+  for (const sheets::SheetParams* q : {&sp, &plain}) {
+    EXPECT_EQ(q->alpha1, 4.0);  // density radius scale (Eq. 1-3, 11)
+    EXPECT_EQ(q->alpha2, 0.2);  // thin sheet rate (sigma3 <= alpha2 sigma1)
+    EXPECT_EQ(q->alpha3, 0.8);  // minimum insertion distance (Eq. 5, 6)
+    EXPECT_EQ(q->alpha4, 3.5);  // maximum insertion distance (Eq. 5)
+    EXPECT_EQ(q->alpha6, 0.2);  // maximum thin particle density (Eq. 13)
+    EXPECT_EQ(q->alpha7, 0.2);  // thin particle distance (Eq. 14)
+  }
+  // alpha5, velocity radius scale: the W_sharp radius of Eq. 10/12 and the
+  // ghost density radius of Eq. 15.
+  EXPECT_EQ(s.flip.sharp_radius, 1.0);
+  EXPECT_EQ(flip::FlipParams{}.sharp_radius, 1.0);
+  // Delta t = 0.006 s. The code takes adaptive substeps, dt = min(max_dt,
+  // cfl dx / speed): the paper's time step is the largest one, not a fixed
+  // one, so that a fast flow on a fine grid stays within the CFL limit.
+  EXPECT_EQ(s.time.max_dt, 0.006);
+  EXPECT_EQ(scene::TimeParams{}.max_dt, 0.006);
+  // Not in Table 1 but in the equations it parameterises, where the code's
+  // default departs from the paper and a key restores the paper's reading:
+  // P2G's kernel is trilinear (Eq. 10 uses W_sharp: flip.kernel = "sharp"),
+  // and an inserted particle goes when Eq. 13 or Eq. 14 holds (the paper's
+  // text says both "either" and "and": sheets.removal = "both";
+  // docs/sheets.md gives the reason).
+  EXPECT_EQ(s.flip.kernel, transfer::Kernel::Trilinear);
+  EXPECT_FALSE(sp.removal_both);
+}

@@ -1,18 +1,23 @@
 // Ghost density and ghost mass (paper section 3.2, Eq. 15-19): a hand-computed
 // case, the normalisation every step and its independence of the number of
-// ranks, and split versus ghost masses under repeated splitting.
+// ranks, split versus ghost masses under repeated splitting, and P2G in a
+// run weighing by m_G.
 #include <gtest/gtest.h>
 #include <petscsys.h>
 
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <functional>
 #include <map>
 #include <memory>
 #include <numeric>
+#include <string>
 
 #include "src/ghost_mass/ghost_mass.hpp"
 #include "src/sheets/sheets.hpp"
+#include "src/sim/simulation.hpp"
+#include "src/transfer/transfer.hpp"
 #include "tests/common/namespaces.hpp"
 #include "tests/common/test_scene.hpp"
 
@@ -168,4 +173,103 @@ TEST(GhostMass, SplitMassesDecayGhostMassesStayBounded) {
   if (PetscGlobalRank == 0)
     std::printf("after %zu steps: split min %.3g, ghost min %.3g, mean %.3g (masses in m0)\n", n, r.min_split[n - 1],
                 r.min_ghost[n - 1], r.mean_mass[n - 1]);
+}
+
+namespace {
+/// What the P2G probe saw, over all ranks' owned faces of every substep.
+struct P2GProbe {
+  double vs_ghost = 0;  ///< max |u - P2G(m_G)| where P2G has weight
+  double vs_mass = 0;   ///< max |u - P2G(stored mass)| there
+  double spread = 0;    ///< max |m_G / m - 1|
+  long long faces = 0, runs = 0;
+};
+/// Core stage before P2G: a velocity field that varies within a cell, so
+/// that P2G's mass weights change its face values (a uniform one would
+/// come out the same under any masses).
+class Shear : public stage::Stage {
+ public:
+  std::string name() const override { return "test_shear"; }
+  std::string describe() const override { return "test shear"; }
+  void run(stage::FluidState& s) override {
+    for (size_t i = 0; i < s.particles.size(); ++i) {
+      const Vec3& x = s.particles.position[i];
+      s.particles.velocity[i] = {std::sin(40 * x.y), std::cos(30 * x.z), std::sin(50 * x.x)};
+    }
+  }
+};
+/// Core stage after P2G: the face velocities P2G left (where it had weight;
+/// the extrapolation fills only the others) against P2G run here with m_G
+/// and with the stored mass.
+class P2GCheck : public stage::Stage {
+ public:
+  P2GCheck(const transfer::P2GKernel& k, P2GProbe* out) : kernel_(k), out_(out) {}
+  std::string name() const override { return "test_p2g_check"; }
+  std::string describe() const override { return "test P2G check"; }
+  void run(stage::FluidState& s) override {
+    const Particles& p = s.particles;
+    const auto& mg = p[p.require("ghost_mass")];
+    MacField ug = s.dec.make_mac(), wg = s.dec.make_mac(), um = s.dec.make_mac(), wm = s.dec.make_mac();
+    transfer::particles_to_grid(p, mg, kernel_, s.dec, ug, wg);
+    transfer::particles_to_grid(p, p.mass, kernel_, s.dec, um, wm);
+    double vs_ghost = 0, vs_mass = 0, spread = 0;
+    long long faces = 0;
+    for (int a = 0; a < 3; ++a)
+      for_each(s.dec.owned(face_stagger(a)), [&](int i, int j, int k) {
+        if (!(wg[a](i, j, k) > 0)) return;
+        ++faces;
+        vs_ghost = std::max(vs_ghost, std::abs(s.u[a](i, j, k) - ug[a](i, j, k)));
+        vs_mass = std::max(vs_mass, std::abs(s.u[a](i, j, k) - um[a](i, j, k)));
+      });
+    for (size_t i = 0; i < p.size(); ++i) spread = std::max(spread, std::abs(mg[i] / p.mass[i] - 1));
+    out_->vs_ghost = std::max(out_->vs_ghost, s.dec.max(vs_ghost));
+    out_->vs_mass = std::max(out_->vs_mass, s.dec.max(vs_mass));
+    out_->spread = std::max(out_->spread, s.dec.max(spread));
+    out_->faces += s.dec.sum(faces);
+    ++out_->runs;
+  }
+
+ private:
+  transfer::P2GKernel kernel_;
+  P2GProbe* out_;
+};
+sim::Entry core_entry(const std::string& name, std::function<std::unique_ptr<stage::Stage>()> make) {
+  sim::Entry e;
+  e.spec.name = name;
+  e.make = [make](const scene::Scene&, stage::FluidState&) { return make(); };
+  return e;
+}
+}  // namespace
+
+TEST(GhostMass, P2GWeighsByGhostMassInGhostMode) {
+  // Paper section 3.2: "m_G is used when rasterizing the velocity of water
+  // particles in the Eulerian grid" (Eq. 10 with m_i = m_G). A dam break
+  // with effects thin_sheets and ghost_mass, both kernels, probed inside
+  // the pipeline: the face velocities after P2G are exactly those of P2G
+  // with m_G (the same function on the same inputs: equal bits), and not
+  // those of the stored mass, which differ (m_G departs from m near the
+  // surface, where rho_G falls, and the velocity varies within a cell).
+  for (const std::string kernel : {"trilinear", "sharp"}) {
+    P2GProbe probe;
+    const Scene s = test::scene_from_text(
+        test::box_scene_text("ghost_p2g", 16, "[0.25, 0.5, 0.5]", "effects = [\"thin_sheets\", \"ghost_mass\"]"),
+        {"flip.kernel=\"" + kernel + "\""});
+    const transfer::P2GKernel k{s.flip.kernel, s.flip.sharp_radius * s.constants.d0, s.flip.sharp_clamp};
+    const sim::Registry reg =
+        Registry::standard()
+            .with(core_entry("test_shear", [] { return std::make_unique<Shear>(); }), "ghost_mass")
+            .with(core_entry("test_p2g_check", [&] { return std::make_unique<P2GCheck>(k, &probe); }), "p2g");
+    Decomposition dec(s.grid, reg.halo(s));
+    Simulation sim(s, dec, reg);
+    for (int step = 0; step < 2; ++step) sim.step(sim.stable_dt(), false);
+    ASSERT_EQ(probe.runs, 2) << kernel;
+    EXPECT_GT(probe.faces, 1000) << kernel;
+    EXPECT_EQ(probe.vs_ghost, 0.0) << kernel;
+    // The premises: m_G is not the stored mass, and P2G with the stored mass
+    // differs from P2G with m_G by far more than round-off (1e-14 of |u| <= 1).
+    EXPECT_GT(probe.spread, 0.1) << kernel;
+    EXPECT_GT(probe.vs_mass, 1e-6) << kernel;
+    if (dec.rank() == 0)
+      std::printf("figure: %s P2G: m_G within %.2g of m, stored-mass P2G off by up to %.2g m/s\n", kernel.c_str(),
+                  probe.spread, probe.vs_mass);
+  }
 }

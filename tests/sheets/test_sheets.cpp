@@ -1,6 +1,7 @@
 // The thin-sheet stage (paper section 3.1): detection (Eq. 1-4), insertion
 // into a stretched sheet (Eq. 5-9), removal (Eq. 13-14), mass conservation and
-// independence of the inserted set from the number of ranks.
+// independence of the inserted set from the number of ranks; Eq. 7, 8, 9, 11
+// and 13 each against its own evaluation on a configuration built for it.
 #include <gtest/gtest.h>
 #include <petscsys.h>
 
@@ -10,6 +11,7 @@
 #include <cstdint>
 #include <cstdlib>
 #include <cstring>
+#include <map>
 #include <memory>
 #include <numeric>
 #include <tuple>
@@ -538,4 +540,376 @@ TEST(Sheets, SupportMomentsMatchQuadrature) {
   Moments full;
   add_support(full, {{0.0, y}, {0.0, -1.0 * y}}, h, d0, m0);
   EXPECT_NEAR(full.ws, ball, 1e-12 * ball);
+}
+
+// --- each equation against its own evaluation here ---
+
+namespace {
+/// A particle of a hand-built configuration (every rank knows all of them
+/// and holds those it owns).
+struct Placed {
+  Vec3 x, v;
+  double m = 0;
+  std::int64_t id = 0;
+};
+void add_placed(Particles& p, const Decomposition& dec, const std::vector<Placed>& all) {
+  for (const Placed& q : all)
+    if (dec.owner_of_cell(dec.cell_of(q.x)) == dec.rank()) p.push_back(q.x, q.v, q.m, q.id);
+}
+/// Position, velocity and mass of every particle, from its owner, by id.
+struct Held {
+  Vec3 x, v;
+  double m = 0;
+};
+std::map<std::int64_t, Held> held_by_id(const Particles& p, const Decomposition& dec) {
+  constexpr size_t rec = 8 + 7 * sizeof(double);
+  std::vector<char> mine(p.size() * rec);
+  for (size_t i = 0; i < p.size(); ++i) {
+    const double r[7] = {p.position[i].x, p.position[i].y, p.position[i].z, p.velocity[i].x,
+                         p.velocity[i].y, p.velocity[i].z, p.mass[i]};
+    std::memcpy(mine.data() + i * rec, &p.id[i], 8);
+    std::memcpy(mine.data() + i * rec + 8, r, sizeof r);
+  }
+  const std::vector<char> all = dec.allgather(mine);
+  std::map<std::int64_t, Held> out;
+  for (size_t o = 0; o < all.size(); o += rec) {
+    std::int64_t id;
+    double r[7];
+    std::memcpy(&id, all.data() + o, 8);
+    std::memcpy(r, all.data() + o + 8, sizeof r);
+    out[id] = {{r[0], r[1], r[2]}, {r[3], r[4], r[5]}, r[6]};
+  }
+  return out;
+}
+/// Eq. 11 evaluated directly: sum_k m_k W_smooth(x - p_k, h) over all of them.
+double density_at(const Vec3& x, const std::vector<Placed>& all, double h) {
+  double rho = 0;
+  for (const Placed& q : all) rho += q.m * w_smooth(dot(q.x - x, q.x - x), h);
+  return rho;
+}
+/// Checks one insertion of the last pass: made from sources a < b at
+/// their midpoint, and the particle it made holds the pair's mean velocity
+/// and (m_a + m_b)/3 (mode split), while a and b keep 2/3 of theirs.
+void expect_insertion(const Insertion& ins, const Placed& a, const Placed& b, const std::map<std::int64_t, Held>& now) {
+  EXPECT_EQ(ins.source_a, a.id);
+  EXPECT_EQ(ins.source_b, b.id);
+  // The same additions and halvings as the stage: exact equality.
+  const Vec3 mid = 0.5 * (a.x + b.x);
+  EXPECT_EQ(ins.position.x, mid.x);
+  EXPECT_EQ(ins.position.y, mid.y);
+  EXPECT_EQ(ins.position.z, mid.z);
+  ASSERT_TRUE(now.count(ins.id)) << ins.id;
+  const Held& n = now.at(ins.id);
+  const Vec3 v = 0.5 * (a.v + b.v);
+  EXPECT_EQ(n.v.x, v.x);
+  EXPECT_EQ(n.v.y, v.y);
+  EXPECT_EQ(n.v.z, v.z);
+  EXPECT_EQ(n.m, (a.m + b.m) / 3);  // one addition, one division: the stage's own arithmetic
+  EXPECT_EQ(now.at(a.id).m, a.m * 2 / 3);
+  EXPECT_EQ(now.at(b.id).m, b.m * 2 / 3);
+}
+}  // namespace
+
+TEST(Sheets, Eq7OnlyPairsMovingApartAreCandidates) {
+  // Pairs 2 d0 apart, each alone within alpha1 d0 of its particles (two
+  // points: a rank-1 covariance, so both are thin), midpoint d0 from both:
+  // Eq. 5 (0.8 <= 2 <= 3.5) and Eq. 6 (nothing within 0.8 d0) hold for all,
+  // so Eq. 7, (p_i - p_j) . (u_i - u_j) > 0, alone decides which midpoints
+  // become particles. Separating, approaching, sliding (relative velocity
+  // normal to the pair: exactly 0, not > 0), slowly separating or
+  // approaching at an angle, with and without a common drift; one pair
+  // straddles the subdomain boundaries of 2 and 4 ranks.
+  const Scene s = sheet_scene();
+  Decomposition dec(s.grid, 3);
+  const double d0 = s.constants.d0, m0 = s.constants.m0();
+  struct Case {
+    Vec3 e, ui, uj;  // pair p_i = c - d0 e, p_j = c + d0 e (|e| = 1)
+  };
+  const Vec3 x{1, 0, 0}, y{0, 1, 0}, z{0, 0, 1}, o{0.6, 0.8, 0}, n{-0.8, 0.6, 0};  // o, n: an oblique pair, its normal
+  const Vec3 diag = (1 / std::sqrt(3.0)) * Vec3{1, 1, 1}, drift{3, -2, 1};
+  const std::vector<Case> cases = {
+      {x, -0.5 * x, 0.5 * x},                           // separating
+      {x, 0.5 * x, -0.5 * x},                           // approaching
+      {y, Vec3{0.3, 0.2, -0.4}, Vec3{0.3, 0.2, 0.6}},   // sliding: u_i - u_j along z, normal to y
+      {z, drift - 0.2 * z, drift + 0.2 * z},            // separating under a drift
+      {o, Vec3{}, n + 0.05 * o},                        // mostly sliding, slowly separating
+      {o, Vec3{}, n - 0.05 * o},                        // mostly sliding, slowly approaching
+      {diag, drift + 0.7 * diag, drift - 0.7 * diag},   // approaching head-on
+      {diag, -0.7 * diag, 0.7 * diag},                  // separating head-on
+      {x, Vec3{0.1, 0.0, 0.0}, Vec3{0.4, 0.1, -0.1}}};  // separating, across the subdomains
+  std::vector<Placed> all;
+  for (size_t k = 0; k < cases.size(); ++k) {
+    // Centres 0.15 m (9.6 d0) from the domain centre on each axis: the pairs
+    // are farther than alpha1 d0 from each other; the last one at the centre.
+    const Vec3 c = k + 1 < cases.size()
+                       ? Vec3{0.5, 0.5, 0.5} + 0.15 * Vec3{k & 1 ? 1.0 : -1.0, k & 2 ? 1.0 : -1.0, k & 4 ? 1.0 : -1.0}
+                       : Vec3{0.5, 0.5 + 0.25 * d0, 0.5 + 0.25 * d0};
+    const auto id = static_cast<std::int64_t>(2 * k);
+    all.push_back({c - d0 * cases[k].e, cases[k].ui, m0, id});
+    all.push_back({c + d0 * cases[k].e, cases[k].uj, 1.5 * m0, id + 1});  // unequal: the split masses show
+  }
+  Particles p;
+  add_placed(p, dec, all);
+  SheetStage st = test::sheet_stage(s, dec, p);
+  const SheetReport r = st.pass(p);
+  const auto now = held_by_id(p, dec);
+  long long want = 0;
+  for (size_t k = 0; k < cases.size(); ++k) {
+    const Placed &a = all[2 * k], &b = all[2 * k + 1];
+    const double apart = dot(a.x - b.x, a.v - b.v);  // Eq. 7's left-hand side
+    // Every case is decided far from round-off, or is exactly 0 (sliding:
+    // the pair's offset has one nonzero component, the relative velocity
+    // none there).
+    ASSERT_TRUE(apart == 0 || std::abs(apart) > 1e-3 * d0) << "case " << k;
+    const bool expected = apart > 0;
+    want += expected;
+    const Insertion* ins = nullptr;
+    for (const Insertion& i : st.last_insertions())
+      if (i.source_a == a.id && i.source_b == b.id) ins = &i;
+    EXPECT_EQ(ins != nullptr, expected) << "case " << k << ": (p_i - p_j).(u_i - u_j) = " << apart;
+    if (ins && expected) expect_insertion(*ins, a, b, now);
+  }
+  EXPECT_EQ(want, 5);
+  EXPECT_EQ(r.inserted, want);  // and nothing else (no pair across cases)
+}
+
+TEST(Sheets, Eq8FirstInsertionIsTheLowestDensityCandidate) {
+  // Two pairs along x in one plane (so all four particles are thin), their
+  // particles d0 either side of x = 0, pair A at y = 0 (masses 2 m0), pair B
+  // at y = d0/2 (0.8 and 1.2 m0); velocities move every pair of them that
+  // Eq. 5 admits apart. Candidates (Eq. 5-7): A's midpoint (0, 0), B's
+  // (0, d0/2) and the diagonals' common midpoint (0, d0/4), all within
+  // alpha3 d0 of each other: one is inserted. Eq. 11 at them, h = 4 d0 (units
+  // m0, with W = 1 - r^2/16):
+  //   rho(0)    = 4 (15/16)      + 2 (1 - 1.25/16)   = 5.59375
+  //   rho(1/4)  = 6 (1 - 1.0625/16)                  = 5.6015625
+  //   rho(1/2)  = 4 (1 - 1.25/16) + 2 (15/16)        = 5.5625
+  // Eq. 8 picks the lowest, B's midpoint (the highest would be the
+  // diagonals'); the new particle has B's mean velocity and 2 m0 / 3.
+  const Scene s = sheet_scene();
+  Decomposition dec(s.grid, 3);
+  const double d0 = s.constants.d0, m0 = s.constants.m0(), h = test::sheet_params(s).alpha1 * d0;
+  const Vec3 c{0.5, 0.5, 0.5 + 0.25 * d0};
+  const std::vector<Placed> all = {{c + d0 * Vec3{-1, 0, 0}, {-0.5, 0, 0.3}, 2 * m0, 0},
+                                   {c + d0 * Vec3{1, 0, 0}, {0.5, 0, 0.3}, 2 * m0, 1},
+                                   {c + d0 * Vec3{-1, 0.5, 0}, {-0.4, 0.2, 0.3}, 0.8 * m0, 2},
+                                   {c + d0 * Vec3{1, 0.5, 0}, {0.6, 0.2, 0.3}, 1.2 * m0, 3}};
+  // The densities above, directly (their differences, 0.008 m0 and more, are
+  // far beyond the stage's fixed-point resolution of 2^-32 m0 per term).
+  const double rho_a = density_at(c, all, h), rho_x = density_at(c + Vec3{0, 0.25 * d0, 0}, all, h),
+               rho_b = density_at(c + Vec3{0, 0.5 * d0, 0}, all, h);
+  EXPECT_NEAR(rho_a / m0, 5.59375, 1e-14);  // sums of four exact binary fractions of m0: round-off of /m0
+  EXPECT_NEAR(rho_x / m0, 5.6015625, 1e-14);
+  EXPECT_NEAR(rho_b / m0, 5.5625, 1e-14);
+  Particles p;
+  add_placed(p, dec, all);
+  SheetStage st = test::sheet_stage(s, dec, p);
+  const SheetReport r = st.pass(p);
+  ASSERT_EQ(r.inserted, 1);
+  ASSERT_EQ(st.last_insertions().size(), 1u);
+  expect_insertion(st.last_insertions()[0], all[2], all[3], held_by_id(p, dec));
+  // The density it was chosen by: Eq. 11 with each of the four terms
+  // rounded to a multiple of 2^-32 m0 (half a unit each at most).
+  EXPECT_NEAR(st.last_insertions()[0].density, rho_b, 4 * 0.5 * m0 * 0x1p-32 * (1 + 1e-9));
+}
+
+TEST(Sheets, Eq9NextInsertionIsTheNearestCandidate) {
+  // Three pairs along x in one plane, their particles 1.5 d0 either side of
+  // x = 0: P0 at y = 0 (masses 0.5 m0), P1 at y = 2.2 d0 (1.4, 1.6 m0), P2 at
+  // y = 2.7 d0 (1 m0). Pairs Eq. 5 admits: each pair (3 d0) and the two
+  // diagonals of P1-P2 (sqrt(9.25) d0); the P0-P1 diagonals are 3.72 d0 >
+  // alpha4 d0 apart, and the particles above each other (2.2, 2.7 d0) have
+  // equal y and z velocities, so Eq. 7's product is exactly 0 for them.
+  // Candidates at y = 0, 2.2, 2.45 and 2.7 d0 with (Eq. 11, units m0)
+  //   rho(0) = 3.3375 < rho(2.7) = 4.65375 < rho(2.45) = 4.7615625 < rho(2.2) = 4.8225.
+  // Eq. 8: I1 = P0's midpoint. Eq. 9: of the candidates beyond alpha3 d0 of
+  // it, the nearest, P1's at 2.2 d0 (not the lowest density, P2's); that
+  // drops 2.45 and 2.7 (within alpha3 d0). So two insertions, P0's and P1's,
+  // in that order.
+  const Scene s = sheet_scene();
+  Decomposition dec(s.grid, 3);
+  const double d0 = s.constants.d0, m0 = s.constants.m0(), h = test::sheet_params(s).alpha1 * d0;
+  const Vec3 c{0.5, 0.5 - 1.2 * d0, 0.5 + 0.25 * d0};
+  auto at = [&](double px, double py) { return c + d0 * Vec3{px, py, 0}; };
+  const std::vector<Placed> all = {
+      {at(-1.5, 0), {-0.4, 0.2, 0.3}, 0.5 * m0, 0},   {at(1.5, 0), {0.4, 0.2, 0.3}, 0.5 * m0, 1},
+      {at(-1.5, 2.2), {-0.3, 0.2, 0.3}, 1.4 * m0, 2}, {at(1.5, 2.2), {0.5, 0.2, 0.3}, 1.6 * m0, 3},
+      {at(-1.5, 2.7), {-0.5, 0.2, 0.3}, 1.0 * m0, 4}, {at(1.5, 2.7), {0.5, 0.2, 0.3}, 1.0 * m0, 5}};
+  // The premises, directly: the order of the densities (differences of
+  // 0.06 m0 and more), and the nearest of the three beyond alpha3 d0.
+  const double r0 = density_at(at(0, 0), all, h), r1 = density_at(at(0, 2.2), all, h),
+               rx = density_at(at(0, 2.45), all, h), r2 = density_at(at(0, 2.7), all, h);
+  // Each position carries a rounding of 2^-53 m, which moves a weight by
+  // ~1e-15; six terms of O(1) m0: 1e-14 m0.
+  EXPECT_NEAR(r0 / m0, 3.3375, 1e-14);
+  EXPECT_NEAR(r2 / m0, 4.65375, 1e-14);
+  EXPECT_NEAR(rx / m0, 4.7615625, 1e-14);
+  EXPECT_NEAR(r1 / m0, 4.8225, 1e-14);
+  Particles p;
+  add_placed(p, dec, all);
+  SheetStage st = test::sheet_stage(s, dec, p);
+  const SheetReport r = st.pass(p);
+  ASSERT_EQ(r.inserted, 2);
+  ASSERT_EQ(st.last_insertions().size(), 2u);
+  const auto now = held_by_id(p, dec);
+  expect_insertion(st.last_insertions()[0], all[0], all[1], now);  // Eq. 8
+  expect_insertion(st.last_insertions()[1], all[2], all[3], now);  // Eq. 9
+}
+
+TEST(Sheets, Eq11DensityIsTheDirectSum) {
+  // The density of the full sum path (no particle here is in a bulk whose
+  // 5^3 cells are all occupied, so the shortcut takes none) against Eq. 11
+  // evaluated directly in double over all particles: a jittered block of
+  // 8 d0 (4 cells), a jittered one-layer sheet and scattered drops, with
+  // masses from 0.5 to 1.5 m0; first weighed by the stored mass, then by
+  // another attribute (as the ghost mass weighs it, set_density_mass).
+  const Scene s = sheet_scene();
+  Decomposition dec(s.grid, 3);
+  const double d0 = s.constants.d0, m0 = s.constants.m0(), h = test::sheet_params(s).alpha1 * d0;
+  std::uint64_t state = 2468;
+  auto uniform = [&] {  // a fixed sequence on every rank
+    state = state * 6364136223846793005ULL + 1442695040888963407ULL;
+    return static_cast<double>(state >> 11) * 0x1p-53;
+  };
+  std::vector<Placed> all;
+  std::vector<double> other;  // the second weighting
+  auto add = [&](const Vec3& x) {
+    all.push_back({x, {}, m0 * (0.5 + uniform()), static_cast<std::int64_t>(all.size())});
+    other.push_back(m0 * (0.2 + 2 * uniform()));
+  };
+  // From 0.1 d0 into cell 13 to at most 7.4 d0 further: cells 13 to 16 on
+  // each axis, four in a row, so no cell has the 5 in a row (2 ceil(alpha1
+  // d0/dx) + 1) that the bulk shortcut needs.
+  const Vec3 lo = Vec3{13.0, 13.0, 13.0} * s.grid.dx + Vec3{0.1 * d0, 0.1 * d0, 0.1 * d0};
+  for (int k = 0; k < 8; ++k)
+    for (int j = 0; j < 8; ++j)
+      for (int i = 0; i < 8; ++i) add(lo + d0 * Vec3{i + 0.3 * uniform(), j + 0.3 * uniform(), k + 0.3 * uniform()});
+  for (int j = 0; j < 12; ++j)
+    for (int i = 0; i < 12; ++i) add({0.45 + (i + 0.2 * uniform()) * d0, 0.3, 0.45 + (j + 0.2 * uniform()) * d0});
+  for (int n = 0; n < 60; ++n) add({0.3 + 0.4 * uniform(), 0.6 + 0.1 * uniform(), 0.3 + 0.4 * uniform()});
+  Vec3 bmin = all[0].x, bmax = all[0].x;
+  for (const Placed& q : all)
+    for (int a = 0; a < 3; ++a) {
+      bmin[a] = std::min(bmin[a], q.x[a]);
+      bmax[a] = std::max(bmax[a], q.x[a]);
+    }
+  const double extent = std::max({bmax.x - bmin.x, bmax.y - bmin.y, bmax.z - bmin.z});
+  for (const bool by_other : {false, true}) {
+    Particles p;
+    add_placed(p, dec, all);
+    const Attribute dm = p.add("density_mass");
+    for (size_t i = 0; i < p.size(); ++i) p[dm][i] = other[static_cast<size_t>(p.id[i])];
+    const std::vector<Vec3> own(p.position.begin(), p.position.end());
+    SheetStage st = test::sheet_stage(s, dec, p);
+    if (by_other) st.set_density_mass(dm);
+    st.pass(p);
+    ASSERT_EQ(st.density().size(), own.size());  // nothing at rest is inserted or removed
+    long long bad = 0, checked = 0, shortcut = 0;
+    double worst = 0;
+    for (size_t i = 0; i < own.size(); ++i) {
+      shortcut += st.density()[i] == st.rho0();  // what the shortcut would have set
+      double rho = 0, msum = 0;
+      long long n = 0;
+      for (size_t k = 0; k < all.size(); ++k) {
+        const double mk = by_other ? other[k] : all[k].m, r2 = dot(all[k].x - own[i], all[k].x - own[i]);
+        rho += mk * w_smooth(r2, h);
+        if (r2 <= 1.0001 * h * h) {
+          msum += mk;
+          ++n;
+        }
+      }
+      // The stage sums in single precision where that cannot change a flag
+      // (docs/sheets.md): coordinates relative to a corner of its points,
+      // off by 2^-24 E (E <= the cloud's extent), so each weight 1 - r^2/h^2
+      // by at most 2^-24 (7 E/h + 12) after its own roundings; the masses
+      // and products 2 more units; the sum of n terms n units of the sum of
+      // |terms| <= sum m. Together 2^-24 (n + 7 E/h + 14) sum m over the
+      // particles within h (and just beyond it, whose weight a rounding may
+      // lift above 0).
+      const double tol = 0x1p-24 * (static_cast<double>(n) + 7 * extent / h + 14) * msum;
+      const double err = std::abs(st.density()[i] - rho);
+      worst = std::max(worst, err / tol);
+      ++checked;
+      if (!(err <= tol)) {
+        ++bad;
+        ADD_FAILURE() << "particle " << p.id[i] << ": stage " << st.density()[i] / m0 << " m0, Eq. 11 " << rho / m0
+                      << " m0";
+      }
+    }
+    bad = dec.sum(bad);
+    checked = dec.sum(checked);
+    worst = dec.max(worst);
+    EXPECT_EQ(bad, 0);
+    EXPECT_EQ(checked, static_cast<long long>(all.size()));
+    EXPECT_EQ(dec.sum(shortcut), 0);
+    if (dec.rank() == 0)
+      std::printf("figure: Eq. 11 (%s) on %lld particles, worst %.2g of the round-off bound\n",
+                  by_other ? "other mass" : "stored mass", checked, worst);
+  }
+}
+
+TEST(Sheets, Eq13RemovesAboveAlpha6Rho0WithRealisticMasses) {
+  // An inserted particle of the split mass (m0 + m0)/3, m0 = rho d0^3, at
+  // the centre of a cubic lattice of seeded particles (mass m0) of spacing
+  // s d0, centred on it: the neighbourhood has cubic symmetry, so its
+  // covariance is isotropic (sigma3 = sigma1: not thin), and the nearest
+  // neighbours are sqrt(3)/2 s d0 > alpha7 d0 away (Eq. 14 does not hold).
+  // Eq. 13 alone then decides: removed iff rho > alpha6 rho0. With
+  // rho0 = 107.75 m0 (Eq. 11 at a particle of the seeded lattice, spacing
+  // d0), alpha6 rho0 = 21.55 m0; s = 1.72 gives rho = 22.28 m0 (1.034 times
+  // the threshold), s = 1.76 gives 20.66 m0 (0.959 times).
+  const Scene s = sheet_scene();
+  const double d0 = s.constants.d0, m0 = s.constants.m0(), h = test::sheet_params(s).alpha1 * d0;
+  const double alpha6 = test::sheet_params(s).alpha6;
+  EXPECT_EQ(m0, s.constants.density * d0 * d0 * d0);
+  // rho0 directly: m0 times the weights of the lattice within 4 d0 (each
+  // k/16, exact in binary, as are their products with m0 and the sum).
+  double rho0 = 0;
+  for (int c = -4; c <= 4; ++c)
+    for (int b = -4; b <= 4; ++b)
+      for (int a = -4; a <= 4; ++a) rho0 += m0 * w_smooth(d0 * d0 * (a * a + b * b + c * c), h);
+  EXPECT_EQ(rho0, 107.75 * m0);
+  for (const double spacing : {1.72, 1.76}) {
+    Decomposition dec(s.grid, 3);
+    const Vec3 c{0.5, 0.5, 0.5};  // where the subdomains of 2 and 4 ranks meet
+    std::vector<Placed> all;
+    const int n = 4;  // (n - 1/2) s > alpha1: the lattice covers the kernel
+    for (int k = -n; k < n; ++k)
+      for (int j = -n; j < n; ++j)
+        for (int i = -n; i < n; ++i)
+          all.push_back(
+              {c + spacing * d0 * Vec3{i + 0.5, j + 0.5, k + 0.5}, {}, m0, static_cast<std::int64_t>(all.size())});
+    const double m_x = (m0 + m0) / 3;
+    const std::int64_t x = 100000, a = 0, b = 1;
+    std::vector<Placed> with_x = all;
+    with_x.push_back({c, {}, m_x, x});
+    const double rho = density_at(c, with_x, h);
+    const bool above = spacing < 1.74;
+    // The premise, directly: 3% or more from the threshold, far beyond the
+    // stage's single-precision error (1e-5 relative; within 1e-4 rho0 of
+    // the threshold it sums in double anyway).
+    if (above)
+      EXPECT_GT(rho, 1.03 * alpha6 * rho0);
+    else
+      EXPECT_LT(rho, 0.96 * alpha6 * rho0);
+    Particles p;
+    add_placed(p, dec, all);
+    SheetStage st = test::sheet_stage(s, dec, p);
+    EXPECT_DOUBLE_EQ(st.rho0(), rho0);  // the same exact sum in another order
+    add_inserted(p, dec, c, x, a, b, m_x);
+    const double total = dec.sum(std::accumulate(p.mass.begin(), p.mass.end(), 0.0));
+    const double ma = mass_of(p, dec, a), mb = mass_of(p, dec, b);
+    const SheetReport r = st.pass(p);
+    EXPECT_EQ(r.inserted, 0);  // all at rest: Eq. 7 admits no pair
+    EXPECT_EQ(r.removed, above ? 1 : 0) << "spacing " << spacing << ": rho = " << rho / (alpha6 * rho0)
+                                        << " alpha6 rho0";
+    EXPECT_EQ(count_of(p, dec, x), above ? 0 : 1);
+    // Removed, its mass goes back to the sources by share_a (1/4 to a):
+    // one addition each.
+    EXPECT_DOUBLE_EQ(mass_of(p, dec, a), above ? ma + 0.25 * m_x : ma);
+    EXPECT_DOUBLE_EQ(mass_of(p, dec, b), above ? mb + 0.75 * m_x : mb);
+    // The lattice's masses are m0 = 1000 * 2^-18 kg, so their sums are
+    // exact; only the terms with m_x round: a few units of 1e-16.
+    EXPECT_NEAR(dec.sum(std::accumulate(p.mass.begin(), p.mass.end(), 0.0)), total, 1e-14 * total);
+  }
 }
