@@ -20,8 +20,9 @@ FlipParams parse_flip(const config::Table& root) {
       static_cast<int>(t->integer("particles_per_cell", p.particles_per_axis, 1, 4, "particles per cell and axis"));
   p.jitter = t->number("jitter", p.jitter, {0, 0.5}, "seed jitter, fraction of d0");
   p.seed = t->integer("seed", p.seed, 0, 1LL << 62, "seed of the jitter");
-  p.particle_radius =
-      t->number("particle_radius", p.particle_radius, {0, 4}, "r of the free-surface distance, units of d0");
+  p.particle_radius = t->number(
+      "particle_radius", p.particle_radius, {0, 4},
+      "r of the free-surface distance, units of d0 (0: calibrated to put a seeded lattice's surface on its face)");
   return p;
 }
 

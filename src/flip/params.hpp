@@ -1,6 +1,8 @@
 #pragma once
 // The FLIP core's parameters: the [flip] table (transfer, seeding and the
 // free-surface distance).
+#include <cmath>
+
 #include "src/config/config.hpp"
 #include "src/transfer/transfer.hpp"
 
@@ -10,13 +12,29 @@ struct FlipParams {
   double flip_ratio = 0.95;   ///< FLIP/PIC blend of G2P over ratio_time
   double ratio_time = 0.006;  ///< s; a substep dt blends with flip_ratio^(dt / ratio_time)
   transfer::Kernel kernel = transfer::Kernel::Trilinear;
-  double sharp_radius = 1.0;     ///< alpha5: W_sharp (Eq. 12) and ghost density (Eq. 15) radius, units of d0
-  double sharp_clamp = 0.1;      ///< W_sharp is evaluated at |r| >= sharp_clamp * h
-  int particles_per_axis = 2;    ///< seeding per cell and axis (2 -> 8 per cell)
-  double jitter = 0.1;           ///< seed jitter, fraction of the particle spacing d0
-  long long seed = 1;            ///< seed of the jitter
-  double particle_radius = 1.0;  ///< r of the free-surface distance, units of d0
+  double sharp_radius = 1.0;   ///< alpha5: W_sharp (Eq. 12) and ghost density (Eq. 15) radius, units of d0
+  double sharp_clamp = 0.1;    ///< W_sharp is evaluated at |r| >= sharp_clamp * h
+  int particles_per_axis = 2;  ///< seeding per cell and axis (2 -> 8 per cell)
+  double jitter = 0.1;         ///< seed jitter, fraction of the particle spacing d0
+  long long seed = 1;          ///< seed of the jitter
+  double particle_radius = 0;  ///< r of the free-surface distance, units of d0; 0: calibrated_radius
 };
+
+/// The r (units of d0) that puts the free surface of a seeded lattice,
+/// n = particles_per_axis per cell and axis, on the face of its top cells:
+/// the air cell above lies dx/2 over the face, its nearest particle
+/// dx/(2n) under it and, for even n, dx/(2n) aside along both horizontal
+/// axes; r is that distance less dx/2, so that the air cell's distance is
+/// dx/2 and theta = 1/2 (section 4's distance, Eq. of the ghost fluid).
+/// n = 2: 0.658 d0 (the paper's r = d0 puts the surface 0.17 dx high).
+inline double calibrated_radius(int n) {
+  const double v = 0.5 + 0.5 / n, h = n % 2 == 0 ? 0.5 / n : 0.0;
+  return (std::sqrt(v * v + 2 * h * h) - 0.5) * n;
+}
+/// r in units of d0: particle_radius, or the calibrated one when it is 0.
+inline double liquid_radius(const FlipParams& p) {
+  return p.particle_radius > 0 ? p.particle_radius : calibrated_radius(p.particles_per_axis);
+}
 
 /// Reads [flip] (absent: the defaults). Throws core::InputError.
 FlipParams parse_flip(const config::Table& root);

@@ -9,6 +9,7 @@
 #include <string>
 
 #include "src/pressure/pressure.hpp"
+#include "src/sim/simulation.hpp"
 #include "tests/common/namespaces.hpp"
 #include "tests/common/test_scene.hpp"
 
@@ -250,4 +251,33 @@ TEST(Solids, KeyframedBoxFollowsItsPath) {
   g.set_time(2.0);
   EXPECT_NEAR(g.solid_distance({0.7, 0.5, 0.5}), -0.1, 1e-14);
   EXPECT_NEAR(norm(g.velocity({0.7, 0.5, 0.55})), 0.0, 1e-14);
+}
+
+TEST(FreeSurface, StillTankHasTheHydrostaticPressure) {
+  // A still tank 0.5 m deep on the seeded lattice (no jitter), one substep
+  // from rest: the projection cancels gravity with q = p dt / rho = g dt (h -
+  // y) at every liquid cell centre. The ghost fluid represents a linear
+  // pressure exactly when theta puts the surface where it is, so the error
+  // is the solver's (rtol 1e-12 here). With the paper's r = d0 the air
+  // cell's distance put the surface 0.17 dx high (theta 0.67 for 0.5): q
+  // was g dt 0.17 dx too large everywhere. For 1 to 4 particles per axis.
+  PetscOptionsSetValue(nullptr, "-pressure_ksp_rtol", "1e-12");
+  for (const int n : {1, 2, 3, 4}) {
+    const Scene s = test::scene_from_text(test::box_scene_text("tank", 16, "[1.0, 0.5, 1.0]", "effects = []"),
+                                          {"flip.jitter=0", "flip.particles_per_cell=" + std::to_string(n)});
+    Decomposition dec(s.grid, Registry::standard().halo(s));
+    Simulation sim(s, dec);
+    const double dt = 1e-3, g = 9.81, dx = 1.0 / 16, h = 0.5;
+    sim.step(dt);
+    const FluidState& st = sim.state();
+    double worst = 0;
+    for_each(dec.owned(Stagger::Cell), [&](int i, int j, int k) {
+      if (st.phi(i, j, k) >= 0) return;
+      const double y = (j + 0.5) * dx;
+      worst = std::max(worst, std::abs(st.q(i, j, k) - g * dt * (h - y)));
+    });
+    // rtol 1e-12 of |b| ~ g dt dx^2 sqrt(cells): q within 1e-9 g dt dx.
+    EXPECT_LT(dec.max(worst), 1e-9 * g * dt * dx) << n << " particles per axis";
+  }
+  PetscOptionsClearValue(nullptr, "-pressure_ksp_rtol");
 }
