@@ -104,10 +104,11 @@ class AdvectionStage : public stage::Stage {
  public:
   explicit AdvectionStage(double cfl) : cfl_(cfl) {}
   /// Ghost cells it needs: a substep moves a particle at most reach(cfl)
-  /// cells (cfl, and half again for a grid faster than the particles), and
+  /// cells (cfl, and as much again for a grid faster than the particles:
+  /// the 40^3 dam break's grid bound reached 1.7 cfl at cfl 5), and
   /// trilinear interpolation reaches one more face.
   static int halo_cells(double cfl) { return reach_cells(cfl) + 2; }
-  static int reach_cells(double cfl) { return static_cast<int>(std::ceil(1.5 * cfl)); }
+  static int reach_cells(double cfl) { return static_cast<int>(std::ceil(2 * cfl)); }
   std::string name() const override { return "advection"; }
   std::string describe() const override { return "RK2 advect"; }
   void run(FluidState& s) override;
