@@ -27,6 +27,36 @@ void LiquidStage::run(FluidState& s) {
   }
   Phase ph(liquid_);
   liquid_distance(s.particles, halo, radius_, s.dec, s.phi);
+  if (s.solids.has_solids()) extend_into_solids(s);
+}
+
+void LiquidStage::extend_into_solids(FluidState& s) {
+  // A cell whose centre lies inside a solid holds no particle (they are kept
+  // out), however much of it is open: as air (p = 0) it put a free surface
+  // inside the liquid wherever a solid cuts the cells, and the liquid poured
+  // into it (a still tank around a sphere reached 9 m/s in 0.4 s). Such a
+  // cell is liquid when a liquid cell lies across one of its open faces:
+  // the liquid's level set extended into the solid, so that the pressure
+  // sees the solid through the face weights only.
+  const double dx = s.constants.grid.dx;
+  std::vector<core::Index3> become;
+  for_each(s.dec.owned(Stagger::Cell), [&](int i, int j, int k) {
+    if (s.phi(i, j, k) < 0) return;
+    if (s.solids.solid_distance({(i + 0.5) * dx, (j + 0.5) * dx, (k + 0.5) * dx}) >= 0) return;
+    for (int a = 0; a < 3; ++a)
+      for (const int side : {0, 1}) {
+        core::Index3 f{i, j, k}, nb{i, j, k};
+        f[a] += side;
+        nb[a] += side ? 1 : -1;
+        if (!s.phi.ghosted().contains(nb[0], nb[1], nb[2]) || s.weights(a, f[0], f[1], f[2]) <= 0) continue;
+        if (s.phi(nb[0], nb[1], nb[2]) < 0) {
+          become.push_back({i, j, k});
+          return;
+        }
+      }
+  });
+  for (const core::Index3& c : become) s.phi(c[0], c[1], c[2]) = -0.5 * dx;
+  s.dec.fill_halo(s.phi);
 }
 
 std::vector<stage::GridOutput> LiquidStage::grid_outputs(const FluidState& s) const {

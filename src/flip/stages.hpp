@@ -30,6 +30,8 @@ class LiquidStage : public stage::Stage {
  private:
   double radius_;
   bool write_liquid_;
+  /// Solid-centred cells across an open face from liquid are liquid.
+  static void extend_into_solids(FluidState& s);
   core::Event halo_{"gfHaloParticles"}, liquid_{"gfLiquid"};
 };
 

@@ -162,3 +162,23 @@ TEST(StaticSolids, FilmOnAVerticalFaceFallsFreely) {
   EXPECT_NEAR(mean, expected, 0.01 * std::abs(expected));
   EXPECT_LT(dec.max(slowest), 0.99 * expected);  // no particle held back
 }
+
+TEST(StaticSolids, StillTankAroundASphereStaysStill) {
+  // Still water 0.5 m deep over a sphere standing on nothing in it (24^3,
+  // seeded lattice, no jitter), 0.4 s: the cells the sphere cuts have their
+  // centres inside it and hold no particle; counted as air they put a free
+  // surface inside the liquid, and the tank reached 9 m/s and 41 J by 0.4 s.
+  // Bound: 1e-3 sqrt(g h), spurious currents below a thousandth of the
+  // shallow-water wave speed (measured 9.7e-4 m/s at 0.2 s, 0.44 of it).
+  const Scene s = test::scene_from_text(
+      test::box_scene_text("sphere_tank", 24, "[1.0, 0.5, 1.0]", "effects = []",
+                           "[flip]\njitter = 0.0\n[[solid.sphere]]\ncenter = [0.5, 0.2, 0.5]\nradius = 0.15\n"));
+  Decomposition dec(s.grid, Registry::standard().halo(s));
+  Simulation sim(s, dec);
+  double worst = 0;
+  while (sim.time() < 0.4 - 1e-12) {
+    sim.step(std::min(sim.stable_dt(), 0.4 - sim.time()));
+    worst = std::max(worst, sim.stats().max_speed);
+  }
+  EXPECT_LT(worst, 1e-3 * std::sqrt(9.81 * 0.5));
+}
