@@ -42,18 +42,21 @@ void LiquidStage::extend_into_solids(FluidState& s) {
   std::vector<core::Index3> become;
   for_each(s.dec.owned(Stagger::Cell), [&](int i, int j, int k) {
     if (s.phi(i, j, k) < 0) return;
-    if (s.solids.solid_distance({(i + 0.5) * dx, (j + 0.5) * dx, (k + 0.5) * dx}) >= 0) return;
+    // Cheap tests first (this visits every air cell): a face the solid cuts
+    // and a liquid cell across an open face; the distance only then.
+    bool cut = false, beside_liquid = false;
     for (int a = 0; a < 3; ++a)
       for (const int side : {0, 1}) {
         core::Index3 f{i, j, k}, nb{i, j, k};
         f[a] += side;
         nb[a] += side ? 1 : -1;
-        if (!s.phi.ghosted().contains(nb[0], nb[1], nb[2]) || s.weights(a, f[0], f[1], f[2]) <= 0) continue;
-        if (s.phi(nb[0], nb[1], nb[2]) < 0) {
-          become.push_back({i, j, k});
-          return;
-        }
+        const float w = s.weights(a, f[0], f[1], f[2]);
+        cut = cut || w < 1;
+        if (w > 0 && s.phi.ghosted().contains(nb[0], nb[1], nb[2]) && s.phi(nb[0], nb[1], nb[2]) < 0)
+          beside_liquid = true;
       }
+    if (!cut || !beside_liquid) return;
+    if (s.solids.solid_distance({(i + 0.5) * dx, (j + 0.5) * dx, (k + 0.5) * dx}) < 0) become.push_back({i, j, k});
   });
   for (const core::Index3& c : become) s.phi(c[0], c[1], c[2]) = -0.5 * dx;
   s.dec.fill_halo(s.phi);

@@ -309,27 +309,11 @@ double SolidGeometry::distance(const Vec3& x) const {
 }
 
 Vec3 SolidGeometry::solid_gradient(const Vec3& x) const {
-  const double h = 1e-3 * dx_;
-  Vec3 g;
-  for (int a = 0; a < 3; ++a) {
-    Vec3 p = x, m = x;
-    p[a] += h;
-    m[a] -= h;
-    g[a] = (solid_distance(p) - solid_distance(m)) / (2 * h);
-  }
-  return g;
+  return central_difference(x, [this](const Vec3& y) { return solid_distance(y); });
 }
 
 Vec3 SolidGeometry::gradient(const Vec3& x) const {
-  const double h = 1e-3 * dx_;
-  Vec3 g;
-  for (int a = 0; a < 3; ++a) {
-    Vec3 p = x, m = x;
-    p[a] += h;
-    m[a] -= h;
-    g[a] = (distance(p) - distance(m)) / (2 * h);
-  }
-  return g;
+  return central_difference(x, [this](const Vec3& y) { return distance(y); });
 }
 
 bool SolidGeometry::project_out(Vec3& x, double margin) const {

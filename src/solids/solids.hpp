@@ -117,9 +117,22 @@ class SolidGeometry {
   double max_speed() const;
 
  private:
+  /// Gradients of distance and solid_distance.
   Vec3 gradient(const Vec3& x) const;
-  /// Gradient of solid_distance (central differences).
   Vec3 solid_gradient(const Vec3& x) const;
+  /// Central differences of d at x, step 1e-3 dx.
+  template <class D>
+  Vec3 central_difference(const Vec3& x, D&& d) const {
+    const double h = 1e-3 * dx_;
+    Vec3 g;
+    for (int a = 0; a < 3; ++a) {
+      Vec3 p = x, m = x;
+      p[a] += h;
+      m[a] -= h;
+      g[a] = (d(p) - d(m)) / (2 * h);
+    }
+    return g;
+  }
   /// A box's rigid motion at time t: x(t) = pivot + translation + R(axis,
   /// angle) (x(0) - pivot), and its velocity (linear, angular).
   struct Motion {
