@@ -11,14 +11,17 @@ using core::Vec3;
 using grid::for_each;
 using grid::Stagger;
 
-void liquid_distance(const Particles& own, const Particles& halo, double radius, const Decomposition& dec, Field& phi) {
-  const double dx = dec.geometry().dx;
+void liquid_distance(const Particles& own, const Particles& halo, double radius, double kernel_radius,
+                     const Decomposition& dec, Field& phi) {
+  const double dx = dec.geometry().dx, R = kernel_radius;
   const Box3i owned = dec.owned(Stagger::Cell);
-  // Cells of the owned box grown by one, bucketed by a counting sort.
+  // The cells within R of an air cell's centre: `ring` cells around it.
+  const int ring = std::max(1, static_cast<int>(std::ceil(R / dx - 0.5)));
+  // Cells of the owned box grown by the ring, bucketed by a counting sort.
   Box3i box = owned;
   for (int a = 0; a < 3; ++a) {
-    box.lo[a] -= 1;
-    box.hi[a] += 1;
+    box.lo[a] -= ring;
+    box.hi[a] += ring;
   }
   const int nx = box.extent(0), ny = box.extent(1);
   auto bucket_of = [&](const Vec3& x) -> long long {
@@ -62,19 +65,39 @@ void liquid_distance(const Particles& own, const Particles& halo, double radius,
       phi(i, j, k) = -0.5 * dx;
       return;
     }
-    // Air cell: the paper's distance min_x (|x - x_air| - r) over the particles
-    // of the liquid cells across its six faces.
-    const Vec3 c{(i + 0.5) * dx, (j + 0.5) * dx, (k + 0.5) * dx};
-    double best2 = 1e300;
+    // Only an air cell with a liquid cell across a face bounds the liquid.
     static constexpr int nb[6][3] = {{-1, 0, 0}, {1, 0, 0}, {0, -1, 0}, {0, 1, 0}, {0, 0, -1}, {0, 0, 1}};
+    bool beside_liquid = false;
     for (const auto& o : nb) {
       const long long b = bucket(i + o[0], j + o[1], k + o[2]);
-      for (int s = start[b]; s < start[b + 1]; ++s) {
-        const Vec3 d = position(sorted[s]) - c;
-        best2 = std::min(best2, dot(d, d));
-      }
+      beside_liquid = beside_liquid || start[b + 1] > start[b];
     }
-    phi(i, j, k) = std::clamp(std::sqrt(best2) - radius, 0.0, 1.5 * dx);
+    if (!beside_liquid) return;
+    // Air cell: |x_air - xbar| - r, xbar the mean of the particles within R
+    // weighted by k(s) = (1 - s^2)^3 (Zhu & Bridson 2005; the surface stage's
+    // level set, docs/surface.md). The paper's min_x |x - x_air| - r over the
+    // particles of the six cells across its faces follows the single highest
+    // particle: each jittered column got its own theta, and a still tank
+    // moved at 3.5e-2 m/s. The mean follows a particle layer.
+    const Vec3 c{(i + 0.5) * dx, (j + 0.5) * dx, (k + 0.5) * dx};
+    double sw = 0;
+    Vec3 sx{};
+    for (int kk = k - ring; kk <= k + ring; ++kk)
+      for (int jj = j - ring; jj <= j + ring; ++jj)
+        for (int ii = i - ring; ii <= i + ring; ++ii) {
+          const long long b = bucket(ii, jj, kk);
+          for (int s = start[b]; s < start[b + 1]; ++s) {
+            const Vec3 d = position(sorted[s]) - c;
+            const double s2 = dot(d, d) / (R * R);
+            if (s2 >= 1) continue;
+            const double w = (1 - s2) * (1 - s2) * (1 - s2);
+            sw += w;
+            sx += w * d;
+          }
+        }
+    // No particle within R: the liquid across the face lies more than R - r
+    // away, beyond the clamp's reach of theta.
+    if (sw > 0) phi(i, j, k) = std::clamp(core::norm((1 / sw) * sx) - radius, 0.0, 1.5 * dx);
   });
   dec.fill_halo(phi);
 }

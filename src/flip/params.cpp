@@ -23,7 +23,30 @@ FlipParams parse_flip(const config::Table& root) {
   p.particle_radius = t->number(
       "particle_radius", p.particle_radius, {0, 4},
       "r of the free-surface distance, units of d0 (0: calibrated to put a seeded lattice's surface on its face)");
+  p.distance_radius = t->number("distance_radius", p.distance_radius, {1, 3},
+                                "R of the free-surface distance's averaging kernel, units of d0");
   return p;
+}
+
+double calibrated_radius(int n, double R) {
+  // Units of d0; the face is y = 0, the layers lie at y = -(k + 1/2) and the
+  // air cell's centre at y = n/2, over a cell centre laterally (x = z = n/2
+  // against particles at i + 1/2).
+  const double c = n / 2.0;
+  const int reach = static_cast<int>(std::ceil(R)) + n + 1;
+  double sw = 0, sy = 0;
+  for (int k = 0; k <= reach; ++k)
+    for (int j = -reach; j <= reach; ++j)
+      for (int i = -reach; i <= reach; ++i) {
+        const double dxp = i + 0.5 - c, dy = -(k + 0.5) - c, dz = j + 0.5 - c;
+        const double s2 = (dxp * dxp + dy * dy + dz * dz) / (R * R);
+        if (s2 >= 1) continue;
+        const double w = (1 - s2) * (1 - s2) * (1 - s2);
+        sw += w;
+        sy += w * dy;
+      }
+  // By symmetry xbar lies straight below the centre.
+  return -sy / sw - c;
 }
 
 }  // namespace ghostflip::flip

@@ -18,22 +18,21 @@ struct FlipParams {
   double jitter = 0.1;         ///< seed jitter, fraction of the particle spacing d0
   long long seed = 1;          ///< seed of the jitter
   double particle_radius = 0;  ///< r of the free-surface distance, units of d0; 0: calibrated_radius
+  double distance_radius = 2;  ///< R of the free-surface distance's averaging kernel, units of d0
 };
 
 /// The r (units of d0) that puts the free surface of a seeded lattice,
-/// n = particles_per_axis per cell and axis, on the face of its top cells:
-/// the air cell above lies dx/2 over the face, its nearest particle
-/// dx/(2n) under it and, for even n, dx/(2n) aside along both horizontal
-/// axes; r is that distance less dx/2, so that the air cell's distance is
-/// dx/2 and theta = 1/2 (section 4's distance, Eq. of the ghost fluid).
-/// n = 2: 0.658 d0 (the paper's r = d0 puts the surface 0.17 dx high).
-inline double calibrated_radius(int n) {
-  const double v = 0.5 + 0.5 / n, h = n % 2 == 0 ? 0.5 / n : 0.0;
-  return (std::sqrt(v * v + 2 * h * h) - 0.5) * n;
-}
+/// n = particles_per_axis per cell and axis, on the face of its top cells
+/// (liquid_distance's averaged distance, kernel radius R in units of d0):
+/// the air cell above has its centre dx/2 over the face and the weighted
+/// mean xbar of the lattice particles within R of it; r is |x_air - xbar|
+/// less dx/2, so that the air cell's distance is dx/2 and theta = 1/2.
+/// n = 2, R = 2: 0.5 d0. (The paper's nearest-particle distance with r = d0
+/// put the surface 0.17 dx high.)
+double calibrated_radius(int n, double R);
 /// r in units of d0: particle_radius, or the calibrated one when it is 0.
 inline double liquid_radius(const FlipParams& p) {
-  return p.particle_radius > 0 ? p.particle_radius : calibrated_radius(p.particles_per_axis);
+  return p.particle_radius > 0 ? p.particle_radius : calibrated_radius(p.particles_per_axis, p.distance_radius);
 }
 
 /// Reads [flip] (absent: the defaults). Throws core::InputError.

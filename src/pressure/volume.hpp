@@ -52,7 +52,9 @@ class VolumeStage : public stage::Stage {
   /// The error the correction removes: rho - 1 in liquid cells whose six
   /// neighbours are liquid or solid (an interior void pulls particles in),
   /// max(rho - 1, 0) in liquid cells next to air (the surface is sparse by
-  /// nature), 0 elsewhere. Not collective.
+  /// nature), 0 elsewhere; then smoothed by [1 2 1]/4 along each axis over
+  /// the liquid cells (the seeding's jitter noise cancels). Collective (the
+  /// halo of e).
   void error(const stage::FluidState& s, const grid::Field& rho, grid::Field& e) const;
 
  private:

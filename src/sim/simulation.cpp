@@ -83,10 +83,20 @@ void Simulation::seed() {
             const std::int64_t id = cell * ppa * ppa * ppa + a + static_cast<std::int64_t>(ppa) * (b + ppa * c);
             const int sub[3] = {a, b, c};
             const int idx[3] = {i, j, k};
-            Vec3 x, v;
+            Vec3 x0, x, v;
+            for (int ax = 0; ax < 3; ++ax) x0[ax] = idx[ax] * dx + (sub[ax] + 0.5) * d0;
+            x = x0;
             for (int ax = 0; ax < 3; ++ax) {
-              const double jit = scene_.flip.jitter * (2 * uniform(scene_.flip.seed, id, ax) - 1);
-              x[ax] = idx[ax] * dx + (sub[ax] + 0.5 + jit) * d0;
+              // No jitter across the fluid region's boundary: a particle
+              // of the outer lattice layer along an axis keeps its lattice
+              // coordinate on it, so a seeded free surface is flat. Jitter
+              // there roughens the surface by up to the jitter, and a still
+              // tank then moves at 3.5e-2 m/s as the roughness relaxes
+              // (24^3, jitter 0.1 d0; tests/scripts/hydrostatic.py).
+              Vec3 e{}, u;
+              e[ax] = d0;
+              if (!in_fluid(scene_.fluid, x0 + e, u) || !in_fluid(scene_.fluid, x0 - e, u)) continue;
+              x[ax] += scene_.flip.jitter * (2 * uniform(scene_.flip.seed, id, ax) - 1) * d0;
             }
             if (!in_fluid(scene_.fluid, x, v) || state_.solids.distance(x) <= 0) continue;
             if (pass == 0)

@@ -281,3 +281,51 @@ TEST(FreeSurface, StillTankHasTheHydrostaticPressure) {
   }
   PetscOptionsClearValue(nullptr, "-pressure_ksp_rtol");
 }
+
+namespace {
+/// The surface height error the still tank's pressure sees, in units of dx:
+/// one substep from rest, q = g dt (h' - y) in the liquid cells for the
+/// height h' that theta places; h' - h at the bottom cells (the largest
+/// pressure, so the smallest relative solver error), the worst column.
+double surface_height_error(int cells, int n, double top) {
+  char block[64];
+  std::snprintf(block, sizeof block, "[1.0, %.17g, 1.0]", top);
+  const Scene s = test::scene_from_text(test::box_scene_text("tank", cells, block, "effects = []"),
+                                        {"flip.jitter=0", "flip.particles_per_cell=" + std::to_string(n)});
+  Decomposition dec(s.grid, Registry::standard().halo(s));
+  Simulation sim(s, dec);
+  const double dt = 1e-3, g = 9.81, dx = 1.0 / cells;
+  sim.step(dt);
+  const FluidState& st = sim.state();
+  double err = 0;
+  for_each(dec.owned(Stagger::Cell), [&](int i, int j, int k) {
+    if (j != 0 || st.phi(i, j, k) >= 0) return;
+    const double e = (st.q(i, j, k) / (g * dt) + 0.5 * dx - top) / dx;
+    if (std::abs(e) > std::abs(err)) err = e;
+  });
+  const double lo = dec.min(err), hi = dec.max(err);
+  return std::abs(lo) > std::abs(hi) ? lo : hi;
+}
+}  // namespace
+
+TEST(FreeSurface, SurfaceBetweenFacesConvergesAtFirstOrder) {
+  // A still tank whose seeded surface lies between two faces, a quarter,
+  // half and three quarters of a cell above one (4 particles per axis: the
+  // top cell holds 1 to 3 of its 4 layers). The distance places the surface
+  // within a fraction of a cell of where the particles end, the same
+  // fraction at 16^3 and 32^3: first order in dx (the two tanks are the
+  // same in units of dx, so this checks that the error depends on nothing
+  // else). Bound: a quarter cell, the distance's resolution (theta is
+  // clamped below at 0.01: a surface closer than that to a liquid centre
+  // is placed on it).
+  PetscOptionsSetValue(nullptr, "-pressure_ksp_rtol", "1e-12");
+  for (const int q : {1, 2, 3}) {
+    const double e16 = surface_height_error(16, 4, 0.5 + q / 64.0), e32 = surface_height_error(32, 4, 0.5 + q / 128.0);
+    std::printf("figure: surface %d/4 cell above a face: height error %+.4f dx at 16^3, %+.4f dx at 32^3\n", q, e16,
+                e32);
+    EXPECT_LT(std::abs(e16), 0.25) << q;
+    // The same in units of dx: rtol 1e-12 leaves q within 1e-9 g dt dx.
+    EXPECT_NEAR(e16, e32, 1e-6) << q;
+  }
+  PetscOptionsClearValue(nullptr, "-pressure_ksp_rtol");
+}

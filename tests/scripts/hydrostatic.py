@@ -1,14 +1,17 @@
 """Still water 0.5 m deep for 2 s simulated on 2 ranks, at the default seed
-jitter (0.1 d0): the liquid moves only as its seeded surface relaxes, and the
-free surface stays flat.
+jitter (0.1 d0): the tank stays still at every frame, and its surface flat.
 
-The jitter leaves each column's top particle up to 0.1 d0 above or below the
-face, a surface perturbation eta with potential energy 1/2 rho g sum eta^2 A
-over the columns. That is all the energy a still tank has to give: the
-kinetic energy over the whole run stays below it (measured: a maximum of 0.2
-of it at 0.2 s, at jitter 0.05 and 0.1 alike, so the motion scales with the
-perturbation; 7e-14 J without jitter), and decays (below a tenth of its
-maximum at 2 s; measured 0.02)."""
+Bound: a speed of 1e-3 sqrt(g h) (2.2e-3 m/s), at every frame of the run.
+What moved the tank was found and removed: the jitter roughened the seeded
+surface (seeding now keeps each particle's lattice coordinate across the
+region's boundary), the paper's nearest-particle distance followed each
+column's highest particle (the free-surface distance now averages the
+particles within 2 d0), and the volume correction moved the surface while
+it removed the trilinear deposit's jitter noise (+-5% per cell; its error
+is smoothed and its tolerance 1.5%). Measured max speed over the run: 3.5e-2
+m/s before, 1.2e-3 m/s after (0.5 of the bound: what is left is the lateral
+jitter of the top layer, a second-order effect on the averaged distance);
+7e-14 J of kinetic energy without jitter."""
 import os
 
 import h5py
@@ -40,21 +43,22 @@ def surface(frame):
 
 
 t0, t1 = surface(0), surface(len(rows) - 1)
-eta = t0 - t0.mean()
-pe = 0.5 * rho * g * float(np.sum(eta ** 2)) * d0 * d0
+speeds = [float(r["max_speed"]) for r in rows]
+bound = 1e-3 * (g * 0.5) ** 0.5
+worst = max(speeds)
+at = rows[speeds.index(worst)]["time"]
 ke = [float(r["kinetic_energy"]) for r in rows]
-k_max = max(ke)
-print(f"figure: surface perturbation energy {pe:.3e} J; kinetic energy max {k_max:.3e} J "
-      f"({k_max / pe:.3f} of it) at t = {rows[ke.index(k_max)]['time']} s, {ke[-1]:.3e} J at 2 s; "
-      f"max speed over the run {max(float(r['max_speed']) for r in rows):.3e} m/s")
-c.check(pe > 0, "the default jitter perturbs the seeded surface")
-c.check(k_max <= pe, f"kinetic energy at every frame <= the surface perturbation's energy ({k_max:.3e} <= {pe:.3e} J)")
-c.check(ke[-1] <= 0.1 * k_max, f"kinetic energy decays: {ke[-1]:.3e} J at 2 s <= a tenth of its maximum")
+print(f"figure: max speed over the run {worst:.3e} m/s at t = {at} s ({worst / bound:.2f} of 1e-3 sqrt(g h)); "
+      f"{speeds[-1]:.3e} m/s at 2 s; kinetic energy max {max(ke):.3e} J, {ke[-1]:.3e} J at 2 s")
+c.check(worst <= bound, f"max speed at every frame {worst:.3e} <= 1e-3 sqrt(g h) = {bound:.3e} m/s")
+c.check(ke[-1] <= 0.1 * max(ke), f"kinetic energy decays: {ke[-1]:.3e} J at 2 s <= a tenth of its maximum")
 spread0, spread1 = t0.max() - t0.min(), t1.max() - t1.min()
 print(f"figure: surface (top particle per column) spread {spread0 / d0:.3f} d0 at t=0, {spread1 / d0:.3f} d0 at 2 s; "
       f"mean height change {(t1.mean() - t0.mean()) / d0:+.3f} d0")
-# Flat: the columns' top particles stay within half a particle spacing of
-# each other and the mean level moves by less than a tenth of one.
-c.check(spread1 < 0.5 * d0, f"surface spread {spread1 / d0:.3f} d0 < 0.5 d0")
-c.check(abs(t1.mean() - t0.mean()) < 0.1 * d0, "mean surface level kept within 0.1 d0")
+# Flat: seeded flat (spread 0 to round-off), the columns' top particles stay
+# within a tenth of a particle spacing of each other and the mean level
+# moves by less than a hundredth of one.
+c.check(spread0 < 1e-9, f"seeded surface flat: spread {spread0 / d0:.2e} d0")
+c.check(spread1 < 0.1 * d0, f"surface spread {spread1 / d0:.3f} d0 < 0.1 d0")
+c.check(abs(t1.mean() - t0.mean()) < 0.01 * d0, "mean surface level kept within 0.01 d0")
 c.finish()
