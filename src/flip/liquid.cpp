@@ -11,9 +11,11 @@ using core::Vec3;
 using grid::for_each;
 using grid::Stagger;
 
-void liquid_distance(const Particles& own, const Particles& halo, double radius, double kernel_radius,
-                     const Decomposition& dec, Field& phi) {
-  const double dx = dec.geometry().dx, R = kernel_radius;
+void liquid_distance(const Particles& own, const Particles& halo, const DistanceRadii& radii, const Decomposition& dec,
+                     Field& phi) {
+  const double dx = dec.geometry().dx, R = radii.R;
+  const core::Index3& cells = dec.geometry().cells;
+  const Vec3 size = dec.geometry().size();
   const Box3i owned = dec.owned(Stagger::Cell);
   // The cells within R of an air cell's centre: `ring` cells around it.
   const int ring = std::max(1, static_cast<int>(std::ceil(R / dx - 0.5)));
@@ -79,15 +81,31 @@ void liquid_distance(const Particles& own, const Particles& halo, double radius,
     // particles of the six cells across its faces follows the single highest
     // particle: each jittered column got its own theta, and a still tank
     // moved at 3.5e-2 m/s. The mean follows a particle layer.
+    // A container wall mirrors the liquid (the lattice goes on into it, as
+    // in the surface stage): without the images the mean next to a wall
+    // leans away from it and the surface sinks there.
     const Vec3 c{(i + 0.5) * dx, (j + 0.5) * dx, (k + 0.5) * dx};
     double sw = 0;
     Vec3 sx{};
     for (int kk = k - ring; kk <= k + ring; ++kk)
       for (int jj = j - ring; jj <= j + ring; ++jj)
         for (int ii = i - ring; ii <= i + ring; ++ii) {
-          const long long b = bucket(ii, jj, kk);
+          int src[3] = {ii, jj, kk}, flip[3] = {0, 0, 0};  // flip: -1 about 0, +1 about L
+          for (int a = 0; a < 3; ++a) {
+            if (src[a] < 0) {
+              src[a] = -src[a] - 1;
+              flip[a] = -1;
+            } else if (src[a] >= cells[a]) {
+              src[a] = 2 * cells[a] - 1 - src[a];
+              flip[a] = 1;
+            }
+          }
+          const long long b = bucket(src[0], src[1], src[2]);
           for (int s = start[b]; s < start[b + 1]; ++s) {
-            const Vec3 d = position(sorted[s]) - c;
+            Vec3 x = position(sorted[s]);
+            for (int a = 0; a < 3; ++a)
+              if (flip[a]) x[a] = (flip[a] < 0 ? 0.0 : 2 * size[a]) - x[a];
+            const Vec3 d = x - c;
             const double s2 = dot(d, d) / (R * R);
             if (s2 >= 1) continue;
             const double w = (1 - s2) * (1 - s2) * (1 - s2);
@@ -95,9 +113,22 @@ void liquid_distance(const Particles& own, const Particles& halo, double radius,
             sx += w * d;
           }
         }
-    // No particle within R: the liquid across the face lies more than R - r
-    // away, beyond the clamp's reach of theta.
-    if (sw > 0) phi(i, j, k) = std::clamp(core::norm((1 / sw) * sx) - radius, 0.0, 1.5 * dx);
+    if (sw > 0) {
+      phi(i, j, k) = std::clamp(core::norm((1 / sw) * sx) - radii.r, 0.0, 1.5 * dx);
+      return;
+    }
+    // No particle within R (the liquid cell across the face holds its
+    // particles only on its far side: a surface close to its centre): the
+    // nearest particle of the six cells across the faces.
+    double best2 = 1e300;
+    for (const auto& o : nb) {
+      const long long b = bucket(i + o[0], j + o[1], k + o[2]);
+      for (int s = start[b]; s < start[b + 1]; ++s) {
+        const Vec3 d = position(sorted[s]) - c;
+        best2 = std::min(best2, dot(d, d));
+      }
+    }
+    phi(i, j, k) = std::clamp(std::sqrt(best2) - radii.r_nearest, 0.0, 1.5 * dx);
   });
   dec.fill_halo(phi);
 }

@@ -23,8 +23,9 @@ FlipParams parse_flip(const config::Table& root) {
   p.particle_radius = t->number(
       "particle_radius", p.particle_radius, {0, 4},
       "r of the free-surface distance, units of d0 (0: calibrated to put a seeded lattice's surface on its face)");
-  p.distance_radius = t->number("distance_radius", p.distance_radius, {1, 3},
-                                "R of the free-surface distance's averaging kernel, units of d0");
+  p.distance_radius =
+      t->number("distance_radius", p.distance_radius, {0, 4},
+                "R of the free-surface distance's averaging, units of d0 (0: n/2 + 1 for n particles per axis, >= 2)");
   return p;
 }
 

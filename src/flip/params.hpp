@@ -1,6 +1,7 @@
 #pragma once
 // The FLIP core's parameters: the [flip] table (transfer, seeding and the
 // free-surface distance).
+#include <algorithm>
 #include <cmath>
 
 #include "src/config/config.hpp"
@@ -18,8 +19,17 @@ struct FlipParams {
   double jitter = 0.1;         ///< seed jitter, fraction of the particle spacing d0
   long long seed = 1;          ///< seed of the jitter
   double particle_radius = 0;  ///< r of the free-surface distance, units of d0; 0: calibrated_radius
-  double distance_radius = 2;  ///< R of the free-surface distance's averaging kernel, units of d0
+  double distance_radius = 0;  ///< R of the free-surface distance's averaging, units of d0; 0: distance_kernel_radius
 };
+
+/// R (units of d0) of the free-surface distance: distance_radius, or when it
+/// is 0, half a cell and one particle spacing (n/2 + 1 for n particles per
+/// axis), so that an air cell's centre reaches the top particle layer of the
+/// liquid cell below, and at least 2 (n = 1: the top particles lie a whole
+/// spacing below).
+inline double distance_kernel_radius(const FlipParams& p) {
+  return p.distance_radius > 0 ? p.distance_radius : std::max(2.0, 0.5 * p.particles_per_axis + 1);
+}
 
 /// The r (units of d0) that puts the free surface of a seeded lattice,
 /// n = particles_per_axis per cell and axis, on the face of its top cells
@@ -30,9 +40,32 @@ struct FlipParams {
 /// n = 2, R = 2: 0.5 d0. (The paper's nearest-particle distance with r = d0
 /// put the surface 0.17 dx high.)
 double calibrated_radius(int n, double R);
+/// The same for the nearest particle alone (the fallback where no particle
+/// lies within R): the air cell's centre lies dx/2 over the face, its
+/// nearest particle dx/(2n) under it and, for even n, dx/(2n) aside along
+/// both horizontal axes. n = 2: 0.658 d0.
+inline double nearest_radius(int n) {
+  const double v = 0.5 + 0.5 / n, h = n % 2 == 0 ? 0.5 / n : 0.0;
+  return (std::sqrt(v * v + 2 * h * h) - 0.5) * n;
+}
+/// r in units of d0 of the nearest-particle fallback: particle_radius, or
+/// the calibrated one when it is 0.
+inline double nearest_liquid_radius(const FlipParams& p) {
+  return p.particle_radius > 0 ? p.particle_radius : nearest_radius(p.particles_per_axis);
+}
 /// r in units of d0: particle_radius, or the calibrated one when it is 0.
 inline double liquid_radius(const FlipParams& p) {
-  return p.particle_radius > 0 ? p.particle_radius : calibrated_radius(p.particles_per_axis, p.distance_radius);
+  return p.particle_radius > 0 ? p.particle_radius : calibrated_radius(p.particles_per_axis, distance_kernel_radius(p));
+}
+
+/// The radii (m) of the free-surface distance (liquid_distance).
+struct DistanceRadii {
+  double r = 0;          ///< r of the averaged distance
+  double R = 0;          ///< its kernel radius
+  double r_nearest = 0;  ///< r of the nearest-particle fallback
+};
+inline DistanceRadii distance_radii(const FlipParams& p, double d0) {
+  return {liquid_radius(p) * d0, distance_kernel_radius(p) * d0, nearest_liquid_radius(p) * d0};
 }
 
 /// Reads [flip] (absent: the defaults). Throws core::InputError.

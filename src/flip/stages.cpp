@@ -17,17 +17,16 @@ using grid::Field;
 using grid::for_each;
 using grid::Stagger;
 
-LiquidStage::LiquidStage(double radius, double kernel_radius, bool write_liquid)
-    : radius_(radius), kernel_radius_(kernel_radius), write_liquid_(write_liquid) {}
+LiquidStage::LiquidStage(const DistanceRadii& radii, bool write_liquid) : radii_(radii), write_liquid_(write_liquid) {}
 
 void LiquidStage::run(FluidState& s) {
   particles::Particles halo;
   {
     Phase ph(halo_);
-    halo = s.dec.gather_halo_particles(s.particles, std::max(s.constants.grid.dx, kernel_radius_));
+    halo = s.dec.gather_halo_particles(s.particles, std::max(s.constants.grid.dx, radii_.R));
   }
   Phase ph(liquid_);
-  liquid_distance(s.particles, halo, radius_, kernel_radius_, s.dec, s.phi);
+  liquid_distance(s.particles, halo, radii_, s.dec, s.phi);
   if (s.solids.has_solids()) extend_into_solids(s);
 }
 

@@ -20,16 +20,16 @@ using stage::FluidState;
 /// asked (output.grid).
 class LiquidStage : public stage::Stage {
  public:
-  /// radius: r (m); kernel_radius: R of the distance's averaging (m);
-  /// write_liquid: the 0/1 liquid cells go into the frames.
-  LiquidStage(double radius, double kernel_radius, bool write_liquid);
+  /// radii: of the free-surface distance (m); write_liquid: the 0/1 liquid
+  /// cells go into the frames.
+  LiquidStage(const DistanceRadii& radii, bool write_liquid);
   std::string name() const override { return "liquid"; }
   std::string describe() const override { return "halo particles, liquid distance"; }
   void run(FluidState& s) override;
   std::vector<stage::GridOutput> grid_outputs(const FluidState& s) const override;
 
  private:
-  double radius_, kernel_radius_;
+  DistanceRadii radii_;
   bool write_liquid_;
   /// Solid-centred cells across an open face from liquid are liquid.
   static void extend_into_solids(FluidState& s);

@@ -105,15 +105,19 @@ void VolumeStage::error(const stage::FluidState& s, const grid::Field& rho, grid
     const double err = rho(i, j, k) - 1;
     e(i, j, k) = interior ? err : std::max(err, 0.0);
   });
-  // Smoothed by [1 2 1]/4 along each axis (walls mirror, air is 0): the
-  // trilinear deposit of a jittered lattice reads +-5% per cell (jitter
-  // 0.1 d0) where the liquid is at rest density, a dipole from cell to cell
-  // that the filter cancels (to 1.2%); a drift of the liquid, which spans
-  // cells, passes. Corrected unsmoothed, that noise moved the surface of a
-  // still tank at 5e-3 m/s.
+}
+
+double VolumeStage::smoothed_max(const stage::FluidState& s, grid::Field& e) const {
+  // [1 2 1]/4 along each axis (walls mirror, air counts 0): the trilinear
+  // deposit of a jittered lattice reads +-5% per cell (jitter 0.1 d0) where
+  // the liquid is at rest density, a dipole from cell to cell that the
+  // filter cancels (to 1.2%); a drift of the liquid, which spans cells,
+  // passes. Triggered on the raw error, the correction moved the surface of
+  // a still tank at 5e-3 m/s.
+  const Index3& n = s.constants.grid.cells;
   s.dec.fill_halo(e);
-  grid::Field raw = e;
   static constexpr double w[3] = {0.25, 0.5, 0.25};
+  double worst = 0;
   for_each(s.dec.owned(Stagger::Cell), [&](int i, int j, int k) {
     if (s.phi(i, j, k) >= 0) return;
     double sum = 0;
@@ -122,10 +126,11 @@ void VolumeStage::error(const stage::FluidState& s, const grid::Field& rho, grid
         for (int a = -1; a <= 1; ++a) {
           Index3 q{i + a, j + b, k + c};
           for (int ax = 0; ax < 3; ++ax) q[ax] = std::clamp(q[ax], 0, n[ax] - 1);
-          sum += w[a + 1] * w[b + 1] * w[c + 1] * raw(q[0], q[1], q[2]);
+          sum += w[a + 1] * w[b + 1] * w[c + 1] * e(q[0], q[1], q[2]);
         }
-    e(i, j, k) = sum;
+    worst = std::max(worst, std::abs(sum));
   });
+  return s.dec.max(worst);
 }
 
 void VolumeStage::run(stage::FluidState& s) {
@@ -136,8 +141,7 @@ void VolumeStage::run(stage::FluidState& s) {
     Phase ph(density_event_);
     density(s, rho);
     error(s, rho, e);
-    for_each(s.dec.owned(Stagger::Cell), [&](int i, int j, int k) { worst = std::max(worst, std::abs(e(i, j, k))); });
-    worst = s.dec.max(worst);
+    worst = smoothed_max(s, e);
   }
   last_max_ = worst;
   if (worst <= prm_.tolerance) return;

@@ -25,7 +25,7 @@ struct VolumeParams : stage::StageParams {
   /// "velocity": add -grad psi / dt to the grid velocity instead (a volume
   /// source in the projection, as FLIP codes often do), for comparison.
   std::string mode = "positions";
-  double tolerance = 0.005;  ///< no solve while every cell's density error is below this
+  double tolerance = 0.015;  ///< no solve while every cell's smoothed density error is below this (docs/volume.md)
   double max_shift = 0.25;   ///< largest displacement of a particle per correction, in cells
   int every = 2;             ///< substeps between corrections (1, 2 and 4 keep the same volume: docs/volume.md)
 };
@@ -33,7 +33,7 @@ VolumeParams parse_volume(const config::Table* table);
 
 /// Stage `volume` (core, after the projection): gfVolumeDensity (the
 /// density deposit), gfVolumeBuild, gfVolumeSolve (KSP prefix volume_),
-/// gfVolumeShift. Columns volume_density_error (the largest error before the
+/// gfVolumeShift. Columns volume_density_error (the largest smoothed error before the
 /// correction in the frame's last substep) and volume_solves (in the frame).
 class VolumeStage : public stage::Stage {
  public:
@@ -52,10 +52,13 @@ class VolumeStage : public stage::Stage {
   /// The error the correction removes: rho - 1 in liquid cells whose six
   /// neighbours are liquid or solid (an interior void pulls particles in),
   /// max(rho - 1, 0) in liquid cells next to air (the surface is sparse by
-  /// nature), 0 elsewhere; then smoothed by [1 2 1]/4 along each axis over
-  /// the liquid cells (the seeding's jitter noise cancels). Collective (the
-  /// halo of e).
+  /// nature), 0 elsewhere. Not collective.
   void error(const stage::FluidState& s, const grid::Field& rho, grid::Field& e) const;
+  /// The largest |e| smoothed by [1 2 1]/4 along each axis over the liquid
+  /// cells, which decides whether to correct (the seeding's jitter noise
+  /// cancels in it; the correction then removes e itself). Fills e's halo.
+  /// Collective.
+  double smoothed_max(const stage::FluidState& s, grid::Field& e) const;
 
  private:
   VolumeParams prm_;

@@ -138,8 +138,7 @@ std::vector<Entry> standard_entries() {
   v.push_back(thin_sheets());
   v.push_back(ghost_mass());
   v.push_back(core_stage("liquid", [](const scene::Scene& s, stage::FluidState&) {
-    return std::make_unique<flip::LiquidStage>(flip::liquid_radius(s.flip) * s.constants.d0,
-                                               s.flip.distance_radius * s.constants.d0, s.output.liquid);
+    return std::make_unique<flip::LiquidStage>(flip::distance_radii(s.flip, s.constants.d0), s.output.liquid);
   }));
   v.push_back(core_stage(
       "p2g",

@@ -71,6 +71,11 @@ void Simulation::seed() {
   const core::Index3& n = scene_.grid.cells;
   const core::Box3i own = state_.dec.owned(grid::Stagger::Cell);
   particles::Particles& p = state_.particles;
+  // The axis gravity mostly acts along (-1: none).
+  const Vec3& g = scene_.constants.gravity;
+  int gravity_axis = -1;
+  for (int a = 0; a < 3; ++a)
+    if (std::abs(g[a]) > 0 && (gravity_axis < 0 || std::abs(g[a]) > std::abs(g[gravity_axis]))) gravity_axis = a;
   // Two passes (count, then fill) so the arrays are allocated exactly once:
   // growth by doubling would leave up to half of them unused.
   for (int pass = 0; pass < 2; ++pass) {
@@ -87,15 +92,19 @@ void Simulation::seed() {
             for (int ax = 0; ax < 3; ++ax) x0[ax] = idx[ax] * dx + (sub[ax] + 0.5) * d0;
             x = x0;
             for (int ax = 0; ax < 3; ++ax) {
-              // No jitter across the fluid region's boundary: a particle
-              // of the outer lattice layer along an axis keeps its lattice
-              // coordinate on it, so a seeded free surface is flat. Jitter
-              // there roughens the surface by up to the jitter, and a still
-              // tank then moves at 3.5e-2 m/s as the roughness relaxes
-              // (24^3, jitter 0.1 d0; tests/scripts/hydrostatic.py).
+              // No jitter along gravity across the fluid region's boundary:
+              // a particle of the outer lattice layer there keeps its
+              // lattice coordinate, so a seeded surface normal to gravity is
+              // flat. Jitter there roughens it by up to the jitter, and a
+              // still tank then moved at 3.5e-2 m/s as the roughness relaxed
+              // (24^3, jitter 0.1 d0; tests/scripts/hydrostatic.py). Along
+              // the other axes (a dam's front, the walls) the jitter stays:
+              // lattice-flat layers there took the 40^3 dam break's surface
+              // volume in the splash at 0.6 s from -4.1% to -6.2%.
               Vec3 e{}, u;
               e[ax] = d0;
-              if (!in_fluid(scene_.fluid, x0 + e, u) || !in_fluid(scene_.fluid, x0 - e, u)) continue;
+              if (ax == gravity_axis && (!in_fluid(scene_.fluid, x0 + e, u) || !in_fluid(scene_.fluid, x0 - e, u)))
+                continue;
               x[ax] += scene_.flip.jitter * (2 * uniform(scene_.flip.seed, id, ax) - 1) * d0;
             }
             if (!in_fluid(scene_.fluid, x, v) || state_.solids.distance(x) <= 0) continue;

@@ -311,19 +311,22 @@ double surface_height_error(int cells, int n, double top) {
 TEST(FreeSurface, SurfaceBetweenFacesConvergesAtFirstOrder) {
   // A still tank whose seeded surface lies between two faces, a quarter,
   // half and three quarters of a cell above one (4 particles per axis: the
-  // top cell holds 1 to 3 of its 4 layers). The distance places the surface
-  // within a fraction of a cell of where the particles end, the same
-  // fraction at 16^3 and 32^3: first order in dx (the two tanks are the
-  // same in units of dx, so this checks that the error depends on nothing
-  // else). Bound: a quarter cell, the distance's resolution (theta is
-  // clamped below at 0.01: a surface closer than that to a liquid centre
-  // is placed on it).
+  // top cell holds 1 to 3 of its 4 layers), and on the face (4 of 4). The
+  // error is the same fraction of dx at 16^3 and 32^3: first order in dx
+  // (the two tanks are the same in units of dx, so this checks that the
+  // error depends on nothing else). Bound: a cell holding a particle is
+  // liquid and the ghost fluid puts the surface between its centre and the
+  // air cell's (theta >= theta_min = 0.01), so a surface below the centre
+  // is placed there: an error of (1/2 - q/4) dx + 0.01 dx for q <= 2; above
+  // the centre the distance must place it, within 0.02 dx (measured: the
+  // figure lines; without the nearest-particle fallback q = 3 read -0.24 dx).
   PetscOptionsSetValue(nullptr, "-pressure_ksp_rtol", "1e-12");
-  for (const int q : {1, 2, 3}) {
+  for (const int q : {1, 2, 3, 4}) {
     const double e16 = surface_height_error(16, 4, 0.5 + q / 64.0), e32 = surface_height_error(32, 4, 0.5 + q / 128.0);
     std::printf("figure: surface %d/4 cell above a face: height error %+.4f dx at 16^3, %+.4f dx at 32^3\n", q, e16,
                 e32);
-    EXPECT_LT(std::abs(e16), 0.25) << q;
+    const double representable = std::max(0.0, 0.5 - q / 4.0) + 0.01;
+    EXPECT_LT(std::abs(e16 - representable), 0.02) << q;
     // The same in units of dx: rtol 1e-12 leaves q within 1e-9 g dt dx.
     EXPECT_NEAR(e16, e32, 1e-6) << q;
   }

@@ -35,9 +35,7 @@ struct Tank {
           if ((!skip || !skip(i, j, k)) && dec.owns(x)) state.particles.push_back(x, {}, scene.constants.m0(), id);
         }
   }
-  void liquid() { flip::LiquidStage(flip::liquid_radius(scene.flip) * scene.constants.d0,
-                      scene.flip.distance_radius * scene.constants.d0, false)
-        .run(state); }
+  void liquid() { flip::LiquidStage(flip::distance_radii(scene.flip, scene.constants.d0), false).run(state); }
   /// Largest |rho - 1| over the cells the error counts (its own definition), all ranks.
   double worst(const VolumeStage& v) {
     Field rho = dec.make_field(Stagger::Cell, 0.0), e = dec.make_field(Stagger::Cell, 0.0);
