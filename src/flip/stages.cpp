@@ -90,10 +90,29 @@ void ToGridStage::run(FluidState& s) {
     Phase ph(p2g_);
     // Eq. 10 with the transfer mass; u_old holds the summed weights meanwhile.
     transfer::particles_to_grid(s.particles, s.transfer_masses(), kernel_, s.dec, s.u, s.u_old);
+    if (!s.face_density.empty()) face_density(s);
   }
   Phase ph(extrapolate_);
   transfer::extrapolate(s.u, layers_, s.dec);
   for (int a = 0; a < 3; ++a) std::copy(s.u[a].data(), s.u[a].data() + s.u[a].size(), s.u_old[a].data());
+}
+
+void ToGridStage::face_density(FluidState& s) const {
+  // Eq. 11 with m_G over Eq. 11 with the stored mass, both with P2G's kernel
+  // in place of W_smooth: rho_G / rho at each face. The ratio, not
+  // sum m_G W / (rho0 dx^3), because near the free surface the deposit
+  // falls with the number of particles the kernel reaches, and 1 / rho would
+  // grow there without bound; the ratio is 1 wherever m_G = m. Clamped to
+  // [1/4, 4]: m_G ranges over 0.5 to 2 m0 in the dam break (ghost-mass.md).
+  grid::MacField u = s.dec.make_mac(), stored = s.dec.make_mac();
+  transfer::particles_to_grid(s.particles, s.particles.mass, kernel_, s.dec, u, stored);
+  for (int a = 0; a < 3; ++a) {
+    const double* ghost = s.u_old[a].data();  // the summed m_G weights (Eq. 10's denominator)
+    const double* plain = stored[a].data();
+    double* rho = s.face_density[a].data();
+    for (size_t n = 0; n < s.face_density[a].size(); ++n)
+      rho[n] = plain[n] > 0 ? std::clamp(ghost[n] / plain[n], 0.25, 4.0) : 1.0;
+  }
 }
 
 void ForcesStage::run(FluidState& s) {

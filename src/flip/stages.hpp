@@ -52,6 +52,8 @@ class ToGridStage : public stage::Stage {
   void run(FluidState& s) override;
 
  private:
+  /// s.face_density from the summed weights of this P2G (in u_old).
+  void face_density(FluidState& s) const;
   transfer::P2GKernel kernel_;
   double alpha5_;
   int layers_;

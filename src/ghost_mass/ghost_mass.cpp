@@ -13,6 +13,15 @@ namespace ghostflip::ghost_mass {
 using core::Vec3;
 using particles::NeighbourGrid;
 
+GhostMassParams parse_ghost_mass(const config::Table* t) {
+  GhostMassParams q;
+  if (!t) return q;
+  q.pressure = t->boolean("pressure", q.pressure,
+                          "the ghost density reaches the pressure (Eq. 11): the projection weighs each face by rho0 / "
+                          "rho_G (docs/ghost-mass.md)");
+  return q;
+}
+
 namespace {
 
 /// Eq. 15 at one particle (xa, ya, za) over the n points X, Y, Z (itself

@@ -16,6 +16,14 @@ namespace ghostflip::ghost_mass {
 using decomposition::Decomposition;
 using particles::Particles;
 
+/// [ghost_mass]: its parameters.
+struct GhostMassParams : stage::StageParams {
+  /// Eq. 11's ghost density reaches the pressure: the projection divides by
+  /// rho_G / rho per face (stage::FluidState::face_density).
+  bool pressure = false;
+};
+GhostMassParams parse_ghost_mass(const config::Table* table);
+
 /// Global figures of m_G (stats.csv).
 struct GhostReport {
   double sum = 0, min = 0, max = 0;

@@ -190,9 +190,10 @@ grid::BasicField<char> PressureSolver::mark_unknowns(const Field& phi, const Fac
   return unknown;
 }
 
-void PressureSolver::assemble(System& sys, const Field& phi, const FaceWeights& w, const Field& q,
-                              const Rhs& rhs) const {
-  // A q = b with A_ii = sum_f w_f (+ w_f/theta to air), A_ij = -w_f; b from rhs.
+void PressureSolver::assemble(System& sys, const Field& phi, const FaceWeights& w, const Field& q, const Rhs& rhs,
+                              const MacField* density) const {
+  // A q = b with A_ii = sum_f c_f (+ c_f/theta to air), A_ij = -c_f, c_f =
+  // w_f (rho0 / rho_f with a density); b from rhs.
   const Box3i own = dec_.owned(Stagger::Cell);
   const Index3& n = dec_.geometry().cells;
   const double dx = dec_.geometry().dx;
@@ -234,8 +235,9 @@ void PressureSolver::assemble(System& sys, const Field& phi, const FaceWeights& 
     double diag = 0;
     if (is_unknown({i, j, k})) {
       for_faces(i, j, k, [&](int a, const Index3& f, const Index3& nb, double) {
-        const double wf = w(a, f[0], f[1], f[2]);
+        double wf = w(a, f[0], f[1], f[2]);
         if (wf <= 0 || !in_domain(nb)) return;
+        if (density) wf /= (*density)[a](f[0], f[1], f[2]);
         if (is_unknown(nb)) {
           diag += wf;
           cols[nc] = static_cast<PetscInt>(sys.index(nb[0], nb[1], nb[2]));
@@ -308,7 +310,7 @@ void PressureSolver::solve_system(System& sys, ProjectionStats& st) {
 }
 
 void PressureSolver::apply_gradient(MacField& u, const Field& phi, const FaceWeights& w, const Field& q,
-                                    const MacField* u_solid) const {
+                                    const MacField* u_solid, const MacField* density) const {
   // u -= grad q on every open face next to a liquid cell; a face between
   // liquid and air uses the ghost-fluid pressure q_air = q_liq (theta-1)/theta.
   const double dx = dec_.geometry().dx;
@@ -341,13 +343,13 @@ void PressureSolver::apply_gradient(MacField& u, const Field& phi, const FaceWei
         const double th = theta(phl, dx, theta_min_);
         ql = qh * (th - 1) / th;
       }
-      ua(i, j, k) -= (qh - ql) / dx;
+      ua(i, j, k) -= (qh - ql) / (dx * (density ? (*density)[a](i, j, k) : 1.0));
     });
   }
 }
 
 ProjectionStats PressureSolver::project(MacField& u, const Field& phi, const FaceWeights& w, Field& q,
-                                        const MacField* u_solid) {
+                                        const MacField* u_solid, const MacField* density) {
   // b_i = -dx * sum_f (w_f u_f + (1 - w_f) u_solid,f) . n_out (static solids: u_solid = 0).
   const double dx = dec_.geometry().dx;
   const ProjectionStats st = solve_cells(phi, w, q, [&](int i, int j, int k) {
@@ -360,8 +362,8 @@ ProjectionStats PressureSolver::project(MacField& u, const Field& phi, const Fac
       div += sign * face_flux(wf, wf > 0 ? u[a](f[0], f[1], f[2]) : 0.0, us);
     });
     return -dx * div;
-  });
-  if (st.unknowns > 0) apply_gradient(u, phi, w, q, u_solid);
+  }, density);
+  if (st.unknowns > 0) apply_gradient(u, phi, w, q, u_solid, density);
   return st;
 }
 
@@ -375,7 +377,8 @@ void PressureSolver::gradient(const Field& psi, const Field& phi, const FaceWeig
   apply_gradient(out, phi, w, psi, nullptr);
 }
 
-ProjectionStats PressureSolver::solve_cells(const Field& phi, const FaceWeights& w, Field& q, const Rhs& rhs) {
+ProjectionStats PressureSolver::solve_cells(const Field& phi, const FaceWeights& w, Field& q, const Rhs& rhs,
+                                            const MacField* density) {
   const Box3i own = dec_.owned(Stagger::Cell);
   ProjectionStats st;
   System sys;
@@ -399,7 +402,7 @@ ProjectionStats PressureSolver::solve_cells(const Field& phi, const FaceWeights&
       if (full_box_ || sys.unknown(i, j, k)) sys.index(i, j, k) = static_cast<double>(next++);
     });
     dec_.fill_halo(sys.index);
-    assemble(sys, phi, w, q, rhs);
+    assemble(sys, phi, w, q, rhs, density);
     st.singular = dec_.sum(sys.surface_faces) == 0;
   }
   solve_system(sys, st);

@@ -51,9 +51,12 @@ class PressureSolver {
   /// u_solid (moving solids): the solid's velocity component on each face,
   /// the flux through a face's closed part (u . n = u_solid . n) and the
   /// velocity of closed faces; null for static solids.
+  /// density: rho / rho0 on each face (Eq. 11 with the ghost mass); the
+  /// operator becomes div (rho0 / rho) grad and the update u -= (rho0 /
+  /// rho) grad q; null: the constant density.
   /// Throws core::SolverDiverged. Collective.
   ProjectionStats project(MacField& u, const Field& phi, const FaceWeights& weights, Field& q,
-                          const MacField* u_solid = nullptr);
+                          const MacField* u_solid = nullptr, const MacField* density = nullptr);
 
   /// Solves the same system for another right-hand side: A psi = dx^2 rhs
   /// over the liquid cells (A ~ -dx^2 div grad: psi = 0 at the free surface
@@ -77,12 +80,14 @@ class PressureSolver {
   /// b_i of an unknown cell (i, j, k).
   using Rhs = std::function<double(int, int, int)>;
   /// Numbers the rows, assembles A q = b, solves and writes q (air 0, halos filled).
-  ProjectionStats solve_cells(const Field& phi, const FaceWeights& w, Field& q, const Rhs& rhs);
+  ProjectionStats solve_cells(const Field& phi, const FaceWeights& w, Field& q, const Rhs& rhs,
+                              const MacField* density = nullptr);
   grid::BasicField<char> mark_unknowns(const Field& phi, const FaceWeights& w) const;
-  void assemble(System& sys, const Field& phi, const FaceWeights& w, const Field& q, const Rhs& rhs) const;
+  void assemble(System& sys, const Field& phi, const FaceWeights& w, const Field& q, const Rhs& rhs,
+                const MacField* density) const;
   void solve_system(System& sys, ProjectionStats& st);
-  void apply_gradient(MacField& u, const Field& phi, const FaceWeights& w, const Field& q,
-                      const MacField* u_solid) const;
+  void apply_gradient(MacField& u, const Field& phi, const FaceWeights& w, const Field& q, const MacField* u_solid,
+                      const MacField* density = nullptr) const;
 
   const Decomposition& dec_;
   std::string prefix_;

@@ -15,7 +15,8 @@ ProjectionStage::ProjectionStage(const Decomposition& dec, int layers, bool writ
 
 void ProjectionStage::run(stage::FluidState& s) {
   try {
-    last_ = solver_.project(s.u, s.phi, s.weights, s.q, solid_velocity(s));
+    last_ = solver_.project(s.u, s.phi, s.weights, s.q, solid_velocity(s),
+                            s.face_density.empty() ? nullptr : &s.face_density);
   } catch (const core::SolverDiverged& e) {
     throw core::SolverDiverged(
         "step " + std::to_string(s.steps + 1) + " (t = " + std::to_string(s.time + s.dt) + " s): " + e.what(),

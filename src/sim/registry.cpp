@@ -78,14 +78,21 @@ Entry thin_sheets() {
 
 Entry ghost_mass() {
   Entry e;
-  e.spec = {"ghost_mass",    true,   "ghost density and ghost mass (paper section 3.2, Eq. 15-19)", "",
-            {"thin_sheets"}, nullptr};
+  e.spec = {"ghost_mass",
+            true,
+            "ghost density and ghost mass (paper section 3.2, Eq. 15-19)",
+            "ghost_mass",
+            {"thin_sheets"},
+            [](const config::Table* t, const scene::ParseContext&) -> std::shared_ptr<const stage::StageParams> {
+              return std::make_shared<ghost_mass::GhostMassParams>(ghost_mass::parse_ghost_mass(t));
+            }};
   e.halo = [](const scene::Scene& s) {
     return ghost_mass::GhostMass::halo_cells(s.flip.sharp_radius * s.constants.d0, s.grid.dx);
   };
   e.make = [](const scene::Scene& s, stage::FluidState& st) {
     auto g = std::make_unique<ghost_mass::GhostMass>(s.flip.sharp_radius * s.constants.d0, st.dec, st.particles);
     st.transfer_mass = g->attribute();  // P2G and the sheet stage's density weigh by m_G
+    if (s.params<ghost_mass::GhostMassParams>("ghost_mass").pressure) st.face_density = st.dec.make_mac(1.0);
     return g;
   };
   return e;

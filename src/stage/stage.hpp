@@ -61,6 +61,9 @@ struct FluidState {
   grid::MacField u;             ///< face velocities of the substep
   grid::MacField u_old;         ///< u after P2G and extrapolation: FLIP's reference
   grid::MacField u_solid;       ///< solid velocity per face (effect moving_solids; else empty)
+  /// rho / rho0 per face for the projection (Eq. 11 with the ghost mass,
+  /// ghost_mass.pressure); empty: the constant density.
+  grid::MacField face_density;
   grid::Field phi;              ///< liquid cells (< 0) and the air cells' interface distance
   grid::Field q;                ///< scaled pressure p dt / rho of the last projection
   double time = 0;              ///< start of the current substep (s)
