@@ -332,3 +332,35 @@ TEST(FreeSurface, SurfaceBetweenFacesConvergesAtFirstOrder) {
   }
   PetscOptionsClearValue(nullptr, "-pressure_ksp_rtol");
 }
+
+TEST(FreeSurface, GhostDensityScalesTheHydrostaticPressure) {
+  // Eq. 11's ghost density in the projection (ghost_mass.pressure): with
+  // the transfer mass twice the stored mass at every particle, P2G's face
+  // density rho_G / rho is 2 wherever a particle reaches, the operator is
+  // div (1/2) grad and the update u -= (1/2) grad q, so the still tank's q
+  // doubles: 2 g dt (h - y). Dropping the density from the operator or from
+  // the update breaks it (gravity is then not cancelled).
+  PetscOptionsSetValue(nullptr, "-pressure_ksp_rtol", "1e-12");
+  const Scene s = test::scene_from_text(test::box_scene_text("tank", 16, "[1.0, 0.5, 1.0]", "effects = []"),
+                                        {"flip.jitter=0"});
+  Decomposition dec(s.grid, Registry::standard().halo(s));
+  Simulation sim(s, dec);
+  FluidState& st = sim.state();
+  st.transfer_mass = st.particles.add("double_mass", particles::Output::Hidden);
+  for (size_t n = 0; n < st.particles.size(); ++n) st.particles[st.transfer_mass][n] = 2 * st.particles.mass[n];
+  st.face_density = dec.make_mac(1.0);
+  const double dt = 1e-3, g = 9.81, dx = 1.0 / 16, h = 0.5;
+  sim.step(dt);
+  double worst = 0, speed = 0;
+  for_each(dec.owned(Stagger::Cell), [&](int i, int j, int k) {
+    if (st.phi(i, j, k) >= 0) return;
+    const double y = (j + 0.5) * dx;
+    worst = std::max(worst, std::abs(st.q(i, j, k) - 2 * g * dt * (h - y)));
+  });
+  for (const Vec3& v : st.particles.velocity) speed = std::max(speed, norm(v));
+  // rtol 1e-12: q within 1e-9 g dt dx (twice the constant-density bound's q).
+  EXPECT_LT(dec.max(worst), 2e-9 * g * dt * dx);
+  // Gravity cancelled: the particles stay at rest to the solver's tolerance.
+  EXPECT_LT(dec.max(speed), 1e-9 * g * dt);
+  PetscOptionsClearValue(nullptr, "-pressure_ksp_rtol");
+}
