@@ -352,17 +352,20 @@ ProjectionStats PressureSolver::project(MacField& u, const Field& phi, const Fac
                                         const MacField* u_solid, const MacField* density) {
   // b_i = -dx * sum_f (w_f u_f + (1 - w_f) u_solid,f) . n_out (static solids: u_solid = 0).
   const double dx = dec_.geometry().dx;
-  const ProjectionStats st = solve_cells(phi, w, q, [&](int i, int j, int k) {
-    double div = 0;
-    for_faces(i, j, k, [&](int a, const Index3& f, const Index3&, double sign) {
-      // The flux through the face (face_flux); a closed face (wf = 0) has
-      // no fluid velocity to read.
-      const double wf = w(a, f[0], f[1], f[2]);
-      const double us = u_solid ? (*u_solid)[a](f[0], f[1], f[2]) : 0.0;
-      div += sign * face_flux(wf, wf > 0 ? u[a](f[0], f[1], f[2]) : 0.0, us);
-    });
-    return -dx * div;
-  }, density);
+  const ProjectionStats st = solve_cells(
+      phi, w, q,
+      [&](int i, int j, int k) {
+        double div = 0;
+        for_faces(i, j, k, [&](int a, const Index3& f, const Index3&, double sign) {
+          // The flux through the face (face_flux); a closed face (wf = 0) has
+          // no fluid velocity to read.
+          const double wf = w(a, f[0], f[1], f[2]);
+          const double us = u_solid ? (*u_solid)[a](f[0], f[1], f[2]) : 0.0;
+          div += sign * face_flux(wf, wf > 0 ? u[a](f[0], f[1], f[2]) : 0.0, us);
+        });
+        return -dx * div;
+      },
+      density);
   if (st.unknowns > 0) apply_gradient(u, phi, w, q, u_solid, density);
   return st;
 }

@@ -64,12 +64,12 @@ struct FluidState {
   /// rho / rho0 per face for the projection (Eq. 11 with the ghost mass,
   /// ghost_mass.pressure); empty: the constant density.
   grid::MacField face_density;
-  grid::Field phi;              ///< liquid cells (< 0) and the air cells' interface distance
-  grid::Field q;                ///< scaled pressure p dt / rho of the last projection
-  double time = 0;              ///< start of the current substep (s)
-  double dt = 0;                ///< the current substep (s)
-  bool output_follows = true;   ///< a frame is written after this substep
-  long long steps = 0;          ///< substeps completed
+  grid::Field phi;             ///< liquid cells (< 0) and the air cells' interface distance
+  grid::Field q;               ///< scaled pressure p dt / rho of the last projection
+  double time = 0;             ///< start of the current substep (s)
+  double dt = 0;               ///< the current substep (s)
+  bool output_follows = true;  ///< a frame is written after this substep
+  long long steps = 0;         ///< substeps completed
 };
 
 /// One stats.csv column of a stage, and how the progress line shows it.

@@ -341,8 +341,8 @@ TEST(FreeSurface, GhostDensityScalesTheHydrostaticPressure) {
   // doubles: 2 g dt (h - y). Dropping the density from the operator or from
   // the update breaks it (gravity is then not cancelled).
   PetscOptionsSetValue(nullptr, "-pressure_ksp_rtol", "1e-12");
-  const Scene s = test::scene_from_text(test::box_scene_text("tank", 16, "[1.0, 0.5, 1.0]", "effects = []"),
-                                        {"flip.jitter=0"});
+  const Scene s =
+      test::scene_from_text(test::box_scene_text("tank", 16, "[1.0, 0.5, 1.0]", "effects = []"), {"flip.jitter=0"});
   Decomposition dec(s.grid, Registry::standard().halo(s));
   Simulation sim(s, dec);
   FluidState& st = sim.state();
