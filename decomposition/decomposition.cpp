@@ -12,6 +12,17 @@
 
 namespace ghostflip::decomposition {
 
+void Decomposition::check_indices(const GridGeometry& geometry) {
+  const Index3& n = geometry.cells;
+  // PETSc's indices: the face grids have (n + 1) n n points.
+  const double points = double(n[0] + 1) * (n[1] + 1) * (n[2] + 1);
+  if (sizeof(PetscInt) < 8 && points > 2147483647.0)
+    throw core::InputError("key 'domain.cells': " + std::to_string(n[0]) + "x" + std::to_string(n[1]) + "x" +
+                           std::to_string(n[2]) + " needs " + std::to_string(static_cast<long long>(points)) +
+                           " grid indices, more than this PETSc's 32-bit indices hold (2^31 - 1); use at most "
+                           "1289^3 cells or a PETSc built with --with-64-bit-indices");
+}
+
 Decomposition::Decomposition(const GridGeometry& geometry, int halo, Scope scope)
     : native_(std::make_unique<Native>()), halo_(halo), geometry_(geometry) {
   const MPI_Comm comm = native_->comm = scope == Scope::World ? PETSC_COMM_WORLD : PETSC_COMM_SELF;
@@ -20,11 +31,56 @@ Decomposition::Decomposition(const GridGeometry& geometry, int halo, Scope scope
   auto& dms = native_->dm;
   const Index3& n = geometry.cells;
   if (halo < 1) throw std::invalid_argument("halo width must be at least 1");
+  check_indices(geometry);
 
   DM cell = nullptr;
-  GF_PETSC(DMDACreate3d(comm, DM_BOUNDARY_NONE, DM_BOUNDARY_NONE, DM_BOUNDARY_NONE, DMDA_STENCIL_BOX, n[0], n[1], n[2],
-                        PETSC_DECIDE, PETSC_DECIDE, PETSC_DECIDE, 1, halo, nullptr, nullptr, nullptr, &cell));
-  GF_PETSC(DMSetUp(cell));
+  {
+    // PETSc refuses a split whose pieces are thinner than the stencil, but
+    // only on the ranks with such a piece, which then leave the others
+    // waiting in DMSetUp. So its split is taken from a probe of width 1
+    // (which fails, if at all, on every rank alike: more ranks than cells),
+    // checked here against the halo on every rank, and then built.
+    DM probe = nullptr;
+    GF_PETSC(PetscPushErrorHandler(PetscReturnErrorHandler, nullptr));
+    PetscErrorCode ierr =
+        DMDACreate3d(comm, DM_BOUNDARY_NONE, DM_BOUNDARY_NONE, DM_BOUNDARY_NONE, DMDA_STENCIL_BOX, n[0], n[1], n[2],
+                     PETSC_DECIDE, PETSC_DECIDE, PETSC_DECIDE, 1, 1, nullptr, nullptr, nullptr, &probe);
+    if (!ierr) ierr = DMSetUp(probe);
+    GF_PETSC(PetscPopErrorHandler());
+    const std::string grid = std::to_string(n[0]) + "x" + std::to_string(n[1]) + "x" + std::to_string(n[2]);
+    std::string per_axis;
+    for (int a = 0; a < 3; ++a) per_axis += (a ? " x " : "") + std::to_string(std::max(1, n[a] / halo));
+    const std::string advice = "; use fewer ranks or more cells (pieces of at least " + std::to_string(halo) +
+                               " cells allow at most " + per_axis + " ranks along the axes)";
+    if (ierr) {
+      DMDestroy(&probe);
+      throw core::InputError("decomposition: " + std::to_string(size_) + " ranks cannot split the " + grid + " grid" +
+                             advice);
+    }
+    PetscInt pm, pn, pp;
+    GF_PETSC(DMDAGetInfo(probe, nullptr, nullptr, nullptr, nullptr, &pm, &pn, &pp, nullptr, nullptr, nullptr, nullptr,
+                         nullptr, nullptr));
+    const PetscInt* pr[3];
+    GF_PETSC(DMDAGetOwnershipRanges(probe, &pr[0], &pr[1], &pr[2]));
+    const PetscInt procs[3] = {pm, pn, pp};
+    std::array<std::vector<PetscInt>, 3> ranges;
+    for (int a = 0; a < 3; ++a) {
+      ranges[a].assign(pr[a], pr[a] + procs[a]);
+      // Along an axis one rank spans there is no neighbour to exchange with
+      // (the ghosted box stops at the walls), so any width will do.
+      for (const PetscInt w : ranges[a])
+        if (procs[a] > 1 && w < halo) {
+          DMDestroy(&probe);
+          throw core::InputError("decomposition: " + std::to_string(size_) + " ranks split the " + grid +
+                                 " grid into pieces of " + std::to_string(w) + " cells along axis " +
+                                 std::to_string(a) + ", fewer than the halo width " + std::to_string(halo) + advice);
+        }
+    }
+    GF_PETSC(DMDestroy(&probe));
+    GF_PETSC(DMDACreate3d(comm, DM_BOUNDARY_NONE, DM_BOUNDARY_NONE, DM_BOUNDARY_NONE, DMDA_STENCIL_BOX, n[0], n[1],
+                          n[2], pm, pn, pp, 1, halo, ranges[0].data(), ranges[1].data(), ranges[2].data(), &cell));
+    GF_PETSC(DMSetUp(cell));
+  }
   PetscInt m, nn, p;
   GF_PETSC(DMDAGetInfo(cell, nullptr, nullptr, nullptr, nullptr, &m, &nn, &p, nullptr, nullptr, nullptr, nullptr,
                        nullptr, nullptr));

@@ -46,6 +46,9 @@ class Decomposition {
   /// one CFL step of advection). Throws core::InputError when a rank would
   /// own fewer than `halo` cells along an axis that several ranks share.
   Decomposition(const GridGeometry& geometry, int halo, Scope scope = Scope::World);
+  /// Throws core::InputError when the grid needs more indices than this
+  /// PETSc's PetscInt holds (32-bit: (n + 1)^3 > 2^31 - 1). Not collective.
+  static void check_indices(const GridGeometry& geometry);
   ~Decomposition();
   Decomposition(const Decomposition&) = delete;
   Decomposition& operator=(const Decomposition&) = delete;

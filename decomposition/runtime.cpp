@@ -12,6 +12,28 @@ Runtime::Runtime(int& argc, char**& argv) {
   if (PetscInitialize(&argc, &argv, nullptr, nullptr) != 0) throw std::runtime_error("PetscInitialize failed");
   MPI_Comm_rank(PETSC_COMM_WORLD, &rank_);
   MPI_Comm_size(PETSC_COMM_WORLD, &size_);
+  MPI_Comm node;
+  MPI_Comm_split_type(PETSC_COMM_WORLD, MPI_COMM_TYPE_SHARED, rank_, MPI_INFO_NULL, &node);
+  MPI_Comm_size(node, &node_ranks_);
+  MPI_Comm_free(&node);
+  MPI_Allreduce(&node_ranks_, &max_node_ranks_, 1, MPI_INT, MPI_MAX, PETSC_COMM_WORLD);
+}
+
+std::vector<std::string> Runtime::unused_options() {
+  std::vector<std::string> out;
+  PetscInt n = 0;
+  char **names = nullptr, **values = nullptr;
+  if (PetscOptionsLeftGet(nullptr, &n, &names, &values) != 0) return out;
+  for (PetscInt k = 0; k < n; ++k)
+    out.push_back("-" + std::string(names[k]) + (values[k] ? " " + std::string(values[k]) : std::string()));
+  PetscOptionsLeftRestore(nullptr, &n, &names, &values);
+  return out;
+}
+
+double Runtime::max(double v) const {
+  double out = v;
+  MPI_Allreduce(&v, &out, 1, MPI_DOUBLE, MPI_MAX, PETSC_COMM_WORLD);
+  return out;
 }
 
 Runtime::~Runtime() {

@@ -2,6 +2,7 @@
 // The parallel runtime of a process: PETSc (and MPI) initialised for its
 // lifetime, the world rank, and the one way to stop every rank at once.
 #include <string>
+#include <vector>
 
 namespace ghostflip::decomposition {
 
@@ -17,6 +18,14 @@ class Runtime {
 
   int rank() const { return rank_; }
   int size() const { return size_; }
+  /// Ranks on this rank's node (shared memory), and the most on any node.
+  int node_ranks() const { return node_ranks_; }
+  int max_node_ranks() const { return max_node_ranks_; }
+  /// The largest of v over all ranks. Collective.
+  double max(double v) const;
+  /// The PETSc options given that nothing read ("-name value"): typos, as
+  /// PETSc's -options_left reports them. Not collective.
+  static std::vector<std::string> unused_options();
   /// Stops every rank with this status (MPI_Abort): for a failure on one
   /// rank that the others cannot know of.
   [[noreturn]] static void abort(int status);
@@ -25,7 +34,7 @@ class Runtime {
   static bool first_process();
 
  private:
-  int rank_ = 0, size_ = 1;
+  int rank_ = 0, size_ = 1, node_ranks_ = 1, max_node_ranks_ = 1;
 };
 
 }  // namespace ghostflip::decomposition

@@ -47,7 +47,7 @@ ghostflip_module(io SOURCES io/files.cpp io/frame_writer.cpp io/mesh_writer.cpp 
                  DEPS gf_sim ${HDF5_C_LIBRARIES} ${VTK_MODULES})
 target_include_directories(gf_io PRIVATE ${HDF5_INCLUDE_DIRS})
 target_compile_definitions(gf_io PRIVATE ${HDF5_DEFINITIONS})
-ghostflip_module(app SOURCES app/app.cpp DEPS gf_io gf_sim)
+ghostflip_module(app SOURCES app/app.cpp app/memory.cpp DEPS gf_io gf_sim)
 
 add_executable(ghostflip main.cpp)
 target_link_libraries(ghostflip PRIVATE gf_app ghostflip_warnings)

@@ -29,7 +29,7 @@ int main(int argc, char** argv) {
   char** pargv = args.petsc.data();
   decomposition::Runtime runtime(pargc, pargv);
   try {
-    app::run(args, runtime.rank());
+    app::run(args, runtime);
   } catch (const core::InputError& e) {
     if (runtime.rank() == 0) std::cerr << "ghostflip: error: " << e.what() << "\n";
     return 2;

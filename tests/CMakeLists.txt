@@ -36,6 +36,9 @@ set(GF_RUN_ARGS --ghostflip $<TARGET_FILE:ghostflip> --mpiexec ${MPIEXEC_EXECUTA
 add_test(NAME bad_scenes COMMAND ${GF_PY}/bad_scenes.py ${GF_RUN_ARGS})
 set_tests_properties(bad_scenes PROPERTIES LABELS "unit" ENVIRONMENT "${GHOSTFLIP_TEST_ENV}" TIMEOUT 300)
 
+add_test(NAME hard_cases COMMAND ${GF_PY}/hard_cases.py ${GF_RUN_ARGS})
+set_tests_properties(hard_cases PROPERTIES LABELS "regression" PROCESSORS 2 ENVIRONMENT "${GHOSTFLIP_TEST_ENV}" TIMEOUT 900)
+
 add_test(NAME diverged_solve_exit_3 COMMAND ${GF_PY}/diverged.py ${GF_RUN_ARGS})
 set_tests_properties(diverged_solve_exit_3 PROPERTIES LABELS "regression" ENVIRONMENT "${GHOSTFLIP_TEST_ENV}" TIMEOUT 300)
 

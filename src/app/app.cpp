@@ -1,9 +1,12 @@
 #include "src/app/app.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 
+#include "src/app/memory.hpp"
+#include "src/core/error.hpp"
 #include "src/io/output.hpp"
 #include "src/sim/simulation.hpp"
 
@@ -79,9 +82,18 @@ void print_start(const scene::Scene& scene, const decomposition::Decomposition& 
 }
 }  // namespace
 
-void run(const Args& args, int rank) {
+void run(const Args& args, const decomposition::Runtime& runtime) {
+  const int rank = runtime.rank();
   const sim::Registry& registry = sim::Registry::standard();
   const scene::Scene scene = sim::load_scene(args.scene, args.overrides, registry);
+  decomposition::Decomposition::check_indices(scene.grid);
+  {
+    std::string source;
+    const double mine = memory_limit_per_rank(runtime.node_ranks(), source);
+    const double least = -runtime.max(-mine);
+    if (least < mine) source = "the memory of another node";
+    check_memory(scene, runtime.size(), least, source);
+  }
   const decomposition::Decomposition dec(scene.grid, registry.halo(scene));
   sim::Simulation sim(scene, dec, registry);
   const sim::StepStats st = sim.stats();
@@ -92,7 +104,8 @@ void run(const Args& args, int rank) {
   if (rank == 0) print_start(scene, dec, st, sim.pipeline());
   io::Output out(scene, dec, sim);
   const scene::TimeParams& time = scene.time;
-  const int frames = std::max(1, static_cast<int>(std::ceil(time.end * time.fps - 1e-9)));
+  const int frames =
+      static_cast<int>(std::clamp(std::ceil(time.end * time.fps - 1e-9), 1.0, double(scene::kMaxFrames)));
   const auto t_start = std::chrono::steady_clock::now();
   auto seconds_since = [](auto t0) {
     return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -106,12 +119,26 @@ void run(const Args& args, int rank) {
       if (time.max_steps > 0 && sim.steps() >= time.max_steps) break;
       // Equal substeps up to the frame time, none much shorter than the others.
       const double left = t_end - sim.time();
-      const double n = std::ceil(left / sim.stable_dt() - 1e-9);
+      const double dt = sim.stable_dt();
+      // A speed the CFL bound cannot use (inf, NaN) gives no step at all.
+      if (!(dt > 0) || !std::isfinite(dt))
+        throw core::Unstable("no usable time step at t = " + std::to_string(sim.time()) + " s (stable dt " +
+                             std::to_string(dt) + " s): a speed is not finite");
+      const double n = std::ceil(left / dt - 1e-9);
       sim.step(left / n, scene.output.frames && n <= 1);  // the last substep of a written frame
       ++substeps;
     }
     out.frame(sim, frame, frames, substeps, seconds_since(f_start), seconds_since(t_start));
     if (time.max_steps > 0 && sim.steps() >= time.max_steps) break;
+  }
+  // What PETSc users expect of -options_left: name the options nothing read.
+  if (rank == 0) {
+    std::string left;
+    for (const std::string& o : decomposition::Runtime::unused_options()) left += " " + o;
+    if (!left.empty())
+      std::fprintf(
+          stderr, "ghostflip: warning: PETSc options never used (misspelt, or for a solver this run did not need):%s\n",
+          left.c_str());
   }
 }
 

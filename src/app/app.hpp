@@ -3,6 +3,8 @@
 #include <string>
 #include <vector>
 
+#include "decomposition/runtime.hpp"
+
 namespace ghostflip::app {
 
 /// The command line split into its parts (before PETSc sees it).
@@ -22,6 +24,6 @@ std::string scene_help();
 /// Loads the scene, seeds, runs every frame and writes the output; prints the
 /// start lines and a progress line per frame on rank 0. Collective. Throws
 /// core::InputError (exit 2), core::SolverDiverged (exit 3).
-void run(const Args& args, int rank);
+void run(const Args& args, const decomposition::Runtime& runtime);
 
 }  // namespace ghostflip::app

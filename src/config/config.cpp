@@ -137,6 +137,8 @@ Document::Document(const std::string& file, const std::vector<std::string>& over
   root = parse_file(file);
   profile_ = profile_name(root, file, overrides);
   const toml::table* all = root.get("profiles") ? root.get("profiles")->as_table() : nullptr;
+  if (all)
+    for (auto&& [k, v] : *all) profiles_.emplace_back(k.str());
   if (!profile_.empty()) {
     const toml::table* pt = all && all->get(profile_) ? all->get(profile_)->as_table() : nullptr;
     if (!pt) {

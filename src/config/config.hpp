@@ -101,6 +101,8 @@ class Document {
   std::string resolved() const;
   /// The profile applied, empty for none.
   const std::string& profile() const { return profile_; }
+  /// Every [profiles.<name>] of the file.
+  const std::vector<std::string>& profiles() const { return profiles_; }
   /// Help mode: one line per key read, in reading order.
   const std::vector<std::string>& help_lines() const { return help_; }
   const std::string& file() const { return file_; }
@@ -108,6 +110,7 @@ class Document {
  private:
   friend class Table;
   std::string file_, profile_;
+  std::vector<std::string> profiles_;
   struct Root;  // the toml::table
   std::unique_ptr<Root> root_;
   std::vector<std::string> used_, help_;

@@ -146,12 +146,6 @@ FrameWriter::FrameWriter(const scene::Scene& scene, const Decomposition& dec, co
   if (dec.rank() == 0) {
     try {
       fs::create_directories(folder_);
-      for (const auto& e : fs::directory_iterator(folder_)) {
-        const std::string n = e.path().filename().string();
-        const bool ours = (n.rfind("frame_", 0) == 0 && (n.ends_with(".h5") || n.ends_with(".h5.tmp"))) ||
-                          n.ends_with(".xmf") || n.ends_with(".xmf.tmp");
-        if (ours) fs::remove(e.path());
-      }
     } catch (const std::exception& e) {
       ok = 0;
       err = e.what();
@@ -211,7 +205,8 @@ std::string FrameWriter::xdmf_particles(const Record& f) const {
   auto item = [&](const std::string& path_in, const char* type, int prec, int width) {
     std::ostringstream s;
     s << "<DataItem Dimensions=\"" << np << (width > 1 ? " " + std::to_string(width) : "") << "\" NumberType=\"" << type
-      << "\" Precision=\"" << prec << "\" Format=\"HDF\">" << f.file << ":/particles/" << path_in << "</DataItem>";
+      << "\" Precision=\"" << prec << "\" Format=\"HDF\">" << xml_escape(f.file) << ":/particles/" << path_in
+      << "</DataItem>";
     return s.str();
   };
   auto attribute = [&](const std::string& name, const char* kind, const char* type, int prec, int width) {
@@ -250,10 +245,21 @@ std::string FrameWriter::xdmf_lattice(const Record& f, const std::string& series
     x << "    <Attribute Name=\"" << l.name << "\" AttributeType=\"Scalar\" Center=\""
       << (l.centring == GridOutput::Centring::Node ? "Node" : "Cell") << "\"><DataItem Dimensions=\"" << n[2] << " "
       << n[1] << " " << n[0] << "\" NumberType=\"" << (bytes ? "UChar" : "Float") << "\" Precision=\""
-      << (bytes ? 1 : 8) << "\" Format=\"HDF\">" << f.file << ":/" << l.group << "/" << l.name
+      << (bytes ? 1 : 8) << "\" Format=\"HDF\">" << xml_escape(f.file) << ":/" << l.group << "/" << l.name
       << "</DataItem></Attribute>\n";
   }
   return x.str();
+}
+
+std::vector<std::string> FrameWriter::files(int frame) const {
+  char name[32];
+  std::snprintf(name, sizeof name, "frame_%05d.h5", frame);
+  std::vector<std::string> out{name, scene_.name + ".xmf"};
+  std::set<std::string> series;
+  for (const Record& f : frames_)
+    for (const Lattice& l : f.fields) series.insert(l.series);
+  for (const auto& s : series) out.push_back(scene_.name + "_" + s + ".xmf");
+  return out;
 }
 
 void FrameWriter::write_xdmf() const {

@@ -17,13 +17,16 @@ using decomposition::Decomposition;
 
 class FrameWriter {
  public:
-  /// Collective. Creates the output folder and removes the frames of an
-  /// earlier run there (frame_*.h5 and *.xmf). pipeline: stored in every
-  /// file (an HDF5 attribute; XDMF Information).
+  /// Collective. Creates the output folder (io::Manifest removes an earlier
+  /// run's files). pipeline: stored in every file (an HDF5 attribute; XDMF
+  /// Information).
   FrameWriter(const scene::Scene& scene, const Decomposition& dec, const std::string& pipeline);
 
   /// Writes frame `frame` at time t. Collective.
   void write(const sim::Simulation& sim, int frame, double t);
+  /// The files written up to frame `frame` that it touched, relative to the
+  /// folder (the frame's HDF5 file, the XDMF series). Not collective.
+  std::vector<std::string> files(int frame) const;
 
  private:
   /// What the XDMF series need of a written frame.

@@ -34,13 +34,6 @@ MeshWriter::MeshWriter(const std::string& folder, const std::string& series, con
   if (dec.rank() == 0) {
     try {
       fs::create_directories(folder_ + "/" + series_);
-      const std::string prefix = series_ + "_", pvd = series_ + ".pvd";
-      for (const auto& e : fs::directory_iterator(folder_)) {
-        const std::string n = e.path().filename().string();
-        if (n.rfind(prefix, 0) == 0 || n == pvd || n == pvd + ".tmp") fs::remove(e.path());
-      }
-      for (const auto& e : fs::directory_iterator(folder_ + "/" + series_))
-        if (e.path().filename().string().rfind(prefix, 0) == 0) fs::remove(e.path());
     } catch (const std::exception& e) {
       ok = 0;
       err = e.what();
@@ -109,6 +102,14 @@ void MeshWriter::write(vtkPolyData* mesh, int frame, double t) {
   }
   if (!dec_.broadcast(ok))
     throw std::runtime_error("cannot write the " + series_ + " series in " + folder_ + ": " + err);
+}
+
+std::vector<std::string> MeshWriter::files(int frame) const {
+  char base[64];
+  std::snprintf(base, sizeof base, "_%05d.pvtp", frame);
+  std::vector<std::string> out{series_ + "/", series_ + ".pvd", series_ + base};
+  for (int r = 0; r < dec_.size(); ++r) out.push_back(piece_name(frame, r));
+  return out;
 }
 
 }  // namespace ghostflip::io

@@ -26,6 +26,9 @@ class MeshWriter {
              const std::string& pipeline);
   /// Writes this rank's piece (event gf<Series>Write) as frame `frame` at time t. Collective.
   void write(vtkPolyData* piece, int frame, double t);
+  /// The files of frame `frame` (every rank's piece) and the series,
+  /// relative to the folder; the series folder ends in '/'. Not collective.
+  std::vector<std::string> files(int frame) const;
 
  private:
   std::string piece_name(int frame, int rank) const;

@@ -21,6 +21,27 @@ Output::Output(const scene::Scene& scene, const Decomposition& dec, const sim::S
   header_ = "frame,time,substeps,particles,total_mass,kinetic_energy,com_x,com_y,com_z,max_speed,wall_seconds";
   for (const auto& st : sim.stages())
     for (const stage::Column& c : st->columns()) header_ += "," + c.name;
+  {
+    // The folder, and what an earlier run wrote there removed (its manifest
+    // says what; nothing else is touched), before any writer starts.
+    int ok = 1;
+    std::string err;
+    if (dec.rank() == 0) {
+      try {
+        std::filesystem::create_directories(scene.output.folder);
+        manifest_ = std::make_unique<Manifest>(scene.output.folder);
+        const std::vector<std::string> removed = manifest_->clean_previous();
+        if (!removed.empty())
+          std::printf("  removed %zu files an earlier run wrote in %s (its %s)\n", removed.size(),
+                      scene.output.folder.c_str(), Manifest::kName);
+      } catch (const std::exception& e) {
+        ok = 0;
+        err = e.what();
+      }
+    }
+    if (!dec.broadcast(ok))
+      throw std::runtime_error("cannot prepare the output folder " + scene.output.folder + ": " + err);
+  }
   if (scene.output.frames) {
     frames_ = std::make_unique<FrameWriter>(scene, dec, pipeline);  // creates the folder
     for (const auto& st : sim.stages())
@@ -32,6 +53,7 @@ Output::Output(const scene::Scene& scene, const Decomposition& dec, const sim::S
   if (dec.rank() == 0) {
     try {
       std::filesystem::create_directories(scene.output.folder);
+      manifest_->add("stats.csv");
       std::ofstream csv(stats_path_);
       csv << "# " << scene.name << ": pipeline: " << pipeline << "\n" << header_ << "\n";
       if (!csv) throw std::runtime_error("cannot write " + stats_path_);
@@ -58,6 +80,10 @@ void Output::frame(sim::Simulation& sim, int frame, int frames, long long subste
   std::vector<std::vector<double>> values;
   for (const auto& s : sim.stages()) values.push_back(s->values(sim.state()));
   if (dec_.rank() != 0) return;
+  if (frames_) {
+    manifest_->add(frames_->files(frame));
+    for (const auto& m : meshes_) manifest_->add(m->files(frame));
+  }
   char b[512];
   std::snprintf(b, sizeof b, "%d,%.9g,%lld,%lld,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.4g", frame, sim.time(), substeps,
                 st.particles, st.total_mass, st.kinetic_energy, st.com.x, st.com.y, st.com.z, st.max_speed, wall);

@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "src/io/files.hpp"
 #include "src/io/frame_writer.hpp"
 #include "src/io/mesh_writer.hpp"
 #include "src/sim/simulation.hpp"
@@ -39,6 +40,7 @@ class Output {
   std::string stats_path_, header_;
   std::unique_ptr<FrameWriter> frames_;
   std::vector<std::unique_ptr<MeshWriter>> meshes_;  ///< one per stage mesh, in stages order
+  std::unique_ptr<Manifest> manifest_;               ///< rank 0: the files this run wrote
 };
 
 /// "42s" or "3m05s".

@@ -95,6 +95,11 @@ void create_ksp(core::OwnedKSP& ksp, MPI_Comm comm, DM mg_dm, const std::string&
     GF_PETSC(KSPSetDMActive(ksp, PETSC_FALSE));  // the operator is ours; the DM gives the hierarchy
   }
   GF_PETSC(KSPSetFromOptions(ksp));
+  // preonly applies the preconditioner to b once: no initial guess to use
+  // (PETSc refuses a nonzero one).
+  PetscBool preonly = PETSC_FALSE;
+  GF_PETSC(PetscObjectTypeCompare(reinterpret_cast<PetscObject>(ksp.get()), KSPPREONLY, &preonly));
+  if (preonly) GF_PETSC(KSPSetInitialGuessNonzero(ksp, PETSC_FALSE));
 }
 }  // namespace
 
@@ -112,12 +117,62 @@ PressureSolver::PressureSolver(const Decomposition& dec, const std::string& pref
   // Default: block Jacobi over ranks with ICC(0) in each block, the fastest
   // per solve in scripts/bench (docs/performance.md). Set through the options
   // database so that -pressure_sub_pc_type and friends still override it.
-  GF_PETSC(PetscOptionsHasName(nullptr, pre, "-sub_pc_type", &set));
-  if (!set) GF_PETSC(PetscOptionsSetValue(nullptr, ("-" + prefix_ + "sub_pc_type").c_str(), "icc"));
   char type[64] = "";
   GF_PETSC(PetscOptionsGetString(nullptr, pre, "-pc_type", type, sizeof type, &set));
+  const bool bjacobi = !set || std::string(type) == PCBJACOBI;
+  GF_PETSC(PetscOptionsHasName(nullptr, pre, "-sub_pc_type", &set));
+  // Only for block Jacobi, so that it is never an option left unused.
+  if (!set && bjacobi) {
+    GF_PETSC(PetscOptionsSetValue(nullptr, ("-" + prefix_ + "sub_pc_type").c_str(), "icc"));
+    // Read once (marks it used): a solver that never solves, such as the
+    // volume correction's in a run that needs none, must not have its
+    // default reported as an unused option.
+    GF_PETSC(PetscOptionsHasName(nullptr, pre, "-sub_pc_type", &set));
+  }
+  GF_PETSC(PetscOptionsGetString(nullptr, pre, "-pc_type", type, sizeof type, &set));
   if (set && std::string(type) == PCMG) setup_geometric_mg();
-  create_ksp(native_->ksp, decomposition::comm(dec_), native_->mg_dm, prefix_, rtol_);
+  // The options are checked here, before step 1, as bad input (exit 2): an
+  // unknown -pressure_pc_type gave a PETSc trace and exit 1, and a KSP that
+  // cannot solve this system died after frame 0.
+  GF_PETSC(PetscPushErrorHandler(PetscReturnErrorHandler, nullptr));
+  std::string failed;
+  try {
+    create_ksp(native_->ksp, decomposition::comm(dec_), native_->mg_dm, prefix_, rtol_);
+  } catch (const std::exception& e) {
+    failed = e.what();
+  }
+  GF_PETSC(PetscPopErrorHandler());
+  if (!failed.empty()) {
+    std::string given;
+    for (const char* o : {"-ksp_type", "-pc_type", "-sub_pc_type", "-sub_ksp_type"}) {
+      char v[64] = "";
+      PetscBool has = PETSC_FALSE;
+      GF_PETSC(PetscOptionsGetString(nullptr, pre, o, v, sizeof v, &has));
+      if (has) given += std::string(given.empty() ? "" : ", ") + "-" + prefix_ + (o + 1) + " " + v;
+    }
+    throw core::InputError("PETSc rejected the solver options (" + (given.empty() ? std::string("none given") : given) +
+                           "): an unknown type or a value it cannot use; `ghostflip SCENE -help` lists the types "
+                           "this PETSc has");
+  }
+  KSPType kt;
+  PCType pt;
+  PC pc;
+  GF_PETSC(KSPGetType(native_->ksp, &kt));
+  GF_PETSC(KSPGetPC(native_->ksp, &pc));
+  GF_PETSC(PCGetType(pc, &pt));
+  PetscReal r, a, d;
+  PetscInt it;
+  GF_PETSC(KSPGetTolerances(native_->ksp, &r, &a, &d, &it));
+  if (!(r > 0 && r < 1))
+    throw core::InputError("option -" + prefix_ + "ksp_rtol: expected a number in (0, 1), got " + std::to_string(r));
+  if (!(a >= 0)) throw core::InputError("option -" + prefix_ + "ksp_atol: expected a number >= 0");
+  if (it < 1) throw core::InputError("option -" + prefix_ + "ksp_max_it: expected at least 1");
+  const std::string ks = kt, ps = pt;
+  if (ks == KSPPREONLY && ps != PCLU && ps != PCCHOLESKY)
+    throw core::InputError("options -" + prefix_ + "ksp_type preonly -" + prefix_ + "pc_type " + ps +
+                           ": preonly applies the preconditioner once, which solves the system only with a direct "
+                           "factorisation (-" +
+                           prefix_ + "pc_type lu or cholesky)");
 }
 
 PressureSolver::~PressureSolver() = default;

@@ -1,11 +1,16 @@
 #include "src/scene/scene.hpp"
 
 #include <algorithm>
+#include <cctype>
 #include <cmath>
 
 namespace ghostflip::scene {
 
 namespace {
+
+/// Velocity components a scene may give (m/s): as for the solids; a liquid
+/// of 1e300 m/s ran to NaN.
+const config::Range kSpeed{-1e3, 1e3};
 
 void read_domain(const config::Table& root, Scene& s) {
   const auto dom = root.table("domain", "the box [0, size] and its grid (required)");
@@ -27,6 +32,10 @@ void read_time_and_physics(const config::Table& root, Scene& s) {
                       "CFL number of the adaptive substeps (the ghost cells grow with it)");
     q.max_dt = t->number("max_dt", q.max_dt, config::positive(1e3), "largest substep (s; the paper's time step)");
     q.max_steps = t->integer("max_steps", 0, 0, 1000000000, "stop after this many substeps, 0 = no limit");
+    // Frame numbers are written with 5 digits and counted in an int:
+    // end * fps = 3e9 wrapped round and the run stopped after one frame.
+    t->require(std::ceil(q.end * q.fps - 1e-9) <= kMaxFrames, "end",
+               "at most " + std::to_string(kMaxFrames) + " frames (end * fps = " + std::to_string(q.end * q.fps) + ")");
   }
   if (const auto t = root.table("physics", "physical constants")) {
     s.constants.gravity = t->vec3("gravity", s.constants.gravity, "[gx, gy, gz] (m/s^2)", {-1e4, 1e4});
@@ -51,14 +60,14 @@ void read_fluid(const config::Table& root, Scene& s) {
   if (f) {
     for (const config::Table& b : f->tables("block", "a box of liquid")) {
       FluidBlock fb{b.vec3("min", std::nullopt, "lower corner (m)"), b.vec3("max", std::nullopt, "upper corner (m)"),
-                    b.vec3("velocity", zero, "initial velocity (m/s)")};
+                    b.vec3("velocity", zero, "initial velocity (m/s)", kSpeed)};
       inside(b, fb.lo, fb.hi, "min", "max");
       s.fluid.blocks.push_back(fb);
     }
     for (const config::Table& b : f->tables("sphere", "a ball of liquid")) {
       FluidSphere fs{b.vec3("center", std::nullopt, "centre (m)"),
                      b.number("radius", std::nullopt, config::positive(1e9), "radius (m)"),
-                     b.vec3("velocity", zero, "initial velocity (m/s)")};
+                     b.vec3("velocity", zero, "initial velocity (m/s)", kSpeed)};
       const Vec3 r{fs.radius, fs.radius, fs.radius};
       inside(b, fs.center - r, fs.center + r, "center", "radius");
       s.fluid.spheres.push_back(fs);
@@ -121,6 +130,15 @@ void read_scene(config::Document& doc, Scene& s, const std::vector<StageSpec>& s
   const config::Table root = doc.root();
   s.name = root.string("name", "", "scene name (required; the default output folder is out/<name>)");
   root.require(!s.name.empty(), "name", "a non-empty string naming the scene");
+  // The name becomes file names (<name>.xmf, the default folder) and XML
+  // attributes: a '/' made a path the run could not write after frame 0.
+  const bool portable = !s.name.empty() && s.name[0] != '.' && s.name.size() <= 100 &&
+                        std::all_of(s.name.begin(), s.name.end(), [](char c) {
+                          return std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '-' || c == '.';
+                        });
+  root.require(
+      portable, "name",
+      "a portable file name: letters, digits, '_', '-' and '.', not starting with '.', at most 100 characters");
   root.string("profile", "",
               "a [profiles.<name>] table whose keys replace the scene's (profile=paper: Table 2's sizes)");
   s.profile = doc.profile();
@@ -152,6 +170,20 @@ Scene load(const std::string& file, const std::vector<std::string>& overrides, c
   read_scene(doc, s, effects);
   doc.check_unknown();
   s.resolved = doc.resolved();
+  // Every other profile is read too: a key misspelt in a profile the run
+  // does not select passed silently until someone selected it.
+  for (const std::string& name : doc.profiles()) {
+    if (name == doc.profile()) continue;
+    try {
+      config::Document other(file, {"profile=" + name});
+      Scene unused;
+      unused.file = file;
+      read_scene(other, unused, effects);
+      other.check_unknown();
+    } catch (const core::InputError& e) {
+      throw core::InputError("profile '" + name + "' (every profile is checked at load): " + e.what());
+    }
+  }
   return s;
 }
 

@@ -20,6 +20,9 @@ namespace ghostflip::scene {
 
 using core::Vec3;
 
+/// Frames a run may write: frame files are numbered with 5 digits.
+inline constexpr long long kMaxFrames = 99999;
+
 struct TimeParams {
   double end = 1;           ///< simulated end time (s)
   double fps = 30;          ///< frames per second written

@@ -14,15 +14,25 @@ SolidParams parse_solids(const config::Table& root) {
   const auto solid = root.table("solid", "solids in the domain (the container walls are always there)");
   if (!solid) return out;
   const Vec3 zero{}, up{0, 1, 0};
-  const config::Range speed{-1e3, 1e3}, spin{-1e4, 1e4};
+  const config::Range speed{-1e3, 1e3}, spin{-1e4, 1e4}, place{-1e6, 1e6};
   for (const config::Table& b : solid->tables("box", "a solid box; it moves only with effect \"moving_solids\"")) {
     SolidBox sb;
-    sb.lo = b.vec3("min", std::nullopt, "lower corner at t = 0 (m)");
-    sb.hi = b.vec3("max", std::nullopt, "upper corner at t = 0 (m)");
+    sb.lo = b.vec3("min", std::nullopt, "lower corner at t = 0 (m)", place);
+    sb.hi = b.vec3("max", std::nullopt, "upper corner at t = 0 (m)", place);
     for (int a = 0; a < 3; ++a) b.require(sb.lo[a] < sb.hi[a], "max", "greater than min on every axis");
     sb.velocity = b.vec3("velocity", zero, "translation velocity (m/s)", speed);
     sb.angular_velocity = b.vec3("angular_velocity", zero, "rotation rate about the pivot (rad/s)", spin);
-    sb.pivot = b.vec3("pivot", 0.5 * (sb.lo + sb.hi), "centre of rotation (default the box's centre, m)");
+    sb.pivot = b.vec3("pivot", 0.5 * (sb.lo + sb.hi), "centre of rotation (default the box's centre, m)", place);
+    // The box's corners turn about the pivot: their speed is what the time
+    // step must resolve (a pivot at 1e300 m hung the run).
+    double reach = 0;
+    for (int c = 0; c < 8; ++c) {
+      const Vec3 corner{(c & 1) ? sb.hi.x : sb.lo.x, (c & 2) ? sb.hi.y : sb.lo.y, (c & 4) ? sb.hi.z : sb.lo.z};
+      reach = std::max(reach, norm(corner - sb.pivot));
+    }
+    b.require(norm(sb.velocity) + norm(sb.angular_velocity) * reach <= speed.hi, "angular_velocity",
+              "corners moving at most " + std::to_string(static_cast<int>(speed.hi)) +
+                  " m/s about the pivot (velocity + angular_velocity x distance to the pivot)");
     sb.axis = b.vec3("axis", up, "default rotation axis of the keyframes", speed);
     b.require(norm(sb.axis) > 0, "axis", "a non-zero vector");
     if (norm(sb.axis) > 0) sb.axis = (1.0 / norm(sb.axis)) * sb.axis;
@@ -47,8 +57,8 @@ SolidParams parse_solids(const config::Table& root) {
   }
   for (const config::Table& b : solid->tables("sphere", "a solid sphere; it moves only with \"moving_solids\"")) {
     SolidSphere ss;
-    ss.center = b.vec3("center", std::nullopt, "centre at t = 0 (m)");
-    ss.radius = b.number("radius", std::nullopt, config::positive(1e9), "radius (m)");
+    ss.center = b.vec3("center", std::nullopt, "centre at t = 0 (m)", place);
+    ss.radius = b.number("radius", std::nullopt, config::positive(1e6), "radius (m)");
     ss.velocity = b.vec3("velocity", zero, "translation velocity (m/s)", speed);
     if (norm(ss.velocity) > 0) out.moving.push_back(b.name());
     out.spheres.push_back(ss);
