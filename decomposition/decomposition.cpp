@@ -92,12 +92,7 @@ Decomposition::Decomposition(const GridGeometry& geometry, int halo, Scope scope
     cell_starts_[a].assign(procs_[a] + 1, 0);
     lr[a].assign(ranges[a], ranges[a] + procs_[a]);
     for (int r = 0; r < procs_[a]; ++r) {
-      // Along an axis one rank spans there is no neighbour to exchange with
-      // (the ghosted box stops at the walls), so any width will do.
-      if (procs_[a] > 1 && lr[a][r] < halo)
-        throw core::InputError("decomposition: a rank owns " + std::to_string(lr[a][r]) + " cells along axis " +
-                               std::to_string(a) + ", fewer than the halo width " + std::to_string(halo) +
-                               "; use fewer ranks or more cells");
+      // (The probe above refused pieces thinner than the halo.)
       cell_starts_[a][r + 1] = cell_starts_[a][r] + static_cast<int>(lr[a][r]);
     }
   }
