@@ -109,6 +109,13 @@ class Decomposition {
   /// Returns early when nothing moves anywhere. Collective.
   void migrate(Particles& p) const;
 
+  /// Moves every particle to the rank owning its cell, however far (all to
+  /// all): for particles read in blocks that ignore the decomposition, as a
+  /// restart on another rank count reads them. Keeps the order of the
+  /// particles a rank receives from each source, sources in rank order.
+  /// Collective.
+  void redistribute(Particles& p) const;
+
   /// Copies (position, velocity, mass, id and every attribute) of the
   /// particles of other ranks within `radius` of this rank's owned region.
   /// Collective.

@@ -2,6 +2,7 @@
 
 #include <petscsys.h>
 
+#include <algorithm>
 #include <cstdlib>
 #include <cstring>
 #include <stdexcept>
@@ -33,6 +34,16 @@ std::vector<std::string> Runtime::unused_options() {
 double Runtime::max(double v) const {
   double out = v;
   MPI_Allreduce(&v, &out, 1, MPI_DOUBLE, MPI_MAX, PETSC_COMM_WORLD);
+  return out;
+}
+
+std::string Runtime::broadcast(const std::string& text) const {
+  long long n = static_cast<long long>(text.size());
+  MPI_Bcast(&n, 1, MPI_LONG_LONG, 0, PETSC_COMM_WORLD);
+  std::string out = rank_ == 0 ? text : std::string(static_cast<size_t>(n), '\0');
+  // In pieces of at most 1 GiB: MPI counts are int.
+  for (long long off = 0; off < n; off += 1LL << 30)
+    MPI_Bcast(out.data() + off, static_cast<int>(std::min(n - off, 1LL << 30)), MPI_CHAR, 0, PETSC_COMM_WORLD);
   return out;
 }
 

@@ -23,6 +23,8 @@ class Runtime {
   int max_node_ranks() const { return max_node_ranks_; }
   /// The largest of v over all ranks. Collective.
   double max(double v) const;
+  /// Rank 0's text on every rank. Collective.
+  std::string broadcast(const std::string& text) const;
   /// The PETSc options given that nothing read ("-name value"): typos, as
   /// PETSc's -options_left reports them. Not collective.
   static std::vector<std::string> unused_options();

@@ -39,6 +39,9 @@ set_tests_properties(bad_scenes PROPERTIES LABELS "unit" ENVIRONMENT "${GHOSTFLI
 add_test(NAME hard_cases COMMAND ${GF_PY}/hard_cases.py ${GF_RUN_ARGS})
 set_tests_properties(hard_cases PROPERTIES LABELS "regression" PROCESSORS 2 ENVIRONMENT "${GHOSTFLIP_TEST_ENV}" TIMEOUT 900)
 
+add_test(NAME restart COMMAND ${GF_PY}/restart.py ${GF_RUN_ARGS})
+set_tests_properties(restart PROPERTIES LABELS "regression" PROCESSORS 2 ENVIRONMENT "${GHOSTFLIP_TEST_ENV}" TIMEOUT 600)
+
 add_test(NAME diverged_solve_exit_3 COMMAND ${GF_PY}/diverged.py ${GF_RUN_ARGS})
 set_tests_properties(diverged_solve_exit_3 PROPERTIES LABELS "regression" ENVIRONMENT "${GHOSTFLIP_TEST_ENV}" TIMEOUT 300)
 

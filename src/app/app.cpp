@@ -3,10 +3,14 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <csignal>
 #include <cstdio>
+#include <filesystem>
+#include <memory>
 
 #include "src/app/memory.hpp"
 #include "src/core/error.hpp"
+#include "src/io/checkpoint.hpp"
 #include "src/io/output.hpp"
 #include "src/sim/simulation.hpp"
 
@@ -14,6 +18,7 @@ namespace ghostflip::app {
 
 const char* const kUsage =
     "usage: mpirun -n N ghostflip SCENE.toml [key=value ...] [PETSc options]\n"
+    "       mpirun -n M ghostflip --restart CHECKPOINT.h5|FOLDER [key=value ...] [PETSc options]\n"
     "\n"
     "Runs the FLIP simulation of SCENE.toml and writes frames (HDF5 + XDMF for ParaView),\n"
     "with effect \"surface\" the liquid's surface meshes (surface.pvd, VTK), and stats.csv\n"
@@ -24,12 +29,19 @@ const char* const kUsage =
     "                   domain.cells=[64,64,64] flip.kernel=sharp (values are TOML;\n"
     "                   a bare word is a string). Put them before the PETSc options.\n"
     "  --help, -h       this text;  --help-scene  every scene key\n"
+    "  --restart F      go on from checkpoint F (or the newest in folder F) on any rank count:\n"
+    "                   the scene is the checkpoint's; only time.end, time.max_steps and\n"
+    "                   output.checkpoint_* may be overridden. Same rank count: the same\n"
+    "                   results, bit for bit, as the run that was not stopped.\n"
+    "  checkpoints      output.checkpoint_every=N writes one every N frames; SIGTERM, SIGINT\n"
+    "                   or SIGUSR1 finish the substep, write one and stop (exit 4)\n"
     "  PETSc options    e.g. -pressure_ksp_type cg -pressure_pc_type gamg|hypre|mg|bjacobi|jacobi\n"
     "                   -pressure_ksp_rtol 1e-6 -pressure_ksp_monitor -log_view -options_left\n"
     "                   -pressure_theta_min 0.01 (smallest ghost-fluid surface fraction)\n"
     "\n"
-    "Exit status: 0 done, 2 bad scene or arguments (nothing written), 3 pressure solve\n"
-    "diverged (frames written so far are intact), 1 any other error.\n";
+    "Exit status: 0 done, 2 bad scene, checkpoint or arguments (nothing written), 3 pressure\n"
+    "solve diverged or a substep not computable (frames written so far are intact), 4 stopped\n"
+    "by a signal after writing a checkpoint, 1 any other error.\n";
 
 Args split_args(int argc, char** argv) {
   Args a;
@@ -43,6 +55,14 @@ Args split_args(int argc, char** argv) {
     }
     if (s == "--help-scene") {
       a.help_scene = true;
+      continue;
+    }
+    if (s == "--restart" || s.rfind("--restart=", 0) == 0) {
+      if (s == "--restart" && (i + 1 >= argc || argv[i + 1][0] == '\0')) {
+        if (a.error.empty()) a.error = "--restart needs a checkpoint file or an output folder";
+        continue;
+      }
+      a.restart = s == "--restart" ? argv[++i] : s.substr(10);
       continue;
     }
     if (!s.empty() && s[0] == '-') petsc_started = true;
@@ -59,6 +79,12 @@ Args split_args(int argc, char** argv) {
     a.petsc.push_back(argv[i]);
   }
   a.petsc.push_back(nullptr);
+  if (!a.restart.empty() && !a.scene.empty() && a.error.empty())
+    a.error = std::string("a restart takes its scene from the checkpoint: give --restart ")
+                  .append(a.restart)
+                  .append(" without '")
+                  .append(a.scene)
+                  .append("' (overrides key=value may follow)");
   return a;
 }
 
@@ -82,10 +108,63 @@ void print_start(const scene::Scene& scene, const decomposition::Decomposition& 
 }
 }  // namespace
 
+namespace {
+
+// The signal that asked the run to stop (0: none). A second one of any of
+// them stops the process at once (the default action), for a user who does
+// not want to wait for the checkpoint.
+volatile std::sig_atomic_t g_stop_signal = 0;
+extern "C" void on_stop_signal(int sig) {
+  if (g_stop_signal != 0) {
+    std::signal(sig, SIG_DFL);
+    std::raise(sig);
+    return;
+  }
+  g_stop_signal = sig;
+  // mpirun, given SIGTERM or SIGINT, passes it on and stops reading the
+  // ranks' output: a progress line would then end the rank by SIGPIPE
+  // before its checkpoint is written (seen under Open MPI 4.1).
+  std::signal(SIGPIPE, SIG_IGN);
+}
+const char* signal_name(int sig) {
+  return sig == SIGTERM ? "SIGTERM" : sig == SIGINT ? "SIGINT" : sig == SIGUSR1 ? "SIGUSR1" : "a signal";
+}
+
+/// The keys a restart may change: when to stop and when to checkpoint.
+/// Everything else shapes the state the checkpoint holds.
+void check_restart_overrides(const std::string& file, const std::vector<std::string>& overrides) {
+  for (const std::string& o : overrides) {
+    const std::string key = o.substr(0, o.find('='));
+    if (key == "time.end" || key == "time.max_steps" || key.rfind("output.checkpoint_", 0) == 0) continue;
+    throw core::InputError(file + ": key '" + key +
+                           "' cannot change on a restart (the checkpoint's state was computed with the scene it "
+                           "stores); a restart may override time.end, time.max_steps and output.checkpoint_*");
+  }
+}
+
+/// The scene of a run: the file's, or the checkpoint's (its stored text and
+/// overrides, then the restart's, writing into the checkpoint's folder).
+scene::Scene load(const Args& args, const io::CheckpointHeader* resume, const sim::Registry& registry) {
+  if (!resume) return sim::load_scene(args.scene, args.overrides, registry);
+  check_restart_overrides(resume->path, args.overrides);
+  std::vector<std::string> overrides = resume->overrides;
+  overrides.insert(overrides.end(), args.overrides.begin(), args.overrides.end());
+  std::string label = resume->scene_file;
+  label.append(" (as stored in ").append(resume->path).append(")");
+  scene::Scene s = scene::load_text(label, resume->scene_text, overrides, registry.specs());
+  s.file = resume->scene_file;
+  s.output.folder = std::filesystem::absolute(resume->path).parent_path().string();
+  return s;
+}
+
+}  // namespace
+
 void run(const Args& args, const decomposition::Runtime& runtime) {
   const int rank = runtime.rank();
   const sim::Registry& registry = sim::Registry::standard();
-  const scene::Scene scene = sim::load_scene(args.scene, args.overrides, registry);
+  std::unique_ptr<io::CheckpointHeader> resume;
+  if (!args.restart.empty()) resume = std::make_unique<io::CheckpointHeader>(io::read_checkpoint_header(args.restart));
+  const scene::Scene scene = load(args, resume.get(), registry);
   decomposition::Decomposition::check_indices(scene.grid);
   {
     std::string source;
@@ -95,26 +174,58 @@ void run(const Args& args, const decomposition::Runtime& runtime) {
     check_memory(scene, runtime.size(), least, source);
   }
   const decomposition::Decomposition dec(scene.grid, registry.halo(scene));
-  sim::Simulation sim(scene, dec, registry);
+  sim::Simulation sim(scene, dec, registry, resume ? sim::Simulation::Start::Restore : sim::Simulation::Start::Seed);
+  if (resume) io::read_checkpoint(*resume, sim);
   const sim::StepStats st = sim.stats();
-  if (st.particles == 0)
+  if (st.particles == 0 && !resume)
     throw core::InputError(scene.file +
                            ": key 'fluid': the fluid regions contain no particle (zero liquid cells); "
                            "expected blocks or spheres larger than a cell and outside the solids");
-  if (rank == 0) print_start(scene, dec, st, sim.pipeline());
-  io::Output out(scene, dec, sim);
+  if (rank == 0) {
+    print_start(scene, dec, st, sim.pipeline());
+    if (resume) {
+      std::printf("  restart: from %s (frame %d + %lld substeps, t = %.6g s, %lld substeps, written by %d ranks)\n",
+                  resume->path.c_str(), resume->frame, resume->frame_substeps, resume->time, resume->steps,
+                  resume->ranks);
+      if (resume->pipeline != sim.pipeline())
+        std::printf("  warning: the checkpoint's pipeline was: %s\n", resume->pipeline.c_str());
+      std::fflush(stdout);
+    }
+  }
+  io::Output out(scene, dec, sim, resume.get());
   const scene::TimeParams& time = scene.time;
   const int frames =
       static_cast<int>(std::clamp(std::ceil(time.end * time.fps - 1e-9), 1.0, double(scene::kMaxFrames)));
+  const int first = resume ? resume->frame + 1 : 1;
+  if (resume && first > frames && rank == 0)
+    std::printf("  nothing left to run: the checkpoint is at frame %d of %d (raise time.end to go on)\n", resume->frame,
+                frames);
   const auto t_start = std::chrono::steady_clock::now();
   auto seconds_since = [](auto t0) {
     return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   };
-  out.frame(sim, 0, frames, 0, 0.0, 0.0);
-  for (int frame = 1; frame <= frames; ++frame) {
+  // A stop asked for by a signal: every rank agrees on it after a substep
+  // (one reduction), writes the checkpoint and stops with exit 4.
+  g_stop_signal = 0;
+  for (int sig : {SIGTERM, SIGINT, SIGUSR1}) std::signal(sig, on_stop_signal);
+  auto stop_if_asked = [&](int frame_done, long long substeps) {
+    const int sig = static_cast<int>(dec.max(static_cast<long long>(g_stop_signal)));
+    if (sig == 0) return;
+    const std::string path = out.checkpoint(sim, frame_done, substeps);
+    char b[160];
+    std::snprintf(b, sizeof b,
+                  "stopped by %s at t = %.6g s (frame %d + %lld substeps); checkpoint written: ", signal_name(sig),
+                  sim.time(), frame_done, substeps);
+    std::string message = b;
+    message.append(path).append("\n  go on with: mpirun -n N ghostflip --restart ").append(path);
+    throw core::Interrupted(message);
+  };
+  if (!resume) out.frame(sim, 0, frames, 0, 0.0, 0.0);
+  for (int frame = first; frame <= frames; ++frame) {
     const auto f_start = std::chrono::steady_clock::now();
     const double t_end = std::min(time.end, frame / time.fps);
-    long long substeps = 0;
+    // A checkpoint written mid-frame (by a signal) goes on with that frame.
+    long long substeps = resume && frame == first ? resume->frame_substeps : 0;
     while (sim.time() < t_end - 1e-12 * std::max(1.0, t_end)) {
       if (time.max_steps > 0 && sim.steps() >= time.max_steps) break;
       // Equal substeps up to the frame time, none much shorter than the others.
@@ -127,10 +238,18 @@ void run(const Args& args, const decomposition::Runtime& runtime) {
       const double n = std::ceil(left / dt - 1e-9);
       sim.step(left / n, scene.output.frames && n <= 1);  // the last substep of a written frame
       ++substeps;
+      if (sim.time() < t_end - 1e-12 * std::max(1.0, t_end)) stop_if_asked(frame - 1, substeps);
     }
     out.frame(sim, frame, frames, substeps, seconds_since(f_start), seconds_since(t_start));
+    const bool last = frame == frames || (time.max_steps > 0 && sim.steps() >= time.max_steps);
+    if (scene.output.checkpoint_every > 0 && (frame % scene.output.checkpoint_every == 0 || last)) {
+      const std::string path = out.checkpoint(sim, frame, 0);
+      if (rank == 0) std::printf("  checkpoint %s\n", path.c_str());
+    }
+    if (!last) stop_if_asked(frame, 0);
     if (time.max_steps > 0 && sim.steps() >= time.max_steps) break;
   }
+  for (int sig : {SIGTERM, SIGINT, SIGUSR1}) std::signal(sig, SIG_DFL);
   // What PETSc users expect of -options_left: name the options nothing read.
   if (rank == 0) {
     std::string left;

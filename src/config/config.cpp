@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <charconv>
 #include <cmath>
+#include <filesystem>
 #include <fstream>
 #include <sstream>
 
@@ -96,10 +97,9 @@ void merge_tables(toml::table& dst, const toml::table& src) {
   }
 }
 
-toml::table parse_file(const std::string& file) {
-  if (!std::ifstream(file)) throw core::InputError(file + ": cannot open the scene file");
+toml::table parse_text(const std::string& file, const std::string& text) {
   try {
-    return toml::parse_file(file);
+    return toml::parse(text, file);
   } catch (const toml::parse_error& e) {
     std::ostringstream s;
     s << file << ":" << e.source().begin.line << ":" << e.source().begin.column
@@ -131,10 +131,24 @@ std::string format_number(double v) {
 
 Document::Document() : root_(std::make_unique<Root>()), describing_(true) {}
 
+std::string read_scene_text(const std::string& file) {
+  std::error_code ec;
+  if (std::filesystem::is_directory(file, ec))
+    throw core::InputError(file + ": is a folder, expected a scene file (.toml)");
+  std::ifstream in(file, std::ios::binary);
+  if (!in) throw core::InputError(file + ": cannot open the scene file");
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
 Document::Document(const std::string& file, const std::vector<std::string>& overrides)
+    : Document(file, read_scene_text(file), overrides) {}
+
+Document::Document(const std::string& file, const std::string& text, const std::vector<std::string>& overrides)
     : file_(file), root_(std::make_unique<Root>()) {
   toml::table& root = root_->t;
-  root = parse_file(file);
+  root = parse_text(file, text);
   profile_ = profile_name(root, file, overrides);
   const toml::table* all = root.get("profiles") ? root.get("profiles")->as_table() : nullptr;
   if (all)

@@ -88,6 +88,9 @@ class Document {
   /// and then the overrides ("dotted.key=value", the value TOML; a bare word
   /// is a string). Throws core::InputError.
   Document(const std::string& file, const std::vector<std::string>& overrides);
+  /// The same from the file's text (a checkpoint stores it); `file` names it
+  /// in messages.
+  Document(const std::string& file, const std::string& text, const std::vector<std::string>& overrides);
   /// A help-mode document: reads nothing, records every key read from it.
   Document();
   ~Document();
@@ -116,6 +119,9 @@ class Document {
   std::vector<std::string> used_, help_;
   bool describing_ = false;
 };
+
+/// The text of a scene file. Throws core::InputError (missing, a folder).
+std::string read_scene_text(const std::string& file);
 
 /// Shortest text that reads back as v ("0.1", not "0.10000000000000001").
 std::string format_number(double v);

@@ -1,8 +1,8 @@
 #pragma once
 // The failures a run reports by its exit status (docs/scenes.md): bad
-// input (2), and a solve that did not converge or a substep that cannot be
-// computed (3). Every other exception is a
-// bug or a system failure (1).
+// input (2), a solve that did not converge or a substep that cannot be
+// computed (3), and a stop by a signal after a checkpoint (4). Every other
+// exception is a bug or a system failure (1).
 #include <stdexcept>
 #include <string>
 
@@ -28,6 +28,14 @@ class SolverDiverged : public std::runtime_error {
 /// the ghost cells): the run stops with exit status 3, frames intact. Thrown
 /// on every rank alike.
 class Unstable : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+/// SIGTERM, SIGINT or SIGUSR1 arrived: the substep in progress finished, a
+/// checkpoint was written (the message names it and the command that goes
+/// on from it). Exit status 4. Thrown on every rank alike.
+class Interrupted : public std::runtime_error {
  public:
   using std::runtime_error::runtime_error;
 };

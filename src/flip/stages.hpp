@@ -119,6 +119,10 @@ class AdvectionStage : public stage::Stage {
   void run(FluidState& s) override;
   std::vector<stage::Column> columns() const override;
   std::vector<double> values(const FluidState& s) override;
+  void carry(stage::Carry& c, FluidState&) override {
+    c.number("frame_cfl", frame_cfl_);
+    c.count("frame_subcycles", frame_subcycles_);
+  }
 
  private:
   /// The largest grid speed bound, in cells per substep, over the substeps

@@ -49,6 +49,9 @@ class GhostMass : public stage::Stage {
   void run(stage::FluidState& s) override { pass(s.particles); }
   std::vector<stage::Column> columns() const override;
   std::vector<double> values(const stage::FluidState& s) override;
+  /// Eq. 16's target is the seeded mass: a restart's particles sum to it
+  /// only up to round-off (insertion splits masses), so it is carried.
+  void carry(stage::Carry& c, stage::FluidState&) override { c.number("sigma_target", sigma_target_); }
 
   /// Eq. 15-19 for all particles (inserted ones included); returns the
   /// global max of rho_G (Eq. 17). Collective: one halo gather, one max and

@@ -1,5 +1,6 @@
 #include "src/io/files.hpp"
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <stdexcept>
@@ -65,6 +66,24 @@ std::vector<std::string> Manifest::clean_previous() {
   known_.clear();
   add(std::string(kName));
   return removed;
+}
+
+void Manifest::resume() {
+  files_.clear();
+  known_.clear();
+  std::ifstream in(folder_ + "/" + kName);
+  for (std::string line; std::getline(in, line);)
+    if (!line.empty() && known_.insert(line).second) files_.push_back(line);
+  add(std::string(kName));
+}
+
+void Manifest::remove(const std::string& relative) {
+  std::error_code ec;
+  std::filesystem::remove(folder_ + "/" + relative, ec);
+  std::filesystem::remove(folder_ + "/" + relative + ".tmp", ec);
+  if (known_.erase(relative) == 0) return;
+  files_.erase(std::find(files_.begin(), files_.end(), relative));
+  save();
 }
 
 void Manifest::add(const std::string& relative) {

@@ -26,6 +26,10 @@ class Manifest {
   /// the folders it lists once empty; starts an empty manifest. Returns what
   /// was removed (relative paths). Throws std::runtime_error.
   std::vector<std::string> clean_previous();
+  /// Goes on with the previous manifest (a restart: the files stay).
+  void resume();
+  /// Removes a file it lists (and its .tmp form) and drops it from the list.
+  void remove(const std::string& relative);
   /// Records a file (relative path) and rewrites the manifest when it is new.
   void add(const std::string& relative);
   void add(const std::vector<std::string>& relative);

@@ -1,7 +1,5 @@
 #include "src/io/frame_writer.hpp"
 
-#include <hdf5.h>
-
 #include <cstdio>
 #include <filesystem>
 #include <map>
@@ -12,6 +10,7 @@
 #include "decomposition/native.hpp"
 #include "src/core/log.hpp"
 #include "src/io/files.hpp"
+#include "src/io/hdf5.hpp"
 
 namespace fs = std::filesystem;
 
@@ -21,75 +20,12 @@ using core::Box3i;
 using core::Index3;
 using stage::GridOutput;
 
+using h5::write_attr_double;
+using h5::write_attr_string;
+using h5::write_box;
+using h5::write_rows;
+
 namespace {
-
-void h5check(herr_t e, const char* what) {
-  if (e < 0) throw std::runtime_error(std::string("HDF5 call failed: ") + what);
-}
-hid_t h5id(hid_t id, const char* what) {
-  if (id < 0) throw std::runtime_error(std::string("HDF5 call failed: ") + what);
-  return id;
-}
-
-/// Collective write of a 1D or 2D (n x width) dataset, each rank writing rows
-/// [offset, offset + count).
-template <class T>
-void write_rows(hid_t group, const char* name, hid_t type, const T* data, long long count, long long offset,
-                long long total, int width, hid_t xfer) {
-  hsize_t dims[2] = {static_cast<hsize_t>(total), static_cast<hsize_t>(width)};
-  const int rank = width == 1 ? 1 : 2;
-  hid_t fspace = h5id(H5Screate_simple(rank, dims, nullptr), "H5Screate_simple");
-  hid_t dset = h5id(H5Dcreate2(group, name, type, fspace, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), name);
-  hsize_t start[2] = {static_cast<hsize_t>(offset), 0},
-          cnt[2] = {static_cast<hsize_t>(count), static_cast<hsize_t>(width)};
-  hid_t mspace = h5id(H5Screate_simple(rank, cnt, nullptr), "H5Screate_simple");
-  if (count > 0) {
-    h5check(H5Sselect_hyperslab(fspace, H5S_SELECT_SET, start, nullptr, cnt, nullptr), "select");
-  } else {
-    H5Sselect_none(fspace);
-    H5Sselect_none(mspace);
-  }
-  h5check(H5Dwrite(dset, type, mspace, fspace, xfer, data), name);
-  H5Sclose(mspace);
-  H5Sclose(fspace);
-  H5Dclose(dset);
-}
-
-void write_attr_double(hid_t obj, const char* name, double v) {
-  hid_t sp = H5Screate(H5S_SCALAR);
-  hid_t a = H5Acreate2(obj, name, H5T_NATIVE_DOUBLE, sp, H5P_DEFAULT, H5P_DEFAULT);
-  H5Awrite(a, H5T_NATIVE_DOUBLE, &v);
-  H5Aclose(a);
-  H5Sclose(sp);
-}
-void write_attr_string(hid_t obj, const char* name, const std::string& v) {
-  hid_t sp = H5Screate(H5S_SCALAR);
-  hid_t t = H5Tcopy(H5T_C_S1);
-  H5Tset_size(t, v.size() + 1);
-  hid_t a = H5Acreate2(obj, name, t, sp, H5P_DEFAULT, H5P_DEFAULT);
-  H5Awrite(a, t, v.c_str());
-  H5Aclose(a);
-  H5Tclose(t);
-  H5Sclose(sp);
-}
-
-/// Collective write of a rank's box o of an n[0] x n[1] x n[2] lattice as a
-/// (nz, ny, nx) dataset.
-template <class T>
-void write_box(hid_t group, const char* name, hid_t type, const Index3& n, const Box3i& o, const std::vector<T>& owned,
-               hid_t xfer) {
-  hsize_t dims[3] = {hsize_t(n[2]), hsize_t(n[1]), hsize_t(n[0])};
-  hsize_t start[3] = {hsize_t(o.lo[2]), hsize_t(o.lo[1]), hsize_t(o.lo[0])};
-  hsize_t cnt[3] = {hsize_t(o.extent(2)), hsize_t(o.extent(1)), hsize_t(o.extent(0))};
-  hid_t fspace = h5id(H5Screate_simple(3, dims, nullptr), "H5Screate_simple");
-  hid_t dset = h5id(H5Dcreate2(group, name, type, fspace, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), name);
-  hid_t mspace = h5id(H5Screate_simple(3, cnt, nullptr), "H5Screate_simple");
-  h5check(H5Sselect_hyperslab(fspace, H5S_SELECT_SET, start, nullptr, cnt, nullptr), "select");
-  h5check(H5Dwrite(dset, type, mspace, fspace, xfer, owned.data()), name);
-  H5Sclose(mspace);
-  H5Sclose(fspace);
-  H5Dclose(dset);
-}
 
 /// Points of a lattice output per axis: cells, or one more for nodes.
 Index3 points(const Index3& cells, GridOutput::Centring c) {
@@ -123,7 +59,7 @@ void write_fields(hid_t file, const std::vector<GridOutput>& fields, hid_t xfer)
   for (const GridOutput& o : fields) {
     auto [it, fresh] = groups.emplace(o.group, hid_t{-1});
     if (fresh) {
-      it->second = h5id(H5Gcreate2(file, o.group.c_str(), H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), o.group.c_str());
+      it->second = h5::id(H5Gcreate2(file, o.group.c_str(), H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), o.group.c_str());
       write_attr_double(it->second, "spacing", o.spacing);
     }
     const Index3 n = points(o.cells, o.centring);
@@ -165,21 +101,21 @@ void FrameWriter::write(const sim::Simulation& sim, int frame, double t) {
   const std::string final_path = folder_ + "/" + name, tmp_path = final_path + ".tmp";
 
   hid_t fapl = H5Pcreate(H5P_FILE_ACCESS);
-  h5check(H5Pset_fapl_mpio(fapl, decomposition::comm(dec_), MPI_INFO_NULL), "H5Pset_fapl_mpio");
-  hid_t file = h5id(H5Fcreate(tmp_path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, fapl), tmp_path.c_str());
+  h5::check(H5Pset_fapl_mpio(fapl, decomposition::comm(dec_), MPI_INFO_NULL), "H5Pset_fapl_mpio");
+  hid_t file = h5::id(H5Fcreate(tmp_path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, fapl), tmp_path.c_str());
   H5Pclose(fapl);
   hid_t xfer = H5Pcreate(H5P_DATASET_XFER);
-  h5check(H5Pset_dxpl_mpio(xfer, H5FD_MPIO_COLLECTIVE), "H5Pset_dxpl_mpio");
+  h5::check(H5Pset_dxpl_mpio(xfer, H5FD_MPIO_COLLECTIVE), "H5Pset_dxpl_mpio");
   write_attr_double(file, "time", t);
   write_attr_double(file, "frame", frame);
   write_attr_string(file, "scene", scene_.resolved);
   write_attr_string(file, "pipeline", pipeline_);
-  hid_t g = h5id(H5Gcreate2(file, "particles", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), "particles");
+  hid_t g = h5::id(H5Gcreate2(file, "particles", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), "particles");
   write_particles(g, p, dec_, xfer);
   H5Gclose(g);
   write_fields(file, fields, xfer);
   H5Pclose(xfer);
-  h5check(H5Fclose(file), "H5Fclose");
+  h5::check(H5Fclose(file), "H5Fclose");
 
   int ok = 1;
   if (dec_.rank() == 0) {
@@ -260,6 +196,62 @@ std::vector<std::string> FrameWriter::files(int frame) const {
     for (const Lattice& l : f.fields) series.insert(l.series);
   for (const auto& s : series) out.push_back(scene_.name + "_" + s + ".xmf");
   return out;
+}
+
+// One line per frame, tab-separated: frame, time, particles, file, the
+// attributes (comma-separated), the fields (';'-separated, each
+// series|group|name|centring|type|nx|ny|nz|spacing). The names are the
+// stages' identifiers and the portable scene name: none holds a separator.
+std::string FrameWriter::records() const {
+  std::ostringstream s;
+  s.precision(17);
+  for (const Record& r : frames_) {
+    s << r.frame << '\t' << r.time << '\t' << r.particles << '\t' << r.file << '\t';
+    for (size_t a = 0; a < r.attributes.size(); ++a) s << (a ? "," : "") << r.attributes[a];
+    s << '\t';
+    for (size_t n = 0; n < r.fields.size(); ++n) {
+      const Lattice& l = r.fields[n];
+      s << (n ? ";" : "") << l.series << '|' << l.group << '|' << l.name << '|' << static_cast<int>(l.centring) << '|'
+        << static_cast<int>(l.type) << '|' << l.cells[0] << '|' << l.cells[1] << '|' << l.cells[2] << '|' << l.spacing;
+    }
+    s << '\n';
+  }
+  return s.str();
+}
+
+namespace {
+std::vector<std::string> split(const std::string& s, char sep) {
+  std::vector<std::string> out;
+  if (s.empty()) return out;
+  std::string item;
+  std::istringstream in(s);
+  while (std::getline(in, item, sep)) out.push_back(item);
+  if (s.back() == sep) out.emplace_back();
+  return out;
+}
+}  // namespace
+
+void FrameWriter::resume(const std::string& records) {
+  frames_.clear();
+  std::istringstream in(records);
+  for (std::string line; std::getline(in, line);) {
+    const std::vector<std::string> f = split(line, '\t');
+    if (f.size() != 6) throw std::runtime_error("frame record '" + line + "': expected 6 tab-separated fields");
+    Record r;
+    r.frame = std::stoi(f[0]);
+    r.time = std::stod(f[1]);
+    r.particles = std::stoll(f[2]);
+    r.file = f[3];
+    r.attributes = split(f[4], ',');
+    for (const std::string& l : split(f[5], ';')) {
+      const std::vector<std::string> p = split(l, '|');
+      if (p.size() != 9) throw std::runtime_error("field record '" + l + "': expected 9 '|'-separated items");
+      r.fields.push_back({p[0], p[1], p[2], static_cast<GridOutput::Centring>(std::stoi(p[3])),
+                          static_cast<GridOutput::Type>(std::stoi(p[4])),
+                          Index3{std::stoi(p[5]), std::stoi(p[6]), std::stoi(p[7])}, std::stod(p[8])});
+    }
+    frames_.push_back(std::move(r));
+  }
 }
 
 void FrameWriter::write_xdmf() const {

@@ -27,6 +27,11 @@ class FrameWriter {
   /// The files written up to frame `frame` that it touched, relative to the
   /// folder (the frame's HDF5 file, the XDMF series). Not collective.
   std::vector<std::string> files(int frame) const;
+  /// The series written so far, as text (a checkpoint stores it), and the
+  /// same restored on a restart, so that the XDMF series keeps the frames
+  /// before it. resume throws std::runtime_error on text it did not write.
+  std::string records() const;
+  void resume(const std::string& records);
 
  private:
   /// What the XDMF series need of a written frame.

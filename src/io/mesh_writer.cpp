@@ -104,6 +104,23 @@ void MeshWriter::write(vtkPolyData* mesh, int frame, double t) {
     throw std::runtime_error("cannot write the " + series_ + " series in " + folder_ + ": " + err);
 }
 
+std::string MeshWriter::records() const {
+  std::ostringstream s;
+  s.precision(17);
+  for (const auto& [time, file] : frames_) s << time << '\t' << file << '\n';
+  return s.str();
+}
+
+void MeshWriter::resume(const std::string& records) {
+  frames_.clear();
+  std::istringstream in(records);
+  for (std::string line; std::getline(in, line);) {
+    const size_t tab = line.find('\t');
+    if (tab == std::string::npos) throw std::runtime_error("mesh record '" + line + "': expected time<TAB>file");
+    frames_.emplace_back(std::stod(line.substr(0, tab)), line.substr(tab + 1));
+  }
+}
+
 std::vector<std::string> MeshWriter::files(int frame) const {
   char base[64];
   std::snprintf(base, sizeof base, "_%05d.pvtp", frame);

@@ -29,6 +29,11 @@ class MeshWriter {
   /// The files of frame `frame` (every rank's piece) and the series,
   /// relative to the folder; the series folder ends in '/'. Not collective.
   std::vector<std::string> files(int frame) const;
+  /// The series written so far (rank 0's), as text for a checkpoint, and
+  /// the same restored on a restart.
+  std::string records() const;
+  void resume(const std::string& records);
+  const std::string& series() const { return series_; }
 
  private:
   std::string piece_name(int frame, int rank) const;

@@ -15,8 +15,19 @@ std::string format_seconds(double s) {
   return b;
 }
 
-Output::Output(const scene::Scene& scene, const Decomposition& dec, const sim::Simulation& sim)
-    : scene_(scene), dec_(dec), stats_path_(scene.output.folder + "/stats.csv") {
+namespace {
+/// The substeps in a checkpoint's name (checkpoint_<steps>.h5).
+long long checkpoint_steps(const std::string& name) {
+  return std::stoll(name.substr(11, name.size() - 14));
+}
+}  // namespace
+
+Output::Output(const scene::Scene& scene, const Decomposition& dec, const sim::Simulation& sim,
+               const CheckpointHeader* resume)
+    : scene_(scene),
+      dec_(dec),
+      first_frame_(resume ? resume->frame : 0),
+      stats_path_(scene.output.folder + "/stats.csv") {
   const std::string pipeline = sim.pipeline();
   header_ = "frame,time,substeps,particles,total_mass,kinetic_energy,com_x,com_y,com_z,max_speed,wall_seconds";
   for (const auto& st : sim.stages())
@@ -30,10 +41,22 @@ Output::Output(const scene::Scene& scene, const Decomposition& dec, const sim::S
       try {
         std::filesystem::create_directories(scene.output.folder);
         manifest_ = std::make_unique<Manifest>(scene.output.folder);
-        const std::vector<std::string> removed = manifest_->clean_previous();
-        if (!removed.empty())
-          std::printf("  removed %zu files an earlier run wrote in %s (its %s)\n", removed.size(),
-                      scene.output.folder.c_str(), Manifest::kName);
+        if (resume) {
+          // The run goes on: its files stay, but the checkpoints after the
+          // one it goes on from describe a future it now replaces (a later
+          // --restart of the folder would otherwise pick one of them).
+          manifest_->resume();
+          for (const std::string& c : list_checkpoints(scene.output.folder))
+            if (checkpoint_steps(c) > resume->steps) {
+              manifest_->remove(c);
+              std::printf("  removed %s (after the checkpoint this run goes on from)\n", c.c_str());
+            }
+        } else {
+          const std::vector<std::string> removed = manifest_->clean_previous();
+          if (!removed.empty())
+            std::printf("  removed %zu files an earlier run wrote in %s (its %s)\n", removed.size(),
+                        scene.output.folder.c_str(), Manifest::kName);
+        }
       } catch (const std::exception& e) {
         ok = 0;
         err = e.what();
@@ -47,6 +70,12 @@ Output::Output(const scene::Scene& scene, const Decomposition& dec, const sim::S
     for (const auto& st : sim.stages())
       for (const stage::MeshOutput& m : st->meshes())
         meshes_.push_back(std::make_unique<MeshWriter>(scene.output.folder, m.series, dec, pipeline));
+    if (resume) {
+      frames_->resume(resume->frame_records);
+      for (const auto& m : meshes_)
+        for (const auto& [series, records] : resume->mesh_records)
+          if (series == m->series()) m->resume(records);
+    }
   }
   int ok = 1;
   std::string err;
@@ -54,9 +83,17 @@ Output::Output(const scene::Scene& scene, const Decomposition& dec, const sim::S
     try {
       std::filesystem::create_directories(scene.output.folder);
       manifest_->add("stats.csv");
-      std::ofstream csv(stats_path_);
-      csv << "# " << scene.name << ": pipeline: " << pipeline << "\n" << header_ << "\n";
-      if (!csv) throw std::runtime_error("cannot write " + stats_path_);
+      std::string text = "# " + scene.name + ": pipeline: " + pipeline + "\n" + header_ + "\n";
+      if (resume) {
+        // The rows up to the checkpoint's frame; later ones are computed again.
+        std::ifstream in(stats_path_);
+        int line_no = 0;
+        for (std::string line; std::getline(in, line); ++line_no) {
+          if (line_no < 2 || line.empty() || line[0] == '#') continue;
+          if (std::stoll(line.substr(0, line.find(','))) <= resume->frame) text += line + "\n";
+        }
+      }
+      write_atomically(stats_path_, text);
     } catch (const std::exception& e) {
       ok = 0;
       err = e.what();
@@ -100,6 +137,42 @@ void Output::frame(sim::Simulation& sim, int frame, int frames, long long subste
   if (frame > 0) progress(sim, st, values, frame, frames, substeps, wall, elapsed);
 }
 
+std::string Output::checkpoint(sim::Simulation& sim, int frame, long long substeps) {
+  core::Phase ph(checkpoint_event_);
+  CheckpointHeader h;
+  h.scene_file = scene_.file;
+  h.scene_text = scene_.text;
+  h.overrides = scene_.overrides;
+  h.pipeline = sim.pipeline();
+  h.frame = frame;
+  h.frame_substeps = substeps;
+  if (frames_) h.frame_records = frames_->records();
+  // The mesh series live on rank 0; every rank writes the same attributes.
+  for (const auto& m : meshes_) {
+    const std::string mine = dec_.rank() == 0 ? m->records() : std::string();
+    const std::vector<char> all = dec_.allgather(std::vector<char>(mine.begin(), mine.end()));
+    h.mesh_records.emplace_back(m->series(), std::string(all.begin(), all.end()));
+  }
+  const std::string name = checkpoint_name(sim.steps()), path = scene_.output.folder + "/" + name;
+  write_checkpoint(path, sim, h);
+  int ok = 1;
+  std::string err;
+  if (dec_.rank() == 0) {
+    try {
+      manifest_->add(name);
+      std::vector<std::string> all = list_checkpoints(scene_.output.folder);
+      for (size_t k = 0; k + static_cast<size_t>(scene_.output.checkpoint_keep) < all.size(); ++k)
+        manifest_->remove(all[k]);
+    } catch (const std::exception& e) {
+      ok = 0;
+      err = e.what();
+    }
+  }
+  if (!dec_.broadcast(ok))
+    throw std::runtime_error("cannot update the checkpoints in " + scene_.output.folder + ": " + err);
+  return path;
+}
+
 void Output::progress(const sim::Simulation& sim, const sim::StepStats& st,
                       const std::vector<std::vector<double>>& values, int frame, int frames, long long substeps,
                       double wall, double elapsed) const {
@@ -127,7 +200,7 @@ void Output::progress(const sim::Simulation& sim, const sim::StepStats& st,
     if (!note.empty()) own += "  (" + note + ")";
     if (!own.empty()) stage_lines += "           " + s.name() + ":" + own + "\n";
   }
-  const double eta = elapsed / frame * (frames - frame);
+  const double eta = elapsed / (frame - first_frame_) * (frames - frame);
   std::snprintf(b, sizeof b, "  wall=%.2fs  ETA %s\n", wall, format_seconds(eta).c_str());
   std::fputs((line + b + stage_lines).c_str(), stdout);
   std::fflush(stdout);

@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "src/io/checkpoint.hpp"
 #include "src/io/files.hpp"
 #include "src/io/frame_writer.hpp"
 #include "src/io/mesh_writer.hpp"
@@ -20,14 +21,23 @@ class Output {
  public:
   /// Collective. Prepares the output folder: stats.csv with its header (its
   /// first line "# <name>: pipeline: ...", a comment readers skip), and the
-  /// frame and mesh writers when output.frames is on.
-  Output(const scene::Scene& scene, const Decomposition& dec, const sim::Simulation& sim);
+  /// frame and mesh writers when output.frames is on. resume: the
+  /// checkpoint a restart goes on from; then the folder keeps what the run
+  /// wrote up to it (stats.csv up to its frame, the series, the manifest)
+  /// and loses the checkpoints after it, which the restart supersedes.
+  Output(const scene::Scene& scene, const Decomposition& dec, const sim::Simulation& sim,
+         const CheckpointHeader* resume = nullptr);
 
   /// Frame `frame` of `frames`: runs the per-frame stages and writes the
   /// frame (with output.frames), appends its stats.csv row and prints its
   /// progress line (rank 0). substeps, wall: the frame's substeps and their
   /// wall time (s); elapsed: since the first frame (s), for the ETA. Collective.
   void frame(sim::Simulation& sim, int frame, int frames, long long substeps, double wall, double elapsed);
+
+  /// Writes checkpoint_<substeps>.h5 of sim's state, `frame` the last frame
+  /// written and `substeps` the substeps since; removes the older ones
+  /// beyond output.checkpoint_keep. Returns its path. Collective.
+  std::string checkpoint(sim::Simulation& sim, int frame, long long substeps);
 
   /// The stats.csv header (core columns, then the stages').
   const std::string& header() const { return header_; }
@@ -37,6 +47,8 @@ class Output {
                 int frame, int frames, long long substeps, double wall, double elapsed) const;
   const scene::Scene& scene_;
   const Decomposition& dec_;
+  int first_frame_ = 0;  ///< the frame the run started after (the ETA counts from it)
+  core::Event checkpoint_event_{"gfCheckpoint"};
   std::string stats_path_, header_;
   std::unique_ptr<FrameWriter> frames_;
   std::vector<std::unique_ptr<MeshWriter>> meshes_;  ///< one per stage mesh, in stages order

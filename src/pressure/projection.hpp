@@ -20,6 +20,10 @@ class ProjectionStage : public stage::Stage {
   void run(stage::FluidState& s) override;
   std::vector<stage::Column> columns() const override;
   std::vector<double> values(const stage::FluidState& s) override;
+  void carry(stage::Carry& c, stage::FluidState&) override {
+    c.count("solves", solves_);
+    c.count("iterations", iterations_);
+  }
   std::vector<stage::GridOutput> grid_outputs(const stage::FluidState& s) const override;
   const ProjectionStats& last() const { return last_; }
 

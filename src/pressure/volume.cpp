@@ -185,6 +185,16 @@ void VolumeStage::run(stage::FluidState& s) {
   }
 }
 
+void VolumeStage::carry(stage::Carry& c, stage::FluidState& s) {
+  // psi_ is the next solve's initial guess; before the first correction it
+  // is zero, which an allocated zero field stands for exactly.
+  if (psi_.size() == 0) psi_ = s.dec.make_field(Stagger::Cell, 0.0);
+  c.field("psi", psi_);
+  c.number("last_max", last_max_);
+  c.count("solves", solves_);
+  c.count("substeps", substeps_);
+}
+
 std::vector<stage::Column> VolumeStage::columns() const {
   return {{"volume_density_error"}, {"volume_solves"}};
 }

@@ -43,6 +43,7 @@ class VolumeStage : public stage::Stage {
   void run(stage::FluidState& s) override;
   std::vector<stage::Column> columns() const override;
   std::vector<double> values(const stage::FluidState& s) override;
+  void carry(stage::Carry& c, stage::FluidState& s) override;
 
   /// The density of the particles' stored mass on the cell centres,
   /// relative to rho0 (1 in the seeded bulk): trilinear deposits, those

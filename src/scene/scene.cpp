@@ -89,6 +89,12 @@ void read_output(const config::Table& root, Scene& s) {
     s.output.divergence = s.output.divergence || g == "divergence";
     s.output.liquid = s.output.liquid || g == "liquid";
   }
+  s.output.checkpoint_every =
+      t->integer("checkpoint_every", s.output.checkpoint_every, 0, kMaxFrames,
+                 "write a checkpoint (checkpoint_<substeps>.h5, for ghostflip --restart) every this many frames; "
+                 "0: only when stopped by SIGTERM, SIGINT or SIGUSR1");
+  s.output.checkpoint_keep =
+      t->integer("checkpoint_keep", s.output.checkpoint_keep, 1, 1000, "newest checkpoints kept (older ones removed)");
 }
 
 /// effects = [...], the dependencies between effects and the solids that
@@ -164,9 +170,16 @@ bool Scene::has(const std::string& effect) const {
 }
 
 Scene load(const std::string& file, const std::vector<std::string>& overrides, const std::vector<StageSpec>& effects) {
-  config::Document doc(file, overrides);
+  return load_text(file, config::read_scene_text(file), overrides, effects);
+}
+
+Scene load_text(const std::string& file, const std::string& text, const std::vector<std::string>& overrides,
+                const std::vector<StageSpec>& effects) {
+  config::Document doc(file, text, overrides);
   Scene s;
   s.file = file;
+  s.text = text;
+  s.overrides = overrides;
   read_scene(doc, s, effects);
   doc.check_unknown();
   s.resolved = doc.resolved();
@@ -175,7 +188,7 @@ Scene load(const std::string& file, const std::vector<std::string>& overrides, c
   for (const std::string& name : doc.profiles()) {
     if (name == doc.profile()) continue;
     try {
-      config::Document other(file, {"profile=" + name});
+      config::Document other(file, text, {"profile=" + name});
       Scene unused;
       unused.file = file;
       read_scene(other, unused, effects);

@@ -49,6 +49,8 @@ struct OutputParams {
   std::string folder;                                         ///< default out/<name>
   bool frames = true;                                         ///< HDF5 + XDMF per frame
   bool pressure = false, divergence = false, liquid = false;  ///< grid fields per frame (output.grid)
+  long long checkpoint_every = 0;                             ///< frames between checkpoints (0: none but on a signal)
+  long long checkpoint_keep = 2;                              ///< newest checkpoints kept; older ones are removed
 };
 
 /// What an effect's parser may look at besides its own table.
@@ -76,8 +78,10 @@ struct StageSpec {
 struct Scene {
   std::string file;  ///< where it was read from
   std::string name;
-  std::string profile;   ///< the [profiles.<name>] applied, empty for none
-  std::string resolved;  ///< the scene after profile and overrides, as TOML (stored in outputs)
+  std::string profile;                 ///< the [profiles.<name>] applied, empty for none
+  std::string resolved;                ///< the scene after profile and overrides, as TOML (stored in outputs)
+  std::string text;                    ///< the file's text as read (a checkpoint stores it)
+  std::vector<std::string> overrides;  ///< the command line's key=value, in order
   grid::GridGeometry grid;
   stage::Constants constants;  ///< grid, d0, density, gravity
   TimeParams time;
@@ -102,6 +106,10 @@ struct Scene {
 /// Reads and checks a scene (config::Document: profile, then overrides).
 /// Throws core::InputError. Not collective: every rank reads the file itself.
 Scene load(const std::string& file, const std::vector<std::string>& overrides, const std::vector<StageSpec>& stages);
+/// The same from a scene's text (as a checkpoint stores it); `file` names it
+/// in messages.
+Scene load_text(const std::string& file, const std::string& text, const std::vector<std::string>& overrides,
+                const std::vector<StageSpec>& stages);
 
 /// Every scene key with its meaning, default and range (the loader's own
 /// reading code run in help mode).

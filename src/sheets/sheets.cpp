@@ -863,6 +863,18 @@ void SheetStage::run(stage::FluidState& s) {
   frame_budget_ = frame_budget_ || r.budget_reached;
 }
 
+void SheetStage::carry(stage::Carry& c, stage::FluidState&) {
+  // next_id_ is not the largest id + 1 once the newest inserted particle has
+  // been removed, so it is carried rather than recomputed.
+  long long next = next_id_;
+  c.count("next_id", next);
+  next_id_ = next;
+  c.count("frame_inserted", frame_inserted_);
+  c.count("frame_removed", frame_removed_);
+  c.flag("frame_budget", frame_budget_);
+  c.flag("last_budget", last_budget_);
+}
+
 std::vector<stage::Column> SheetStage::columns() const {
   return {{"thin", "thin", "", 12},       {"inserted", "inserted", "", 12},
           {"removed", "removed", "", 12}, {"budget_reached"},

@@ -77,6 +77,7 @@ class SheetStage : public stage::Stage {
   void run(stage::FluidState& s) override;
   std::vector<stage::Column> columns() const override;
   std::vector<double> values(const stage::FluidState& s) override;
+  void carry(stage::Carry& c, stage::FluidState& s) override;
   std::string note() const override;
 
   /// One pass on p: anisotropy and density, removal, candidates, insertion.

@@ -42,10 +42,10 @@ bool in_fluid(const scene::FluidParams& f, const Vec3& x, Vec3& velocity) {
 }
 }  // namespace
 
-Simulation::Simulation(const scene::Scene& scene, const Decomposition& dec, const Registry& registry)
+Simulation::Simulation(const scene::Scene& scene, const Decomposition& dec, const Registry& registry, Start start)
     : scene_(scene),
       state_(dec, scene.constants, solids::SolidGeometry(scene.solids, scene.grid, scene.has("moving_solids"))) {
-  seed();
+  if (start == Start::Seed) seed();
   for (const Entry* e : registry.pipeline(scene)) stages_.push_back(e->make(scene, state_));
   // Substep stages first, per-frame ones after, each group in registry order.
   std::stable_partition(stages_.begin(), stages_.end(),
@@ -142,6 +142,40 @@ void Simulation::step(double dt, bool output_follows) {
     if (s->when() == stage::Stage::When::Substep) s->run(state_);
   state_.time += dt;
   ++state_.steps;
+}
+
+namespace {
+/// A Carry that prefixes every name with a stage's ("volume/psi").
+class Scoped : public stage::Carry {
+ public:
+  Scoped(stage::Carry& to, std::string prefix) : to_(to), prefix_(std::move(prefix)) {}
+  void number(const std::string& name, double& v) override { to_.number(prefix_ + name, v); }
+  void count(const std::string& name, long long& v) override { to_.count(prefix_ + name, v); }
+  void field(const std::string& name, grid::Field& f) override { to_.field(prefix_ + name, f); }
+
+ private:
+  stage::Carry& to_;
+  std::string prefix_;
+};
+}  // namespace
+
+void Simulation::carry(stage::Carry& c) {
+  c.number("time", state_.time);
+  c.count("steps", state_.steps);
+  c.field("q", state_.q);
+  for (const auto& s : stages_) {
+    Scoped scoped(c, s->name() + "/");
+    s->carry(scoped, state_);
+  }
+}
+
+void Simulation::restored() {
+  if (state_.solids.moving()) {
+    // Where the last substep's advection left them (AdvectionStage::run).
+    state_.solids.set_time(state_.time);
+    state_.weights = solids::compute_face_weights(state_.solids, state_.dec);
+  }
+  if (auto* liquid = find<flip::LiquidStage>()) liquid->run(state_);
 }
 
 void Simulation::frame() {

@@ -22,12 +22,16 @@ struct StepStats {
 
 class Simulation {
  public:
+  /// Seed: particles from the scene's fluid regions. Restore: none; a
+  /// checkpoint fills them (io/checkpoint.hpp), then restored().
+  enum class Start { Seed, Restore };
   /// Collective. Seeds the fluid regions (particles_per_cell^3 per cell,
   /// jittered reproducibly: the jitter and the id of a particle depend on its
   /// cell and slot only, not on the decomposition), builds the scene's
   /// stages and computes the liquid cells of frame 0. dec's halo must be
   /// registry.halo(scene).
-  Simulation(const scene::Scene& scene, const Decomposition& dec, const Registry& registry = Registry::standard());
+  Simulation(const scene::Scene& scene, const Decomposition& dec, const Registry& registry = Registry::standard(),
+             Start start = Start::Seed);
 
   /// Largest substep allowed by the CFL number, max_dt and the stages. Collective.
   double stable_dt() const;
@@ -40,6 +44,14 @@ class Simulation {
   void frame();
   /// Global figures. Collective.
   StepStats stats() const;
+  /// Names in c what a restart needs besides the particles: the time, the
+  /// substeps, the last pressure (the next solve's initial guess) and every
+  /// stage's Stage::carry, each stage's under its name. Not collective.
+  void carry(stage::Carry& c);
+  /// After a checkpoint restored the particles and carry(): the solids at
+  /// the restored time and the liquid cells, as the constructor computes
+  /// them at t = 0. Collective.
+  void restored();
 
   const stage::FluidState& state() const { return state_; }
   stage::FluidState& state() { return state_; }

@@ -116,6 +116,28 @@ struct MeshOutput {
   vtkPolyData* piece = nullptr;
 };
 
+/// What a stage carries from one substep to the next besides the particles
+/// and FluidState: a checkpoint stores it, a restart restores it (on any
+/// rank count). A stage names each such member once, in Stage::carry; the
+/// same call saves and restores it, so the two cannot drift apart.
+class Carry {
+ public:
+  virtual ~Carry() = default;
+  /// A value that every rank holds the same (a global counter, Eq. 16's
+  /// target mass); saving checks that they agree.
+  virtual void number(const std::string& name, double& v) = 0;
+  virtual void count(const std::string& name, long long& v) = 0;
+  void flag(const std::string& name, bool& b) {
+    long long v = b ? 1 : 0;
+    count(name, v);
+    b = v != 0;
+  }
+  /// A grid field over this rank's ghosted box (allocated): saved as the
+  /// lattice of every rank's owned values, restored on the ghosted box (the
+  /// halo from its owners' values).
+  virtual void field(const std::string& name, grid::Field& f) = 0;
+};
+
 /// A stage's parameters as read from its TOML table.
 struct StageParams {
   virtual ~StageParams() = default;
@@ -151,6 +173,11 @@ class Stage {
   /// list on every rank.
   virtual std::vector<GridOutput> grid_outputs(const FluidState& /*state*/) const { return {}; }
   virtual std::vector<MeshOutput> meshes() const { return {}; }
+  /// Names, in c, every member that outlives a substep and is not derived
+  /// from the particles at the next one (warm starts, counters, Eq. 16's
+  /// target); a restart that misses one differs from the run it continues
+  /// (tests/scripts/restart.py compares them bit for bit). Not collective.
+  virtual void carry(Carry& /*c*/, FluidState& /*state*/) {}
 };
 
 }  // namespace ghostflip::stage

@@ -35,6 +35,10 @@ case("block_outside", base, ["fluid.block=[{min=[0.0,0.0,0.0],max=[1.5,0.5,1.0]}
 case("bad_override", base, ["time.end"], ["unexpected argument 'time.end'", "key=value"])
 case("override_not_a_table", base, ["time.end.x=1"], ["override 'time.end.x=1'", "not a table"])
 case("missing_file", os.path.join(work, "does_not_exist.toml"), [], ["does_not_exist.toml", "cannot open"])
+# A folder given as the scene said "key 'name': expected a non-empty string".
+case("scene_is_a_folder", args.scenes, [], [args.scenes, "is a folder, expected a scene file"])
+case("checkpoint_every_range", base, ["output.checkpoint_every=-1"], ["key 'output.checkpoint_every'"])
+case("checkpoint_keep_range", base, ["output.checkpoint_keep=0"], ["key 'output.checkpoint_keep'"])
 case("invalid_toml", scene_file("invalid", "name = \"x\"\n[domain\n"), [], ["invalid.toml", "not valid TOML"])
 case("missing_domain", scene_file("nodomain", "name = \"x\"\n[[fluid.block]]\nmin=[0,0,0]\nmax=[1,1,1]\n"), [], ["key 'domain'"])
 # A fluid block entirely inside a solid box gives no particle and no liquid cell.
