@@ -25,8 +25,12 @@ std::vector<std::string> Runtime::unused_options() {
   PetscInt n = 0;
   char **names = nullptr, **values = nullptr;
   if (PetscOptionsLeftGet(nullptr, &n, &names, &values) != 0) return out;
-  for (PetscInt k = 0; k < n; ++k)
-    out.push_back("-" + std::string(names[k]) + (values[k] ? " " + std::string(values[k]) : std::string()));
+  for (PetscInt k = 0; k < n; ++k) {
+    std::string o = "-";
+    o.append(names[k]);
+    if (values[k]) o.append(" ").append(values[k]);
+    out.push_back(o);
+  }
   PetscOptionsLeftRestore(nullptr, &n, &names, &values);
   return out;
 }
@@ -34,6 +38,12 @@ std::vector<std::string> Runtime::unused_options() {
 double Runtime::max(double v) const {
   double out = v;
   MPI_Allreduce(&v, &out, 1, MPI_DOUBLE, MPI_MAX, PETSC_COMM_WORLD);
+  return out;
+}
+
+double Runtime::sum(double v) const {
+  double out = v;
+  MPI_Allreduce(&v, &out, 1, MPI_DOUBLE, MPI_SUM, PETSC_COMM_WORLD);
   return out;
 }
 

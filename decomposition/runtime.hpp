@@ -23,6 +23,8 @@ class Runtime {
   int max_node_ranks() const { return max_node_ranks_; }
   /// The largest of v over all ranks. Collective.
   double max(double v) const;
+  /// The sum of v over all ranks. Collective.
+  double sum(double v) const;
   /// Rank 0's text on every rank. Collective.
   std::string broadcast(const std::string& text) const;
   /// The PETSc options given that nothing read ("-name value"): typos, as

@@ -250,6 +250,12 @@ void run(const Args& args, const decomposition::Runtime& runtime) {
     if (time.max_steps > 0 && sim.steps() >= time.max_steps) break;
   }
   for (int sig : {SIGTERM, SIGINT, SIGUSR1}) std::signal(sig, SIG_DFL);
+  // What the whole job held at its peak (each rank's peak, summed: they
+  // need not coincide, so this bounds the job's peak from above).
+  const double peak = peak_resident_bytes(), all = runtime.sum(peak), largest = runtime.max(peak);
+  if (rank == 0)
+    std::printf("  peak memory: %.1f MiB over %d ranks (largest rank %.1f MiB); wall %.2f s\n", all / (1 << 20),
+                runtime.size(), largest / (1 << 20), seconds_since(t_start));
   // What PETSc users expect of -options_left: name the options nothing read.
   if (rank == 0) {
     std::string left;

@@ -73,4 +73,11 @@ void check_memory(const scene::Scene& s, int ranks, double limit_per_rank, const
   throw core::InputError(s.file + ": " + b);
 }
 
+double peak_resident_bytes() {
+  std::ifstream in("/proc/self/status");
+  for (std::string line; std::getline(in, line);)
+    if (line.rfind("VmHWM:", 0) == 0) return std::stod(line.substr(6)) * 1024;  // "VmHWM:   123456 kB"
+  return 0;
+}
+
 }  // namespace ghostflip::app

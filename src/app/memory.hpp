@@ -29,4 +29,8 @@ double memory_limit_per_rank(int node_ranks, std::string& source);
 /// naming both and `source`. Not collective.
 void check_memory(const scene::Scene& s, int ranks, double limit_per_rank, const std::string& source);
 
+/// This process's peak resident memory so far (bytes; VmHWM of
+/// /proc/self/status, 0 where there is none). Not collective.
+double peak_resident_bytes();
+
 }  // namespace ghostflip::app

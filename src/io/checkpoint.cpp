@@ -108,7 +108,8 @@ class Saver : public stage::Carry {
     h5::write_attr_double(numbers_, h5name(name).c_str(), v);
   }
   void count(const std::string& name, long long& v) override {
-    if (dec_.max(v) != v || -dec_.max(-v) != v) throw std::logic_error("carried count " + name + " differs between ranks");
+    if (dec_.max(v) != v || -dec_.max(-v) != v)
+      throw std::logic_error("carried count " + name + " differs between ranks");
     h5::write_attr_int64(numbers_, h5name(name).c_str(), v);
   }
   void field(const std::string& name, grid::Field& f) override {
@@ -243,7 +244,11 @@ std::vector<std::string> list_checkpoints(const std::string& folder) {
   std::error_code ec;
   for (const auto& e : fs::directory_iterator(folder, ec)) {
     const std::string n = e.path().filename().string();
-    if (n.rfind("checkpoint_", 0) == 0 && n.size() > 14 && n.compare(n.size() - 3, 3, ".h5") == 0) out.push_back(n);
+    // Exactly checkpoint_<9 digits>.h5: a user's checkpoint_old.h5 would sort
+    // after every real one and be taken for the newest.
+    if (n.size() == 23 && n.rfind("checkpoint_", 0) == 0 && n.compare(20, 3, ".h5") == 0 &&
+        std::all_of(n.begin() + 11, n.begin() + 20, [](char ch) { return ch >= '0' && ch <= '9'; }))
+      out.push_back(n);
   }
   std::sort(out.begin(), out.end());
   return out;
@@ -318,8 +323,9 @@ CheckpointHeader read_checkpoint_header(const std::string& file) {
   if (fs::is_directory(file, ec)) {
     const std::vector<std::string> all = list_checkpoints(file);
     if (all.empty())
-      throw core::InputError(file + ": no checkpoint_*.h5 in this folder (a run writes them with "
-                                    "output.checkpoint_every=N, and when stopped by SIGTERM, SIGINT or SIGUSR1)");
+      throw core::InputError(file +
+                             ": no checkpoint_*.h5 in this folder (a run writes them with "
+                             "output.checkpoint_every=N, and when stopped by SIGTERM, SIGINT or SIGUSR1)");
     path = (fs::path(file) / all.back()).string();
   }
   if (!fs::is_regular_file(path, ec)) throw core::InputError(path + ": no such checkpoint file");
@@ -429,14 +435,13 @@ void read_checkpoint(const CheckpointHeader& h, sim::Simulation& sim) {
   column(g, "mass", H5T_NATIVE_DOUBLE, p.mass.data(), 1);
   column(g, "id", H5T_NATIVE_INT64, p.id.data(), 1);
   for (size_t k = 0; k < p.attribute_count(); ++k)
-    column(attrs, p.attribute_name(k), H5T_NATIVE_DOUBLE,
-           p[p.find(p.attribute_name(k))].data(), 1);
+    column(attrs, p.attribute_name(k), H5T_NATIVE_DOUBLE, p[p.find(p.attribute_name(k))].data(), 1);
   err.attempt([&] {
     H5G_info_t info;
     H5Gget_info(attrs, &info);
     if (info.nlinks != p.attribute_count())
-      throw std::runtime_error("its particles carry " + std::to_string(info.nlinks) + " attributes, this scene's stages " +
-                               std::to_string(p.attribute_count()));
+      throw std::runtime_error("its particles carry " + std::to_string(info.nlinks) +
+                               " attributes, this scene's stages " + std::to_string(p.attribute_count()));
   });
   if (attrs >= 0) H5Gclose(attrs);
   if (g >= 0) H5Gclose(g);

@@ -25,8 +25,8 @@ struct CheckpointHeader {
   std::string scene_file, scene_text;
   std::vector<std::string> overrides;
   std::string pipeline;
-  int ranks = 0;                ///< ranks that wrote it
-  int frame = 0;                ///< the last frame written before it
+  int ranks = 0;                 ///< ranks that wrote it
+  int frame = 0;                 ///< the last frame written before it
   long long frame_substeps = 0;  ///< substeps since that frame (a signal stops mid-frame)
   double time = 0;
   long long steps = 0;
@@ -37,7 +37,8 @@ struct CheckpointHeader {
 
 /// checkpoint_<substeps, 9 digits>.h5: names sort in the order written.
 std::string checkpoint_name(long long steps);
-/// The checkpoints in a folder (file names), oldest first.
+/// The checkpoints in a folder (file names exactly checkpoint_<9 digits>.h5),
+/// oldest first.
 std::vector<std::string> list_checkpoints(const std::string& folder);
 
 /// Writes sim's state with h's fields (path, time, steps and particles

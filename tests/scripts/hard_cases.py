@@ -128,8 +128,40 @@ if rows:
     ke = [float(r["kinetic_energy"]) for r in rows]
     c.check(worst < 1e-6, f"zero_g_drift: com_x = x0 + v t within 1e-6 m (worst {worst:.2e} m)")
     c.check(abs(ke[-1] - ke[0]) <= 1e-6 * ke[0], f"zero_g_drift: kinetic energy kept ({ke[0]:.6g} -> {ke[-1]:.6g} J)")
-# The thin-sheet splash with ghost mass (the paper's method), 1 s.
-rows, _ = run("splash_ghost", ["domain.cells=[24,24,24]", "time.end=1.0"])
+# The stirring paddle at five turns per second (the scene's is one): tip
+# speed 9.4 m/s, a substep bounded by the solid's speed (MovingSolidsStage).
+# The paddle supplies energy, so instead of the energy bound: no particle
+# inside the paddle where it stands at the last frame (deeper than 1e-3 dx,
+# the advection's margin); the liquid's mean speed below the tip's (KE <=
+# M tip^2 / 2: the paddle drives it, nothing else does); and, as a guard
+# against blow-up, no particle faster than 5 tip speeds. The paddle starts
+# at full speed from rest, and potential flow past a suddenly started
+# sharp-edged plate is unbounded at its edges: measured 3.3 tip speeds in
+# the frame after the start, 1.4 from 0.2 s on.
+omega, tip = 5 * 2 * np.pi, 5 * 2 * np.pi * 0.3
+stir = os.path.join(args.scenes, "stirring_box.toml")
+rows, out = run("stirring_fast", ["domain.cells=[20,20,20]", "time.end=0.4", 'effects=["moving_solids"]',
+                                  f"solid.box=[{{min=[0.2,0.0,0.475],max=[0.8,0.6,0.525],"
+                                  f"angular_velocity=[0.0,{omega!r},0.0],pivot=[0.5,0.3,0.5]}}]"], scene=stir)
+if rows:
+    last = sorted(n for n in os.listdir(out) if n.startswith("frame_") and n.endswith(".h5"))[-1]
+    with h5py.File(os.path.join(out, last), "r") as f:
+        x, t = f["particles/position"][:], float(f.attrs["time"])
+    a = -omega * t  # into the paddle's frame: Rodrigues about +y, x' = x cos a + z sin a, z' = z cos a - x sin a
+    px, pz = x[:, 0] - 0.5, x[:, 2] - 0.5
+    bx, bz = px * np.cos(a) + pz * np.sin(a) + 0.5, pz * np.cos(a) - px * np.sin(a) + 0.5
+    margin = 1e-3 * 0.05
+    inside = ((bx > 0.2 + margin) & (bx < 0.8 - margin) & (x[:, 1] < 0.6 - margin) & (bz > 0.475 + margin)
+              & (bz < 0.525 - margin))
+    c.check(int(inside.sum()) == 0, f"stirring_fast: no particle inside the paddle at t = {t:.3f} s ({int(inside.sum())})")
+    vmax = max(float(r["max_speed"]) for r in rows)
+    ke = max(float(r["kinetic_energy"]) for r in rows)
+    ke_bound = 0.5 * float(rows[0]["total_mass"]) * tip**2
+    print(f"figure: stirring_fast: max speed {vmax:.3g} m/s, KE at most {ke / ke_bound:.3f} of M tip^2 / 2 (tip {tip:.3g} m/s)")
+    c.check(ke <= ke_bound, f"stirring_fast: KE {ke:.4g} J <= M tip^2 / 2 = {ke_bound:.4g} J")
+    c.check(vmax <= 5 * tip, f"stirring_fast: max speed {vmax:.3g} m/s <= 5 tip speeds = {5 * tip:.3g} m/s")
+# The thin-sheet splash with ghost mass (the paper's method), 2 s.
+rows, _ = run("splash_ghost", ["domain.cells=[24,24,24]", "time.end=2.0"])
 if rows:
     energy_bounded("splash_ghost", rows)
 # Uneven decompositions against one rank.
