@@ -145,14 +145,23 @@ std::string read_scene_text(const std::string& file) {
 Document::Document(const std::string& file, const std::vector<std::string>& overrides)
     : Document(file, read_scene_text(file), overrides) {}
 
-Document::Document(const std::string& file, const std::string& text, const std::vector<std::string>& overrides)
+Document::Document(const std::string& file, const std::string& text, const std::vector<std::string>& overrides,
+                   const std::vector<std::pair<std::string, std::string>>& builtin)
     : file_(file), root_(std::make_unique<Root>()) {
   toml::table& root = root_->t;
   root = parse_text(file, text);
   profile_ = profile_name(root, file, overrides);
-  const toml::table* all = root.get("profiles") ? root.get("profiles")->as_table() : nullptr;
-  if (all)
-    for (auto&& [k, v] : *all) profiles_.emplace_back(k.str());
+  if (!root.get("profiles")) root.insert("profiles", toml::table{});
+  toml::table* profiles = root.get("profiles")->as_table();
+  if (!profiles) throw core::InputError(file + ": key 'profiles': expected a table of [profiles.<name>] tables");
+  for (auto&& [k, v] : *profiles) profiles_.emplace_back(k.str());
+  // The built-in profiles a file does not define itself, as if it did.
+  for (const auto& [name, table] : builtin)
+    if (!profiles->get(name)) {
+      profiles->insert(name, parse_text("(built-in profile " + name + ")", table));
+      profiles_.push_back(name);
+    }
+  const toml::table* all = profiles;
   if (!profile_.empty()) {
     const toml::table* pt = all && all->get(profile_) ? all->get(profile_)->as_table() : nullptr;
     if (!pt) {

@@ -9,6 +9,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "src/core/error.hpp"
@@ -90,7 +91,10 @@ class Document {
   Document(const std::string& file, const std::vector<std::string>& overrides);
   /// The same from the file's text (a checkpoint stores it); `file` names it
   /// in messages.
-  Document(const std::string& file, const std::string& text, const std::vector<std::string>& overrides);
+  /// builtin: profiles every scene has (name, TOML text of the table), used
+  /// where the file has no [profiles.<name>] of its own.
+  Document(const std::string& file, const std::string& text, const std::vector<std::string>& overrides,
+           const std::vector<std::pair<std::string, std::string>>& builtin = {});
   /// A help-mode document: reads nothing, records every key read from it.
   Document();
   ~Document();
@@ -104,7 +108,7 @@ class Document {
   std::string resolved() const;
   /// The profile applied, empty for none.
   const std::string& profile() const { return profile_; }
-  /// Every [profiles.<name>] of the file.
+  /// Every [profiles.<name>] of the file, then the built-in ones it does not define.
   const std::vector<std::string>& profiles() const { return profiles_; }
   /// Help mode: one line per key read, in reading order.
   const std::vector<std::string>& help_lines() const { return help_; }

@@ -169,13 +169,28 @@ bool Scene::has(const std::string& effect) const {
   return std::find(effects.begin(), effects.end(), effect) != effects.end();
 }
 
+const std::vector<std::pair<std::string, std::string>>& presets() {
+  // Chosen from the accuracy study (scripts/study; docs/accuracy.md has
+  // each one's measured error and cost). Resolution is left to the scene.
+  // draft: twice the step; Martin & Moyce's front and the sloshing period
+  // unchanged, the residual column height 1.4x the error, half the time.
+  // production: the defaults. reference: half the step and FLIP 0.99,
+  // which cut the sloshing's numerical decay per period from 2% to 0.4%.
+  static const std::vector<std::pair<std::string, std::string>> p = {
+      {"draft", "[time]\ncfl = 2.0\nmax_dt = 0.012\n"},
+      {"production", "[time]\ncfl = 1.0\nmax_dt = 0.006\n[flip]\nflip_ratio = 0.95\n"},
+      {"reference", "[time]\ncfl = 0.5\nmax_dt = 0.003\n[flip]\nflip_ratio = 0.99\n"},
+  };
+  return p;
+}
+
 Scene load(const std::string& file, const std::vector<std::string>& overrides, const std::vector<StageSpec>& effects) {
   return load_text(file, config::read_scene_text(file), overrides, effects);
 }
 
 Scene load_text(const std::string& file, const std::string& text, const std::vector<std::string>& overrides,
                 const std::vector<StageSpec>& effects) {
-  config::Document doc(file, text, overrides);
+  config::Document doc(file, text, overrides, presets());
   Scene s;
   s.file = file;
   s.text = text;
@@ -188,7 +203,7 @@ Scene load_text(const std::string& file, const std::string& text, const std::vec
   for (const std::string& name : doc.profiles()) {
     if (name == doc.profile()) continue;
     try {
-      config::Document other(file, text, {"profile=" + name});
+      config::Document other(file, text, {"profile=" + name}, presets());
       Scene unused;
       unused.file = file;
       read_scene(other, unused, effects);

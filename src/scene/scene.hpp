@@ -9,6 +9,7 @@
 #include <map>
 #include <memory>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "src/config/config.hpp"
@@ -110,6 +111,11 @@ Scene load(const std::string& file, const std::vector<std::string>& overrides, c
 /// in messages.
 Scene load_text(const std::string& file, const std::string& text, const std::vector<std::string>& overrides,
                 const std::vector<StageSpec>& stages);
+
+/// The profiles every scene has (draft, production, reference: numerical
+/// settings chosen by the accuracy study), used where a scene does not
+/// define a profile of that name itself: (name, TOML text of its table).
+const std::vector<std::pair<std::string, std::string>>& presets();
 
 /// Every scene key with its meaning, default and range (the loader's own
 /// reading code run in help mode).
