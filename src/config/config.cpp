@@ -166,10 +166,10 @@ Document::Document(const std::string& file, const std::string& text, const std::
     const toml::table* pt = all && all->get(profile_) ? all->get(profile_)->as_table() : nullptr;
     if (!pt) {
       std::string names;
-      if (all)
-        for (auto&& [k, v] : *all) names += (names.empty() ? "" : ", ") + std::string(k.str());
-      throw core::InputError(file + ": key 'profile': no table [profiles." + profile_ +
-                             "] in the scene (profiles: " + (names.empty() ? "none" : names) + ")");
+      for (const std::string& n : profiles_) names += (names.empty() ? "" : ", ") + n;
+      throw core::InputError(
+          file + ": key 'profile': no table [profiles." + profile_ +
+          "] in the scene and no built-in profile of that name (profiles: " + (names.empty() ? "none" : names) + ")");
     }
     const toml::table chosen = *pt;
     merge_tables(root, chosen);

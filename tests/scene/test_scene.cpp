@@ -83,9 +83,27 @@ TEST(Scene, ProfilesReplaceKeysAndOverridesWin) {
   EXPECT_DOUBLE_EQ(both.grid.dx, 1.0 / 16);  // the command line wins over the profile
   const Scene in_file = scene_from_text("profile = \"paper\"\n" + text);
   EXPECT_DOUBLE_EQ(in_file.grid.dx, 1.0 / 32);
-  EXPECT_NE(error_of(text, {"profile=huge"}).find("no table [profiles.huge] in the scene (profiles: paper)"),
+  EXPECT_NE(error_of(text, {"profile=huge"})
+                .find("no table [profiles.huge] in the scene and no built-in profile of that name (profiles: paper, "
+                      "draft, production, reference)"),
             std::string::npos);
   EXPECT_NE(error_of(text, {"profile=1"}).find("key 'profile'"), std::string::npos);
+}
+
+TEST(Scene, BuiltInPresetsApplyToEveryScene) {
+  // profile=draft|production|reference without a table of that name in the
+  // file (docs/accuracy.md chose their values); a file's own table wins.
+  const Scene draft = scene_from_text(kMinimal, {"profile=draft"});
+  EXPECT_DOUBLE_EQ(draft.time.cfl, 2.0);
+  EXPECT_DOUBLE_EQ(draft.time.max_dt, 0.012);
+  const Scene reference = scene_from_text(kMinimal, {"profile=reference"});
+  EXPECT_DOUBLE_EQ(reference.time.cfl, 0.5);
+  EXPECT_DOUBLE_EQ(reference.flip.flip_ratio, 0.99);
+  const Scene own = scene_from_text(std::string(kMinimal) + "[profiles.draft.time]\ncfl = 3.0\n", {"profile=draft"});
+  EXPECT_DOUBLE_EQ(own.time.cfl, 3.0);
+  EXPECT_DOUBLE_EQ(own.time.max_dt, 0.006);  // the file's draft has no max_dt: the default stays
+  const Scene command_line = scene_from_text(kMinimal, {"profile=draft", "time.cfl=1.5"});
+  EXPECT_DOUBLE_EQ(command_line.time.cfl, 1.5);
 }
 
 TEST(Scene, Table1DefaultsAreThePapers) {
