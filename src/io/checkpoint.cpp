@@ -10,6 +10,7 @@
 
 #include "decomposition/native.hpp"
 #include "src/core/error.hpp"
+#include "src/core/hash.hpp"
 #include "src/io/hdf5.hpp"
 
 namespace fs = std::filesystem;
@@ -32,18 +33,13 @@ constexpr long long kVersion = 1;
 // rank sums its own part and one reduction adds them, whatever the
 // decomposition that wrote or reads it; 2^32 elements stay within long long.
 
-std::uint64_t mix(std::uint64_t x) {
-  x += 0x9e3779b97f4a7c15ULL;
-  x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ULL;
-  x = (x ^ (x >> 27)) * 0x94d049bb133111ebULL;
-  return x ^ (x >> 31);
-}
+using core::mix64;
 template <class T>
 long long hash(const T& v, std::uint64_t index) {
   static_assert(sizeof(T) == 8);
   std::uint64_t bits = 0;
   std::memcpy(&bits, &v, 8);
-  return static_cast<long long>(mix(bits ^ mix(index)) >> 33);
+  return static_cast<long long>(mix64(bits ^ mix64(index)) >> 33);
 }
 /// Hash sum of n values that are elements first, first + 1, ... of a dataset.
 template <class T>

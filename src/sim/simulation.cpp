@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "src/core/compensated_sum.hpp"
+#include "src/core/hash.hpp"
 #include "src/flip/stages.hpp"
 
 namespace ghostflip::sim {
@@ -11,16 +12,10 @@ namespace ghostflip::sim {
 using core::Vec3;
 
 namespace {
-/// splitmix64: a stateless hash, so the jitter of a particle depends only on
-/// (seed, its id) and not on which rank seeds it.
-std::uint64_t mix(std::uint64_t x) {
-  x += 0x9e3779b97f4a7c15ULL;
-  x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ULL;
-  x = (x ^ (x >> 27)) * 0x94d049bb133111ebULL;
-  return x ^ (x >> 31);
-}
+using core::mix64;
+/// The jitter of a particle depends only on (seed, its id), not on which rank seeds it.
 double uniform(std::uint64_t seed, std::uint64_t id, int c) {
-  return static_cast<double>(mix(mix(seed) ^ mix(id * 3 + c)) >> 11) * 0x1.0p-53;
+  return static_cast<double>(mix64(mix64(seed) ^ mix64(id * 3 + c)) >> 11) * 0x1.0p-53;
 }
 
 bool in_block(const scene::FluidBlock& b, const Vec3& x) {
