@@ -35,6 +35,14 @@ std::vector<std::string> Runtime::unused_options() {
   return out;
 }
 
+std::string Runtime::options() {
+  char* all = nullptr;
+  if (PetscOptionsGetAll(nullptr, &all) != 0 || !all) return {};
+  std::string out = all;
+  PetscFree(all);
+  return out;
+}
+
 double Runtime::max(double v) const {
   double out = v;
   MPI_Allreduce(&v, &out, 1, MPI_DOUBLE, MPI_MAX, PETSC_COMM_WORLD);

@@ -30,6 +30,8 @@ class Runtime {
   /// The PETSc options given that nothing read ("-name value"): typos, as
   /// PETSc's -options_left reports them. Not collective.
   static std::vector<std::string> unused_options();
+  /// Every PETSc option given, as one line ("-name value ..."). Not collective.
+  static std::string options();
   /// Stops every rank with this status (MPI_Abort): for a failure on one
   /// rank that the others cannot know of.
   [[noreturn]] static void abort(int status);

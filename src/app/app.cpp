@@ -189,10 +189,16 @@ void run(const Args& args, const decomposition::Runtime& runtime) {
                   resume->ranks);
       if (resume->pipeline != sim.pipeline())
         std::printf("  warning: the checkpoint's pipeline was: %s\n", resume->pipeline.c_str());
+      // PETSc options are the command line's, not the checkpoint's: other
+      // solver settings give other bits (and may be meant to).
+      if (resume->petsc_options != decomposition::Runtime::options())
+        std::printf("  note: the run that wrote the checkpoint had the PETSc options '%s', this one '%s'\n",
+                    resume->petsc_options.c_str(), decomposition::Runtime::options().c_str());
       std::fflush(stdout);
     }
   }
   io::Output out(scene, dec, sim, resume.get());
+  out.set_petsc_options(decomposition::Runtime::options());
   const scene::TimeParams& time = scene.time;
   const int frames =
       static_cast<int>(std::clamp(std::ceil(time.end * time.fps - 1e-9), 1.0, double(scene::kMaxFrames)));

@@ -269,6 +269,7 @@ void write_checkpoint(const std::string& path, sim::Simulation& sim, const Check
   for (const std::string& o : h.overrides) overrides += o + "\n";
   h5::write_attr_string(file, "overrides", overrides);
   h5::write_attr_string(file, "pipeline", h.pipeline);
+  h5::write_attr_string(file, "petsc_options", h.petsc_options);
   h5::write_attr_int64(file, "ranks", dec.size());
   h5::write_attr_int64(file, "frame", h.frame);
   h5::write_attr_int64(file, "frame_substeps", h.frame_substeps);
@@ -348,6 +349,7 @@ CheckpointHeader read_checkpoint_header(const std::string& file) {
     for (size_t at = 0, nl; (nl = overrides.find('\n', at)) != std::string::npos; at = nl + 1)
       h.overrides.push_back(overrides.substr(at, nl - at));
     h.pipeline = h5::read_attr_string(f, "pipeline");
+    h.petsc_options = h5::read_attr_string(f, "petsc_options");
     h.ranks = static_cast<int>(h5::read_attr_int64(f, "ranks"));
     h.frame = static_cast<int>(h5::read_attr_int64(f, "frame"));
     h.frame_substeps = h5::read_attr_int64(f, "frame_substeps");

@@ -25,6 +25,7 @@ struct CheckpointHeader {
   std::string scene_file, scene_text;
   std::vector<std::string> overrides;
   std::string pipeline;
+  std::string petsc_options;     ///< the PETSc options of the run that wrote it (not applied on a restart)
   int ranks = 0;                 ///< ranks that wrote it
   int frame = 0;                 ///< the last frame written before it
   long long frame_substeps = 0;  ///< substeps since that frame (a signal stops mid-frame)

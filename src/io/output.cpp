@@ -144,6 +144,7 @@ std::string Output::checkpoint(sim::Simulation& sim, int frame, long long subste
   h.scene_text = scene_.text;
   h.overrides = scene_.overrides;
   h.pipeline = sim.pipeline();
+  h.petsc_options = petsc_options_;
   h.frame = frame;
   h.frame_substeps = substeps;
   if (frames_) h.frame_records = frames_->records();

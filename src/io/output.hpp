@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <memory>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "src/io/checkpoint.hpp"
@@ -38,6 +39,8 @@ class Output {
   /// written and `substeps` the substeps since; removes the older ones
   /// beyond output.checkpoint_keep. Returns its path. Collective.
   std::string checkpoint(sim::Simulation& sim, int frame, long long substeps);
+  /// The PETSc options stored in every checkpoint (the app sets them).
+  void set_petsc_options(std::string options) { petsc_options_ = std::move(options); }
 
   /// The stats.csv header (core columns, then the stages').
   const std::string& header() const { return header_; }
@@ -47,7 +50,8 @@ class Output {
                 int frame, int frames, long long substeps, double wall, double elapsed) const;
   const scene::Scene& scene_;
   const Decomposition& dec_;
-  int first_frame_ = 0;  ///< the frame the run started after (the ETA counts from it)
+  int first_frame_ = 0;
+  std::string petsc_options_;  ///< the frame the run started after (the ETA counts from it)
   core::Event checkpoint_event_{"gfCheckpoint"};
   std::string stats_path_, header_;
   std::unique_ptr<FrameWriter> frames_;
