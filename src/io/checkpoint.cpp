@@ -349,7 +349,7 @@ CheckpointHeader read_checkpoint_header(const std::string& file) {
     for (size_t at = 0, nl; (nl = overrides.find('\n', at)) != std::string::npos; at = nl + 1)
       h.overrides.push_back(overrides.substr(at, nl - at));
     h.pipeline = h5::read_attr_string(f, "pipeline");
-    h.petsc_options = h5::read_attr_string(f, "petsc_options");
+    if (h5::has_attr(f, "petsc_options")) h.petsc_options = h5::read_attr_string(f, "petsc_options");
     h.ranks = static_cast<int>(h5::read_attr_int64(f, "ranks"));
     h.frame = static_cast<int>(h5::read_attr_int64(f, "frame"));
     h.frame_substeps = h5::read_attr_int64(f, "frame_substeps");

@@ -85,19 +85,18 @@ inline std::vector<hsize_t> dims(hid_t group, const char* name) {
   return d;
 }
 
-/// Independent read of rows [offset, offset + count) of a 1D or 2D dataset
-/// of `width` columns into data.
-template <class T>
-void read_rows(hid_t group, const char* name, hid_t type, T* data, long long count, long long offset, int width) {
+/// Independent read of the hyperslab [start, start + count) of an n-D dataset
+/// (n = rank) into data, laid out as count with the last axis fastest.
+inline void read_slab(hid_t group, const char* name, hid_t type, void* data, int rank, const hsize_t* start,
+                      const hsize_t* count) {
   hid_t dset = id(H5Dopen2(group, name, H5P_DEFAULT), name);
   hid_t fspace = H5Dget_space(dset);
-  const int rank = width == 1 ? 1 : 2;
-  hsize_t start[2] = {static_cast<hsize_t>(offset), 0},
-          cnt[2] = {static_cast<hsize_t>(count), static_cast<hsize_t>(width)};
-  hid_t mspace = id(H5Screate_simple(rank, cnt, nullptr), "H5Screate_simple");
+  hid_t mspace = id(H5Screate_simple(rank, count, nullptr), "H5Screate_simple");
+  hsize_t points = 1;
+  for (int a = 0; a < rank; ++a) points *= count[a];
   herr_t e = 0;
-  if (count > 0) {
-    check(H5Sselect_hyperslab(fspace, H5S_SELECT_SET, start, nullptr, cnt, nullptr), "select");
+  if (points > 0) {
+    check(H5Sselect_hyperslab(fspace, H5S_SELECT_SET, start, nullptr, count, nullptr), "select");
     e = H5Dread(dset, type, mspace, fspace, H5P_DEFAULT, data);
   }
   H5Sclose(mspace);
@@ -106,22 +105,20 @@ void read_rows(hid_t group, const char* name, hid_t type, T* data, long long cou
   check(e, std::string("reading ") + name);
 }
 
+/// Independent read of rows [offset, offset + count) of a 1D or 2D dataset
+/// of `width` columns into data.
+template <class T>
+void read_rows(hid_t group, const char* name, hid_t type, T* data, long long count, long long offset, int width) {
+  const hsize_t start[2] = {static_cast<hsize_t>(offset), 0},
+                cnt[2] = {static_cast<hsize_t>(count), static_cast<hsize_t>(width)};
+  read_slab(group, name, type, data, width == 1 ? 1 : 2, start, cnt);
+}
+
 /// Independent read of box b of a (nz, ny, nx) lattice dataset, x fastest.
 inline void read_box(hid_t group, const char* name, const Box3i& b, double* data) {
-  hid_t dset = id(H5Dopen2(group, name, H5P_DEFAULT), name);
-  hid_t fspace = H5Dget_space(dset);
-  hsize_t start[3] = {hsize_t(b.lo[2]), hsize_t(b.lo[1]), hsize_t(b.lo[0])};
-  hsize_t cnt[3] = {hsize_t(b.extent(2)), hsize_t(b.extent(1)), hsize_t(b.extent(0))};
-  hid_t mspace = id(H5Screate_simple(3, cnt, nullptr), "H5Screate_simple");
-  herr_t e = 0;
-  if (b.volume() > 0) {
-    check(H5Sselect_hyperslab(fspace, H5S_SELECT_SET, start, nullptr, cnt, nullptr), "select");
-    e = H5Dread(dset, H5T_NATIVE_DOUBLE, mspace, fspace, H5P_DEFAULT, data);
-  }
-  H5Sclose(mspace);
-  H5Sclose(fspace);
-  H5Dclose(dset);
-  check(e, std::string("reading ") + name);
+  const hsize_t start[3] = {hsize_t(b.lo[2]), hsize_t(b.lo[1]), hsize_t(b.lo[0])};
+  const hsize_t cnt[3] = {hsize_t(b.extent(2)), hsize_t(b.extent(1)), hsize_t(b.extent(0))};
+  read_slab(group, name, H5T_NATIVE_DOUBLE, data, 3, start, cnt);
 }
 
 inline void write_attr(hid_t obj, const char* name, hid_t type, const void* v) {
