@@ -9,11 +9,9 @@ order 1.9. Gravity 5% too strong in the forces stage fails it (1.2, 0.06,
 0.7%: not monotone; tried)."""
 import importlib.machinery
 import importlib.util
-import math
 import os
 import subprocess
 
-import numpy as np
 
 import gftest
 
