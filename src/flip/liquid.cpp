@@ -2,6 +2,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <stdexcept>
+#include <utility>
+#include <vector>
 
 namespace ghostflip::flip {
 
@@ -12,13 +15,15 @@ using grid::for_each;
 using grid::Stagger;
 
 void liquid_distance(const Particles& own, const Particles& halo, const DistanceRadii& radii, const Decomposition& dec,
-                     Field& phi) {
-  const double dx = dec.geometry().dx, R = radii.R;
+                     const solids::FaceWeights* weights, Field& phi) {
+  const double dx = dec.geometry().dx;
   const core::Index3& cells = dec.geometry().cells;
   const Vec3 size = dec.geometry().size();
   const Box3i owned = dec.owned(Stagger::Cell);
-  // The cells within R of an air cell's centre: `ring` cells around it.
-  const int ring = std::max(1, static_cast<int>(std::ceil(R / dx - 0.5)));
+  // The cells within a kernel radius of a cell's centre: ring(R) cells
+  // around it; the buckets reach the larger one.
+  auto ring_of = [&](double radius) { return std::max(1, static_cast<int>(std::ceil(radius / dx - 0.5))); };
+  const int ring = ring_of(std::max(radii.R, radii.R_far));
   // Cells of the owned box grown by the ring, bucketed by a counting sort.
   Box3i box = owned;
   for (int a = 0; a < 3; ++a) {
@@ -56,40 +61,28 @@ void liquid_distance(const Particles& own, const Particles& halo, const Distance
   }
   for (size_t c = start.size() - 1; c > 0; --c) start[c] = start[c - 1];
   start[0] = 0;
-  phi.fill(1.5 * dx);
-  for_each(owned, [&](int i, int j, int k) {
-    auto bucket = [&](int ii, int jj, int kk) {
-      return (ii - box.lo[0]) +
-             static_cast<long long>(nx) * ((jj - box.lo[1]) + static_cast<long long>(ny) * (kk - box.lo[2]));
-    };
-    const long long self = bucket(i, j, k);
-    if (start[self + 1] > start[self]) {  // a cell holding a particle is liquid
-      phi(i, j, k) = -0.5 * dx;
-      return;
-    }
-    // Only an air cell with a liquid cell across a face bounds the liquid.
-    static constexpr int nb[6][3] = {{-1, 0, 0}, {1, 0, 0}, {0, -1, 0}, {0, 1, 0}, {0, 0, -1}, {0, 0, 1}};
-    bool beside_liquid = false;
-    for (const auto& o : nb) {
-      const long long b = bucket(i + o[0], j + o[1], k + o[2]);
-      beside_liquid = beside_liquid || start[b + 1] > start[b];
-    }
-    if (!beside_liquid) return;
-    // Air cell: |x_air - xbar| - r, xbar the mean of the particles within R
-    // weighted by k(s) = (1 - s^2)^3 (Zhu & Bridson 2005; the surface stage's
-    // level set, docs/surface.md). The paper's min_x |x - x_air| - r over the
-    // particles of the six cells across its faces follows the single highest
-    // particle: each jittered column got its own theta, and a still tank
-    // moved at 3.5e-2 m/s. The mean follows a particle layer.
-    // A container wall mirrors the liquid (the lattice goes on into it, as
-    // in the surface stage): without the images the mean next to a wall
-    // leans away from it and the surface sinks there.
+  auto bucket = [&](int ii, int jj, int kk) {
+    return (ii - box.lo[0]) +
+           static_cast<long long>(nx) * ((jj - box.lo[1]) + static_cast<long long>(ny) * (kk - box.lo[2]));
+  };
+  // |x - xbar| - r at the centre of cell (i,j,k); sw the summed weights.
+  // An air cell's distance, xbar the mean of the particles within R
+  // weighted by k(s) = (1 - s^2)^3 (Zhu & Bridson 2005; the surface stage's
+  // level set, docs/surface.md). The paper's min_x |x - x_air| - r over the
+  // particles of the six cells across its faces follows the single highest
+  // particle: each jittered column got its own theta, and a still tank
+  // moved at 3.5e-2 m/s. The mean follows a particle layer.
+  // A container wall mirrors the liquid (the lattice goes on into it, as
+  // in the surface stage): without the images the mean next to a wall
+  // leans away from it and the surface sinks there.
+  auto averaged = [&](int i, int j, int k, double R, double& sw) {
+    const int reach = ring_of(R);
     const Vec3 c{(i + 0.5) * dx, (j + 0.5) * dx, (k + 0.5) * dx};
-    double sw = 0;
+    sw = 0;
     Vec3 sx{};
-    for (int kk = k - ring; kk <= k + ring; ++kk)
-      for (int jj = j - ring; jj <= j + ring; ++jj)
-        for (int ii = i - ring; ii <= i + ring; ++ii) {
+    for (int kk = k - reach; kk <= k + reach; ++kk)
+      for (int jj = j - reach; jj <= j + reach; ++jj)
+        for (int ii = i - reach; ii <= i + reach; ++ii) {
           int src[3] = {ii, jj, kk}, flip[3] = {0, 0, 0};  // flip: -1 about 0, +1 about L
           for (int a = 0; a < 3; ++a) {
             if (src[a] < 0) {
@@ -113,13 +106,40 @@ void liquid_distance(const Particles& own, const Particles& halo, const Distance
             sx += w * d;
           }
         }
+    return sw > 0 ? core::norm((1 / sw) * sx) : 0.0;
+  };
+  phi.fill(1.5 * dx);
+  for_each(owned, [&](int i, int j, int k) {
+    const long long self = bucket(i, j, k);
+    if (start[self + 1] > start[self]) {  // a cell holding a particle is liquid
+      phi(i, j, k) = -0.5 * dx;
+      return;
+    }
+    // Only an air cell with a liquid cell across a face bounds the liquid.
+    static constexpr int nb[6][3] = {{-1, 0, 0}, {1, 0, 0}, {0, -1, 0}, {0, 1, 0}, {0, 0, -1}, {0, 0, 1}};
+    bool beside_liquid = false;
+    for (const auto& o : nb) {
+      const long long b = bucket(i + o[0], j + o[1], k + o[2]);
+      beside_liquid = beside_liquid || start[b + 1] > start[b];
+    }
+    if (!beside_liquid) return;
+    double sw = 0;
+    const double mean = averaged(i, j, k, radii.R, sw);
     if (sw > 0) {
-      phi(i, j, k) = std::clamp(core::norm((1 / sw) * sx) - radii.r, 0.0, 1.5 * dx);
+      phi(i, j, k) = std::clamp(mean - radii.r, 0.0, 1.5 * dx);
       return;
     }
     // No particle within R (the liquid cell across the face holds its
     // particles only on its far side: a surface close to its centre): the
-    // nearest particle of the six cells across the faces.
+    // same average over the wider R_far (params.hpp, far_kernel_radius), and
+    // where even that is empty the nearest particle of the six cells across
+    // the faces.
+    const double far = averaged(i, j, k, radii.R_far, sw);
+    if (sw > 0) {
+      phi(i, j, k) = std::clamp(far - radii.r_far, 0.0, 1.5 * dx);
+      return;
+    }
+    const Vec3 c{(i + 0.5) * dx, (j + 0.5) * dx, (k + 0.5) * dx};
     double best2 = 1e300;
     for (const auto& o : nb) {
       const long long b = bucket(i + o[0], j + o[1], k + o[2]);
@@ -130,6 +150,55 @@ void liquid_distance(const Particles& own, const Particles& halo, const Distance
     }
     phi(i, j, k) = std::clamp(std::sqrt(best2) - radii.r_nearest, 0.0, 1.5 * dx);
   });
+  dec.fill_halo(phi);
+  // A liquid cell at a bulk surface whose centre lies above it (its
+  // particles fill only its lower part) is air with its distance: the ghost
+  // fluid can place a surface only between a liquid cell's centre and an
+  // air cell's, so as liquid it put the surface at least half a cell above
+  // its centre (a surface a quarter cell over a face read 0.26 dx high, and
+  // a 1 m tank's first sloshing mode at 64 cells and 5 mm amplitude ran
+  // 4.6% slow as the crest's cells changed state; docs/accuracy.md). The
+  // averaged distance at a centre above the surface is the distance to
+  // within 0.03 dx on a seeded lattice (docs/surface.md), below it it
+  // saturates at -r, so only its sign is used there. Only a bulk surface:
+  // the two cells across every air face are liquid or a wall (which mirrors
+  // the liquid: the crest of a wave at a wall), and liquid across at least
+  // one. A sheet or a drop one or two cells thick stays liquid, and so does
+  // a film on a wall,
+  // since as air its velocity would be extrapolated from the bulk's rather
+  // than carried by its own particles. Nor where a solid cuts a face (the
+  // liquid's side of a solid is extend_into_solids' business). Decided on
+  // the classification of the first pass, read from the filled halo, so
+  // the result does not depend on the ranks.
+  if (dec.halo() < 2) throw std::logic_error("liquid_distance: needs a halo of at least 2 cells");
+  auto state = [&](int ii, int jj, int kk) {  // 1 liquid, 0 air, -1 beyond a wall
+    if (ii < 0 || jj < 0 || kk < 0 || ii >= cells[0] || jj >= cells[1] || kk >= cells[2]) return -1;
+    return phi(ii, jj, kk) < 0 ? 1 : 0;
+  };
+  std::vector<std::pair<core::Index3, double>> to_air;
+  for_each(owned, [&](int i, int j, int k) {
+    if (phi(i, j, k) >= 0) return;
+    bool bulk_face = false, bulk = true;
+    for (int a = 0; a < 3 && bulk; ++a)
+      for (const int side : {-1, 1}) {
+        core::Index3 n1{i, j, k}, n2{i, j, k}, n3{i, j, k}, f{i, j, k};
+        n1[a] += side;
+        n2[a] -= side;
+        n3[a] -= 2 * side;
+        f[a] += side > 0 ? 1 : 0;
+        if (n1[a] >= 0 && n1[a] < cells[a] && weights && (*weights)(a, f[0], f[1], f[2]) < 1) bulk = false;
+        if (state(n1[0], n1[1], n1[2]) != 0) continue;
+        const int s2 = state(n2[0], n2[1], n2[2]), s3 = state(n3[0], n3[1], n3[2]);
+        bulk = bulk && s2 != 0 && s3 != 0;
+        bulk_face = bulk_face || (s2 == 1 && s3 != 0);
+      }
+    if (!bulk_face || !bulk) return;
+    double sw = 0;
+    const double d = averaged(i, j, k, radii.R, sw) - radii.r;
+    if (sw > 0 && d > 0) to_air.push_back({{i, j, k}, std::min(d, 1.5 * dx)});
+  });
+  if (dec.sum(static_cast<long long>(to_air.size())) == 0) return;
+  for (const auto& [c, d] : to_air) phi(c[0], c[1], c[2]) = d;
   dec.fill_halo(phi);
 }
 

@@ -3,6 +3,7 @@
 // interface distance |x_air - xbar| - r that places the free surface.
 #include "decomposition/decomposition.hpp"
 #include "src/flip/params.hpp"
+#include "src/solids/solids.hpp"
 
 namespace ghostflip::flip {
 
@@ -17,10 +18,13 @@ using particles::Particles;
 /// clamped to [0, 1.5 dx]; where no particle lies within R, the paper's
 /// min_x |x - x_air| - r_nearest over the particles of the six cells across
 /// its faces (section 4; docs/sheets.md, "Deviations"); other air cells
-/// 1.5 dx. The
-/// halo particles must cover max(dx, R) around the owned region. Halos
-/// filled. Collective.
+/// 1.5 dx. Then a liquid cell at a bulk surface (liquid across from each
+/// of its air faces and one cell beyond, no face cut by a solid in
+/// `weights`, which may be null) whose centre has a positive distance is
+/// air with that distance, so that the surface can lie below a cell centre.
+/// The halo particles must cover max(dx, R, R_far) around the owned region; the
+/// field halo must be 2 cells or more. Halos filled. Collective.
 void liquid_distance(const Particles& own, const Particles& halo, const DistanceRadii& radii, const Decomposition& dec,
-                     Field& phi);
+                     const solids::FaceWeights* weights, Field& phi);
 
 }  // namespace ghostflip::flip

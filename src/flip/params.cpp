@@ -29,17 +29,17 @@ FlipParams parse_flip(const config::Table& root) {
   return p;
 }
 
-double calibrated_radius(int n, double R) {
-  // Units of d0; the face is y = 0, the layers lie at y = -(k + 1/2) and the
-  // air cell's centre at y = n/2, over a cell centre laterally (x = z = n/2
-  // against particles at i + 1/2).
-  const double c = n / 2.0;
+double calibrated_radius(int n, double R, double height) {
+  // Units of d0; the surface is y = 0, the layers lie at y = -(k + 1/2) and
+  // the air cell's centre at y = height, over a cell centre laterally
+  // (x = z = n/2 against particles at i + 1/2).
+  const double c = height;
   const int reach = static_cast<int>(std::ceil(R)) + n + 1;
   double sw = 0, sy = 0;
   for (int k = 0; k <= reach; ++k)
     for (int j = -reach; j <= reach; ++j)
       for (int i = -reach; i <= reach; ++i) {
-        const double dxp = i + 0.5 - c, dy = -(k + 0.5) - c, dz = j + 0.5 - c;
+        const double dxp = i + 0.5 - n / 2.0, dy = -(k + 0.5) - c, dz = j + 0.5 - n / 2.0;
         const double s2 = (dxp * dxp + dy * dy + dz * dz) / (R * R);
         if (s2 >= 1) continue;
         const double w = (1 - s2) * (1 - s2) * (1 - s2);

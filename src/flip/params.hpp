@@ -39,7 +39,10 @@ inline double distance_kernel_radius(const FlipParams& p) {
 /// less dx/2, so that the air cell's distance is dx/2 and theta = 1/2.
 /// n = 2, R = 2: 0.5 d0. (The paper's nearest-particle distance with r = d0
 /// put the surface 0.17 dx high.)
-double calibrated_radius(int n, double R);
+double calibrated_radius(int n, double R, double height);
+inline double calibrated_radius(int n, double R) {
+  return calibrated_radius(n, R, n / 2.0);
+}
 /// The same for the nearest particle alone (the fallback where no particle
 /// lies within R): the air cell's centre lies dx/2 over the face, its
 /// nearest particle dx/(2n) under it and, for even n, dx/(2n) aside along
@@ -58,14 +61,32 @@ inline double liquid_radius(const FlipParams& p) {
   return p.particle_radius > 0 ? p.particle_radius : calibrated_radius(p.particles_per_axis, distance_kernel_radius(p));
 }
 
+/// The kernel radius (units of d0) of the averaged distance at an air cell
+/// with no particle within R: its liquid neighbour's top particles lie up
+/// to 1.5 dx - d0/2 below its centre, and this reaches n/2 + 1/4 past R
+/// (for n = 2, 1.625 dx). Within it the kernel mostly sees the top layer, so
+/// the distance to the layer less the calibrated r (about d0/2) is the
+/// surface's within 0.002 dx over the range on a seeded lattice, where the
+/// nearest particle read it up to 0.03 dx high (a surface dropping into a
+/// cell below; the first sloshing mode's trough; docs/accuracy.md).
+inline double far_kernel_radius(const FlipParams& p) {
+  return distance_kernel_radius(p) + 0.5 * p.particles_per_axis + 0.25;
+}
+
 /// The radii (m) of the free-surface distance (liquid_distance).
 struct DistanceRadii {
   double r = 0;          ///< r of the averaged distance
   double R = 0;          ///< its kernel radius
-  double r_nearest = 0;  ///< r of the nearest-particle fallback
+  double r_far = 0;      ///< r of the averaged distance where no particle lies within R
+  double R_far = 0;      ///< its kernel radius
+  double r_nearest = 0;  ///< r of the nearest-particle fallback (none within R_far)
 };
 inline DistanceRadii distance_radii(const FlipParams& p, double d0) {
-  return {liquid_radius(p) * d0, distance_kernel_radius(p) * d0, nearest_liquid_radius(p) * d0};
+  const int n = p.particles_per_axis;
+  // r_far calibrated with the air cell's centre a cell above the surface,
+  // the middle of the range it serves.
+  return {liquid_radius(p) * d0, distance_kernel_radius(p) * d0, calibrated_radius(n, far_kernel_radius(p), n) * d0,
+          far_kernel_radius(p) * d0, nearest_liquid_radius(p) * d0};
 }
 
 /// Reads [flip] (absent: the defaults). Throws core::InputError.

@@ -23,10 +23,10 @@ void LiquidStage::run(FluidState& s) {
   particles::Particles halo;
   {
     Phase ph(halo_);
-    halo = s.dec.gather_halo_particles(s.particles, std::max(s.constants.grid.dx, radii_.R));
+    halo = s.dec.gather_halo_particles(s.particles, std::max({s.constants.grid.dx, radii_.R, radii_.R_far}));
   }
   Phase ph(liquid_);
-  liquid_distance(s.particles, halo, radii_, s.dec, s.phi);
+  liquid_distance(s.particles, halo, radii_, s.dec, &s.weights, s.phi);
   if (s.solids.has_solids()) extend_into_solids(s);
 }
 

@@ -311,25 +311,32 @@ double surface_height_error(int cells, int n, double top) {
 TEST(FreeSurface, SurfaceBetweenFacesConvergesAtFirstOrder) {
   // A still tank whose seeded surface lies between two faces, a quarter,
   // half and three quarters of a cell above one (4 particles per axis: the
-  // top cell holds 1 to 3 of its 4 layers), and on the face (4 of 4). The
-  // error is the same fraction of dx at 16^3 and 32^3: first order in dx
-  // (the two tanks are the same in units of dx, so this checks that the
-  // error depends on nothing else). Bound: a cell holding a particle is
-  // liquid and the ghost fluid puts the surface between its centre and the
-  // air cell's (theta >= theta_min = 0.01), so a surface below the centre
-  // is placed there: an error of (1/2 - q/4) dx + 0.01 dx for q <= 2; above
-  // the centre the distance must place it, within 0.02 dx (measured: the
-  // figure lines; without the nearest-particle fallback q = 3 read -0.24 dx).
+  // top cell holds 1 to 3 of its 4 layers), and on the face (4 of 4); with
+  // 2 per axis, half a cell above. The error is the same fraction of dx at
+  // 16^3 and 32^3: first order in dx (the two tanks are the same in units
+  // of dx, so this checks that the error depends on nothing else).
+  // Bounds: a surface below the top cell's centre makes that cell air with
+  // its averaged distance (liquid_distance's second pass); as liquid the
+  // ghost fluid put the surface at its centre or above, (1/2 - q/4) dx +
+  // 0.01 dx high (0.26 dx for q = 1). The averaged distance is the true one
+  // to within 0.03 dx for 2 per axis over every height on a seeded lattice
+  // (the kernel reaches two layers; docs/accuracy.md has the table); with 4
+  // per axis, a kernel over three layers, it reads a surface at the centre
+  // 0.07 dx low (measured -0.069), so 0.1 dx there. Above the centre the
+  // air cell's distance places it (q = 3 read -0.24 dx when its only
+  // fallback was the nearest particle).
   PetscOptionsSetValue(nullptr, "-pressure_ksp_rtol", "1e-12");
   for (const int q : {1, 2, 3, 4}) {
     const double e16 = surface_height_error(16, 4, 0.5 + q / 64.0), e32 = surface_height_error(32, 4, 0.5 + q / 128.0);
     std::printf("figure: surface %d/4 cell above a face: height error %+.4f dx at 16^3, %+.4f dx at 32^3\n", q, e16,
                 e32);
-    const double representable = std::max(0.0, 0.5 - q / 4.0) + 0.01;
-    EXPECT_LT(std::abs(e16 - representable), 0.02) << q;
+    EXPECT_LT(std::abs(e16), 0.1) << q;
     // The same in units of dx: rtol 1e-12 leaves q within 1e-9 g dt dx.
     EXPECT_NEAR(e16, e32, 1e-6) << q;
   }
+  const double half = surface_height_error(16, 2, 0.5 + 1 / 32.0);
+  std::printf("figure: 2 per axis, surface half a cell above a face: height error %+.4f dx\n", half);
+  EXPECT_LT(std::abs(half), 0.03);
   PetscOptionsClearValue(nullptr, "-pressure_ksp_rtol");
 }
 
