@@ -159,7 +159,7 @@ void liquid_distance(const Particles& own, const Particles& halo, const Distance
   // a 1 m tank's first sloshing mode at 64 cells and 5 mm amplitude ran
   // 4.6% slow as the crest's cells changed state; docs/accuracy.md). The
   // averaged distance at a centre above the surface is the distance to
-  // within 0.03 dx on a seeded lattice (docs/surface.md), below it it
+  // within 0.03 dx on a seeded lattice (docs/architecture.md), below it it
   // saturates at -r, so only its sign is used there. Only a bulk surface:
   // the two cells across every air face are liquid or a wall (which mirrors
   // the liquid: the crest of a wave at a wall), and liquid across at least

@@ -109,8 +109,8 @@ void particles_to_grid(const Particles& p, const std::vector<double>& mass, cons
 void grid_to_particles(Particles& p, const MacField& u, const MacField& u_old, double flip_ratio, double dx) {
   const double inv_dx = 1.0 / dx;
   for (size_t n = 0; n < p.size(); ++n) {
-    const Vec3 un = interpolate(u, p.position[n], inv_dx);
-    const Vec3 uo = interpolate(u_old, p.position[n], inv_dx);
+    Vec3 un, uo;
+    grid::interpolate_pair(u, u_old, p.position[n], inv_dx, un, uo);
     p.velocity[n] = flip_ratio * (p.velocity[n] + un - uo) + (1 - flip_ratio) * un;
   }
 }
