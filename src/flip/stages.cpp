@@ -117,7 +117,7 @@ void ToGridStage::face_density(FluidState& s) const {
 void ForcesStage::run(FluidState& s) {
   Phase ph(forces_);
   for (int a = 0; a < 3; ++a) {
-    const double g = s.constants.gravity[a] * s.dt;
+    const double g = s.constants.gravity[a] * s.kick_dt;
     if (g == 0) continue;
     double* u = s.u[a].data();
     for (size_t n = 0; n < s.u[a].size(); ++n) u[n] += g;

@@ -170,6 +170,11 @@ class Loader : public stage::Carry {
       v = h5::read_attr_double(numbers_, h5name(name).c_str());
     });
   }
+  void optional_number(const std::string& name, double& v) override {
+    err_.attempt([&] {
+      if (h5::has_attr(numbers_, h5name(name).c_str())) v = h5::read_attr_double(numbers_, h5name(name).c_str());
+    });
+  }
   void count(const std::string& name, long long& v) override {
     err_.attempt([&] {
       if (!h5::has_attr(numbers_, h5name(name).c_str())) throw std::runtime_error("it lacks carried/" + h5name(name));

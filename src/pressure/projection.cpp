@@ -73,8 +73,8 @@ std::vector<stage::GridOutput> ProjectionStage::grid_outputs(const stage::FluidS
     out.push_back(std::move(o));
   };
   if (write_pressure_) {
-    // p = q rho / dt of the last substep.
-    const double scale = s.dt > 0 ? s.constants.density / s.dt : 0;
+    // p = q rho / kick_dt of the last substep (the interval its impulse spans).
+    const double scale = s.kick_dt > 0 ? s.constants.density / s.kick_dt : 0;
     cell_field("pressure", [&](int i, int j, int k) { return s.q(i, j, k) * scale; });
   }
   if (write_divergence_) {

@@ -32,6 +32,11 @@ void read_time_and_physics(const config::Table& root, Scene& s) {
                       "CFL number of the adaptive substeps (the ghost cells grow with it)");
     q.max_dt = t->number("max_dt", q.max_dt, config::positive(1e3), "largest substep (s; the paper's time step)");
     q.max_steps = t->integer("max_steps", 0, 0, 1000000000, "stop after this many substeps, 0 = no limit");
+    q.leapfrog = t->string("scheme", "leapfrog",
+                           "\"leapfrog\": velocities half a substep behind the positions, kicks over the mean of "
+                           "adjacent substeps (second order); \"symplectic_euler\": a kick of the whole substep "
+                           "(first order, ahead by a t dt / 2)",
+                           {"leapfrog", "symplectic_euler"}) == "leapfrog";
     // Frame numbers are written with 5 digits and counted in an int:
     // end * fps = 3e9 wrapped round and the run stopped after one frame.
     t->require(std::ceil(q.end * q.fps - 1e-9) <= kMaxFrames, "end",

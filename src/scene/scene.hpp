@@ -30,6 +30,7 @@ struct TimeParams {
   double cfl = 1;           ///< CFL number of the adaptive substeps
   double max_dt = 0.006;    ///< largest substep (s), the paper's time step
   long long max_steps = 0;  ///< stop after this many substeps (0: no limit)
+  bool leapfrog = true;     ///< time.scheme: "leapfrog" (second order) or "symplectic_euler"
 };
 
 struct FluidBlock {

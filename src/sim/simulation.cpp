@@ -132,10 +132,21 @@ double Simulation::stable_dt() const {
 
 void Simulation::step(double dt, bool output_follows) {
   state_.dt = dt;
+  // Leapfrog: the velocities live half a substep behind the positions, so
+  // a particle starting from rest under a steady acceleration a lands on
+  // a t^2 / 2 for any sequence of substeps. A kick of a whole substep from
+  // rest (symplectic Euler) runs the liquid ahead by a t dt / 2 per step:
+  // Martin & Moyce's column fell 0.04 H below the data at cfl 3 against
+  // 0.025 at cfl 1 (docs/accuracy.md).
+  if (scene_.time.leapfrog)
+    state_.kick_dt = state_.last_dt > 0 ? 0.5 * (state_.last_dt + dt) : 0.5 * dt;
+  else
+    state_.kick_dt = dt;
   state_.output_follows = output_follows;
   for (const auto& s : stages_)
     if (s->when() == stage::Stage::When::Substep) s->run(state_);
   state_.time += dt;
+  state_.last_dt = dt;
   ++state_.steps;
 }
 
@@ -145,6 +156,7 @@ class Scoped : public stage::Carry {
  public:
   Scoped(stage::Carry& to, std::string prefix) : to_(to), prefix_(std::move(prefix)) {}
   void number(const std::string& name, double& v) override { to_.number(prefix_ + name, v); }
+  void optional_number(const std::string& name, double& v) override { to_.optional_number(prefix_ + name, v); }
   void count(const std::string& name, long long& v) override { to_.count(prefix_ + name, v); }
   void field(const std::string& name, grid::Field& f) override { to_.field(prefix_ + name, f); }
 
@@ -157,6 +169,8 @@ class Scoped : public stage::Carry {
 void Simulation::carry(stage::Carry& c) {
   c.number("time", state_.time);
   c.count("steps", state_.steps);
+  // Before it was carried the scheme was symplectic Euler: a whole kick.
+  c.optional_number("last_dt", state_.last_dt);
   c.field("q", state_.q);
   for (const auto& s : stages_) {
     Scoped scoped(c, s->name() + "/");

@@ -64,10 +64,16 @@ struct FluidState {
   /// rho / rho0 per face for the projection (Eq. 11 with the ghost mass,
   /// ghost_mass.pressure); empty: the constant density.
   grid::MacField face_density;
-  grid::Field phi;             ///< liquid cells (< 0) and the air cells' interface distance
-  grid::Field q;               ///< scaled pressure p dt / rho of the last projection
-  double time = 0;             ///< start of the current substep (s)
-  double dt = 0;               ///< the current substep (s)
+  grid::Field phi;  ///< liquid cells (< 0) and the air cells' interface distance
+  grid::Field q;    ///< scaled pressure p kick_dt / rho of the last projection
+  double time = 0;  ///< start of the current substep (s)
+  double dt = 0;    ///< the current substep (s)
+  /// The interval the substep's forces act over: leapfrog (time.scheme)
+  /// takes the particle velocities as half a substep behind the positions,
+  /// so a kick spans half of the last substep and half of this one (half of
+  /// this one on the first); symplectic Euler, the substep itself.
+  double kick_dt = 0;
+  double last_dt = 0;          ///< the previous substep (s); 0: none yet
   bool output_follows = true;  ///< a frame is written after this substep
   long long steps = 0;         ///< substeps completed
 };
@@ -126,6 +132,9 @@ class Carry {
   /// A value that every rank holds the same (a global counter, Eq. 16's
   /// target mass); saving checks that they agree.
   virtual void number(const std::string& name, double& v) = 0;
+  /// The same for a value that a checkpoint written before it existed
+  /// lacks: restoring such a checkpoint leaves v as it is.
+  virtual void optional_number(const std::string& name, double& v) { number(name, v); }
   virtual void count(const std::string& name, long long& v) = 0;
   void flag(const std::string& name, bool& b) {
     long long v = b ? 1 : 0;

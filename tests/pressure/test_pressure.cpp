@@ -255,8 +255,9 @@ TEST(Solids, KeyframedBoxFollowsItsPath) {
 
 TEST(FreeSurface, StillTankHasTheHydrostaticPressure) {
   // A still tank 0.5 m deep on the seeded lattice (no jitter), one substep
-  // from rest: the projection cancels gravity with q = p dt / rho = g dt (h -
-  // y) at every liquid cell centre. The ghost fluid represents a linear
+  // from rest: the projection cancels gravity with q = p kick_dt / rho =
+  // g kick_dt (h - y) at every liquid cell centre (kick_dt = dt / 2: the
+  // first kick of leapfrog, docs/architecture.md). The ghost fluid represents a linear
   // pressure exactly when theta puts the surface where it is, so the error
   // is the solver's (rtol 1e-12 here). With the paper's r = d0 the air
   // cell's distance put the surface 0.17 dx high (theta 0.67 for 0.5): q
@@ -274,17 +275,18 @@ TEST(FreeSurface, StillTankHasTheHydrostaticPressure) {
     for_each(dec.owned(Stagger::Cell), [&](int i, int j, int k) {
       if (st.phi(i, j, k) >= 0) return;
       const double y = (j + 0.5) * dx;
-      worst = std::max(worst, std::abs(st.q(i, j, k) - g * dt * (h - y)));
+      worst = std::max(worst, std::abs(st.q(i, j, k) - g * st.kick_dt * (h - y)));
     });
-    // rtol 1e-12 of |b| ~ g dt dx^2 sqrt(cells): q within 1e-9 g dt dx.
-    EXPECT_LT(dec.max(worst), 1e-9 * g * dt * dx) << n << " particles per axis";
+    // rtol 1e-12 of |b| ~ g kick_dt dx^2 sqrt(cells): q within 1e-9 g kick_dt dx.
+    EXPECT_GT(st.kick_dt, 0.0);
+    EXPECT_LT(dec.max(worst), 1e-9 * g * st.kick_dt * dx) << n << " particles per axis";
   }
   PetscOptionsClearValue(nullptr, "-pressure_ksp_rtol");
 }
 
 namespace {
 /// The surface height error the still tank's pressure sees, in units of dx:
-/// one substep from rest, q = g dt (h' - y) in the liquid cells for the
+/// one substep from rest, q = g kick_dt (h' - y) in the liquid cells for the
 /// height h' that theta places; h' - h at the bottom cells (the largest
 /// pressure, so the smallest relative solver error), the worst column.
 double surface_height_error(int cells, int n, double top) {
@@ -300,7 +302,7 @@ double surface_height_error(int cells, int n, double top) {
   double err = 0;
   for_each(dec.owned(Stagger::Cell), [&](int i, int j, int k) {
     if (j != 0 || st.phi(i, j, k) >= 0) return;
-    const double e = (st.q(i, j, k) / (g * dt) + 0.5 * dx - top) / dx;
+    const double e = (st.q(i, j, k) / (g * st.kick_dt) + 0.5 * dx - top) / dx;
     if (std::abs(e) > std::abs(err)) err = e;
   });
   const double lo = dec.min(err), hi = dec.max(err);
@@ -345,7 +347,7 @@ TEST(FreeSurface, GhostDensityScalesTheHydrostaticPressure) {
   // the transfer mass twice the stored mass at every particle, P2G's face
   // density rho_G / rho is 2 wherever a particle reaches, the operator is
   // div (1/2) grad and the update u -= (1/2) grad q, so the still tank's q
-  // doubles: 2 g dt (h - y). Dropping the density from the operator or from
+  // doubles: 2 g kick_dt (h - y). Dropping the density from the operator or from
   // the update breaks it (gravity is then not cancelled).
   PetscOptionsSetValue(nullptr, "-pressure_ksp_rtol", "1e-12");
   const Scene s =
@@ -362,11 +364,11 @@ TEST(FreeSurface, GhostDensityScalesTheHydrostaticPressure) {
   for_each(dec.owned(Stagger::Cell), [&](int i, int j, int k) {
     if (st.phi(i, j, k) >= 0) return;
     const double y = (j + 0.5) * dx;
-    worst = std::max(worst, std::abs(st.q(i, j, k) - 2 * g * dt * (h - y)));
+    worst = std::max(worst, std::abs(st.q(i, j, k) - 2 * g * st.kick_dt * (h - y)));
   });
   for (const Vec3& v : st.particles.velocity) speed = std::max(speed, norm(v));
   // rtol 1e-12: q within 1e-9 g dt dx (twice the constant-density bound's q).
-  EXPECT_LT(dec.max(worst), 2e-9 * g * dt * dx);
+  EXPECT_LT(dec.max(worst), 2e-9 * g * st.kick_dt * dx);
   // Gravity cancelled: the particles stay at rest to the solver's tolerance.
   EXPECT_LT(dec.max(speed), 1e-9 * g * dt);
   PetscOptionsClearValue(nullptr, "-pressure_ksp_rtol");

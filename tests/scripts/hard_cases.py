@@ -74,16 +74,20 @@ with open(ball, "w") as f:
 # Without the volume correction, which moves positions where the seeded
 # sphere's staircase reads 1.6-2.4% above rest density (4.3e-5 m of the
 # centre of mass at 0.2 s).
-rows, _ = run("free_fall", ["time.end=0.2", "volume.correction=false"], scene=ball)
-if rows:
-    # The scheme's own fall: each substep adds -g dt to the velocity, then
-    # moves by the new velocity (semi-implicit Euler), so y falls g t dt / 2
-    # faster than y0 - g t^2 / 2 (first order in dt: 5.5 mm at 0.2 s with
-    # dt = 5.6 ms). Replayed with the run's substeps (equal within a frame),
-    # the centre of mass must follow it to round-off: no pressure acts on a
-    # ball in free fall.
+# No pressure acts on a ball in free fall. Leapfrog (the default) lands on
+# y0 - g t^2 / 2 for any substeps; symplectic Euler adds -g dt to the
+# velocity, then moves by the new velocity, so y falls g t dt / 2 faster
+# (first order in dt: 5.5 mm at 0.2 s with dt = 5.6 ms), which its run's
+# substeps (equal within a frame), replayed, must reproduce. stats.csv gives
+# the time to 9 digits: the frame times are off by up to 5e-10 s, so
+# positions by up to v x 5e-10 s ~ 1e-9 m per frame, 6 frames: 1e-8 m.
+for scheme in ("leapfrog", "symplectic_euler"):
+    rows, _ = run(f"free_fall_{scheme}", ["time.end=0.2", "volume.correction=false", f'time.scheme="{scheme}"'],
+                  scene=ball)
+    if not rows:
+        continue
     y0 = float(rows[0]["com_y"])
-    y, v, t, worst, exact = y0, 0.0, 0.0, 0.0, 0.0
+    y, v, t, replay, exact = y0, 0.0, 0.0, 0.0, 0.0
     for r in rows[1:]:
         s, t1 = int(r["substeps"]), float(r["time"])
         dt = (t1 - t) / s
@@ -91,13 +95,12 @@ if rows:
             v -= g * dt
             y += v * dt
         t = t1
-        worst = max(worst, abs(float(r["com_y"]) - y))
+        replay = max(replay, abs(float(r["com_y"]) - y))
         exact = max(exact, abs(float(r["com_y"]) - (y0 - 0.5 * g * t * t)))
-    print(f"figure: free_fall: com_y against semi-implicit Euler {worst:.2e} m, against y0 - g t^2/2 {exact:.2e} m")
-    # stats.csv gives the time to 9 digits: the replayed frame times are off
-    # by up to 5e-10 s, so positions by up to v t-rounding ~ 2 m/s x 5e-10 s
-    # per frame, 6 frames: 1e-8 m.
-    c.check(worst < 1e-8, f"free_fall: com_y follows the substeps' fall within 1e-8 m (worst {worst:.2e} m)")
+    print(f"figure: free_fall {scheme}: com_y against y0 - g t^2/2 {exact:.2e} m, "
+          f"against symplectic Euler's replay {replay:.2e} m")
+    worst = exact if scheme == "leapfrog" else replay
+    c.check(worst < 1e-8, f"free_fall {scheme}: com_y follows the scheme's fall within 1e-8 m (worst {worst:.2e} m)")
 # A block thrown at 50 m/s into a wall.
 rows, _ = run("fast_block", small + ["fluid.block=[{min=[0.3,0.0,0.3],max=[0.5,0.2,0.7],velocity=[50.0,0.0,0.0]}]",
                                      "time.end=0.1"])

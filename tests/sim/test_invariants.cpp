@@ -141,7 +141,8 @@ TEST(StaticSolids, FilmOnAVerticalFaceFallsFreely) {
   // is a margin over the interpolation, not a tolerance the physics needs.
   // Earlier builds held the faces inside the box at rest, which every
   // particle within half a cell of the face sampled: the film hung there
-  // at a fraction of that speed.
+  // at a fraction of that speed. Leapfrog's velocities are half a substep
+  // behind the positions: -g (t - dt / 2), dt the last substep.
   const double dx = 1.0 / 32;
   const Scene s = test::scene_from_text(test::box_scene_text(
       "film", 32, "[0.1, 0.1, 0.1]", "effects = []",  // the helper's block lies inside the box: no particles
@@ -152,7 +153,7 @@ TEST(StaticSolids, FilmOnAVerticalFaceFallsFreely) {
   ASSERT_GT(sim.stats().particles, 1000);
   while (sim.time() < 0.1 - 1e-12) sim.step(std::min(sim.stable_dt(), 0.1 - sim.time()));
   const Particles& p = sim.particles();
-  const double expected = -9.81 * sim.time();
+  const double expected = -9.81 * (sim.time() - 0.5 * sim.state().dt);
   double sum = 0, slowest = -1e300;  // a rank may hold none
   for (size_t i = 0; i < p.size(); ++i) {
     sum += p.velocity[i].y;
@@ -181,4 +182,44 @@ TEST(StaticSolids, StillTankAroundASphereStaysStill) {
     worst = std::max(worst, sim.stats().max_speed);
   }
   EXPECT_LT(worst, 1e-3 * std::sqrt(9.81 * 0.5));
+}
+
+namespace {
+/// Mean drop of a block of liquid falling freely through an open box (16^3,
+/// no wall reached) over the given substeps, with time.scheme = scheme.
+double free_fall_drop(const std::string& scheme, const std::vector<double>& dts) {
+  const Scene s = test::scene_from_text(
+      "name = \"free_fall\"\neffects = []\n[domain]\nsize = [1.0, 1.0, 1.0]\ncells = [16, 16, 16]\n"
+      "[time]\nscheme = \"" +
+      scheme +
+      "\"\n[flip]\njitter = 0.0\n[[fluid.block]]\nmin = [0.375, 0.625, 0.375]\nmax = [0.625, 0.875, 0.625]\n"
+      "[output]\nframes = false\n");
+  Decomposition dec(s.grid, Registry::standard().halo(s));
+  Simulation sim(s, dec);
+  auto mean_y = [&] {
+    const Particles& p = sim.particles();
+    double sum = 0;
+    for (size_t i = 0; i < p.size(); ++i) sum += p.position[i].y;
+    return dec.sum(sum) / static_cast<double>(dec.sum(static_cast<long long>(p.size())));
+  };
+  const double y0 = mean_y();
+  for (const double dt : dts) sim.step(dt);
+  return mean_y() - y0;
+}
+}  // namespace
+
+TEST(TimeIntegration, FreeFallIsExactWithLeapfrog) {
+  // A block falling freely (no wall, air all round): every face it covers
+  // holds the same velocity, divergence free, so the pressure is zero and
+  // only gravity acts. Leapfrog (kicks over the mean of adjacent substeps,
+  // half a substep first) lands on g t^2 / 2 for any sequence of substeps;
+  // symplectic Euler on g sum(dt_n t_(n+1)), g t (t + dt) / 2 for equal
+  // substeps: ahead by g t dt / 2 = 4.9 mm at dt = 0.01 s, t = 0.1 s.
+  // 1e-6 m is round-off and the pressure solver's residual, under a
+  // thousandth of that lead.
+  const double g = 9.81;
+  const std::vector<double> equal(10, 0.01), varying{0.004, 0.012, 0.02, 0.008, 0.016, 0.01, 0.014, 0.006, 0.01};
+  EXPECT_NEAR(free_fall_drop("leapfrog", equal), -0.5 * g * 0.1 * 0.1, 1e-6);
+  EXPECT_NEAR(free_fall_drop("leapfrog", varying), -0.5 * g * 0.1 * 0.1, 1e-6);
+  EXPECT_NEAR(free_fall_drop("symplectic_euler", equal), -0.5 * g * 0.1 * 0.11, 1e-6);
 }

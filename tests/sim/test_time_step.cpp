@@ -61,11 +61,15 @@ TEST(TimeStep, KineticEnergyDoesNotDependOnTheCfl) {
   // integration's own O(dt) error), and the PIC share per transfer still
   // averages a little more with more transfers: 3% covers both. With the
   // ratio applied per substep, as earlier builds did, cfl 0.001 gave 3.53 J
-  // (-18%).
+  // (-18%). Symplectic Euler, whose velocities are those at t: leapfrog's
+  // lie half a substep behind, so at cfl 1 its kinetic energy is the
+  // liquid's at t - dt / 2 (9% less this early: the scheme's matter, test
+  // FreeFallIsExactWithLeapfrog), not the blend's.
   const double t = 1.0 / 30;
   long long n1 = 0, n2 = 0;
-  const double coarse = kinetic_energy_at(dam_break({"time.cfl=1"}), t, &n1);
-  const double fine = kinetic_energy_at(dam_break({"time.cfl=0.001"}), t, &n2);
+  const std::string euler = "time.scheme=\"symplectic_euler\"";
+  const double coarse = kinetic_energy_at(dam_break({"time.cfl=1", euler}), t, &n1);
+  const double fine = kinetic_energy_at(dam_break({"time.cfl=0.001", euler}), t, &n2);
   EXPECT_GT(n2, 10 * n1);  // the two runs do differ in their substeps
   EXPECT_NEAR(fine / coarse, 1.0, 0.03);
 }
