@@ -169,7 +169,8 @@ class Scoped : public stage::Carry {
 void Simulation::carry(stage::Carry& c) {
   c.number("time", state_.time);
   c.count("steps", state_.steps);
-  // Before it was carried the scheme was symplectic Euler: a whole kick.
+  // A checkpoint written before leapfrog lacks it: the restart's first kick
+  // is then half a substep, as at a start.
   c.optional_number("last_dt", state_.last_dt);
   c.field("q", state_.q);
   for (const auto& s : stages_) {
