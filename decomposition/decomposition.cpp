@@ -81,6 +81,49 @@ Decomposition::Decomposition(const GridGeometry& geometry, int halo, Scope scope
                           n[2], pm, pn, pp, 1, halo, ranges[0].data(), ranges[1].data(), ranges[2].data(), &cell));
     GF_PETSC(DMSetUp(cell));
   }
+  dms[0] = cell;
+  build_from_cell_dm();
+}
+
+Decomposition::Decomposition(Coarse, const Decomposition& parent, const GridGeometry& geometry, int halo,
+                             const std::array<std::vector<int>, 3>& ranges)
+    : native_(std::make_unique<Native>()), halo_(halo), geometry_(geometry) {
+  const MPI_Comm comm = native_->comm = parent.native_->comm;
+  MPI_Comm_rank(comm, &rank_);
+  MPI_Comm_size(comm, &size_);
+  const Index3& n = geometry.cells;
+  std::array<std::vector<PetscInt>, 3> r;
+  for (int a = 0; a < 3; ++a) r[a].assign(ranges[a].begin(), ranges[a].end());
+  DM cell = nullptr;
+  GF_PETSC(DMDACreate3d(comm, DM_BOUNDARY_NONE, DM_BOUNDARY_NONE, DM_BOUNDARY_NONE, DMDA_STENCIL_BOX, n[0], n[1], n[2],
+                        static_cast<PetscInt>(r[0].size()), static_cast<PetscInt>(r[1].size()),
+                        static_cast<PetscInt>(r[2].size()), 1, halo, r[0].data(), r[1].data(), r[2].data(), &cell));
+  GF_PETSC(DMSetUp(cell));
+  native_->dm[0] = cell;
+  build_from_cell_dm();
+}
+
+std::unique_ptr<Decomposition> Decomposition::coarsened(int halo) const {
+  // Every rank knows every slab (cell_starts_), so all ranks decide alike.
+  std::array<std::vector<int>, 3> ranges;
+  for (int a = 0; a < 3; ++a)
+    for (int r = 0; r < procs_[a]; ++r) {
+      const int w = cell_starts_[a][r + 1] - cell_starts_[a][r];
+      if (w % 2 != 0 || (procs_[a] > 1 && w / 2 < halo) || w / 2 < 1) return nullptr;
+      ranges[a].push_back(w / 2);
+    }
+  GridGeometry g = geometry_;
+  for (int a = 0; a < 3; ++a) g.cells[a] /= 2;
+  g.dx *= 2;
+  return std::unique_ptr<Decomposition>(new Decomposition(Coarse{}, *this, g, halo, ranges));
+}
+
+void Decomposition::build_from_cell_dm() {
+  auto& dms = native_->dm;
+  DM cell = dms[0];
+  const Index3& n = geometry_.cells;
+  const int halo = halo_;
+  const MPI_Comm comm = native_->comm;
   PetscInt m, nn, p;
   GF_PETSC(DMDAGetInfo(cell, nullptr, nullptr, nullptr, nullptr, &m, &nn, &p, nullptr, nullptr, nullptr, nullptr,
                        nullptr, nullptr));
@@ -99,7 +142,6 @@ Decomposition::Decomposition(const GridGeometry& geometry, int halo, Scope scope
   // On one rank there is no halo to exchange (the ghosted box is the owned
   // box), and a DMDA's index maps and scatters cost about 15 bytes per grid
   // point each: keep only the cell DM there and compute the boxes directly.
-  dms[0] = cell;
   for (int a = 0; a < 3; ++a) {
     if (size_ == 1) continue;
     std::array<std::vector<PetscInt>, 3> fr = lr;

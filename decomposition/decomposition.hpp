@@ -49,6 +49,13 @@ class Decomposition {
   /// Throws core::InputError when the grid needs more indices than this
   /// PETSc's PetscInt holds (32-bit: (n + 1)^3 > 2^31 - 1). Not collective.
   static void check_indices(const GridGeometry& geometry);
+  /// The same box with half the cells along every axis (cells of 2 dx),
+  /// each rank owning the coarse cells over its own fine ones, with `halo`
+  /// ghost layers: a level of the pressure solver's multigrid. Null when a
+  /// rank's extent along some axis is odd, or when a coarse piece along an
+  /// axis several ranks share would be thinner than `halo` (the same answer
+  /// on every rank). Collective.
+  std::unique_ptr<Decomposition> coarsened(int halo) const;
   ~Decomposition();
   Decomposition(const Decomposition&) = delete;
   Decomposition& operator=(const Decomposition&) = delete;
@@ -144,6 +151,14 @@ class Decomposition {
   void barrier() const;
 
  private:
+  struct Coarse {};  // tag of the coarsened() constructor
+  /// A grid split with the given cells per rank along each axis (ranges),
+  /// over the communicator of `parent`. Collective.
+  Decomposition(Coarse, const Decomposition& parent, const GridGeometry& geometry, int halo,
+                const std::array<std::vector<int>, 3>& ranges);
+  /// Everything derived from the cell DMDA (native_->dm[0], already set up):
+  /// the face DMDAs, boxes, process grid and neighbours. Collective.
+  void build_from_cell_dm();
   /// Sends, for each neighbour slot, a byte buffer and receives theirs.
   void exchange(const std::vector<std::vector<char>>& send, std::vector<std::vector<char>>& recv) const;
 

@@ -34,7 +34,8 @@ ghostflip_module(stage SOURCES stage/stage.cpp DEPS gf_solids)
 # the physics stages
 ghostflip_module(transfer SOURCES transfer/transfer.cpp DEPS gf_decomposition)
 ghostflip_module(flip SOURCES flip/params.cpp flip/liquid.cpp flip/stages.cpp DEPS gf_stage gf_transfer gf_config)
-ghostflip_module(pressure SOURCES pressure/pressure.cpp pressure/projection.cpp pressure/volume.cpp
+ghostflip_module(pressure SOURCES pressure/pressure.cpp pressure/multigrid.cpp pressure/projection.cpp
+                 pressure/volume.cpp
                  DEPS gf_stage gf_transfer gf_config)
 ghostflip_module(sheets SOURCES sheets/sheets.cpp sheets/support.cpp DEPS gf_stage gf_config Eigen3::Eigen)
 ghostflip_module(ghost_mass SOURCES ghost_mass/ghost_mass.cpp DEPS gf_stage)

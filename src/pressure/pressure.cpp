@@ -7,6 +7,7 @@
 #include <array>
 #include <cctype>
 #include <cmath>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -47,6 +48,7 @@ struct PressureSolver::System {
   long long surface_faces = 0;     ///< this rank's liquid faces to air (none anywhere: singular)
   core::OwnedMat A;
   core::OwnedVec b, x;
+  std::unique_ptr<Multigrid> mg;  ///< matrix free: A's stencil and the V-cycle
 };
 
 namespace {
@@ -79,14 +81,55 @@ void for_faces(int i, int j, int k, F&& f) {
   }
 }
 
-void create_ksp(core::OwnedKSP& ksp, MPI_Comm comm, DM mg_dm, const std::string& prefix, double rtol) {
+/// The matrix-free operator and preconditioner as PETSc callbacks (no C++
+/// exception may cross PETSc's C frames).
+PetscErrorCode shell_mult(Mat A, Vec x, Vec y) {
+  Multigrid* mg = nullptr;
+  PetscCall(MatShellGetContext(A, &mg));
+  const PetscScalar* xx;
+  PetscScalar* yy;
+  PetscCall(VecGetArrayRead(x, &xx));
+  PetscCall(VecGetArray(y, &yy));
+  PetscErrorCode err = 0;
+  try {
+    mg->apply(xx, yy);
+  } catch (const std::exception&) {
+    err = PETSC_ERR_LIB;
+  }
+  PetscCall(VecRestoreArrayRead(x, &xx));
+  PetscCall(VecRestoreArray(y, &yy));
+  return err;
+}
+
+PetscErrorCode shell_vcycle(PC pc, Vec r, Vec z) {
+  Multigrid* mg = nullptr;
+  PetscCall(PCShellGetContext(pc, &mg));
+  const PetscScalar* rr;
+  PetscScalar* zz;
+  PetscCall(VecGetArrayRead(r, &rr));
+  PetscCall(VecGetArray(z, &zz));
+  PetscErrorCode err = 0;
+  try {
+    mg->precondition(rr, zz);
+  } catch (const std::exception&) {
+    err = PETSC_ERR_LIB;
+  }
+  PetscCall(VecRestoreArrayRead(r, &rr));
+  PetscCall(VecRestoreArray(z, &zz));
+  return err;
+}
+
+void create_ksp(core::OwnedKSP& ksp, MPI_Comm comm, DM mg_dm, const std::string& prefix, double rtol,
+                bool matrix_free) {
   GF_PETSC(KSPCreate(comm, ksp.out()));
   GF_PETSC(KSPSetOptionsPrefix(ksp, prefix.c_str()));
   GF_PETSC(KSPSetType(ksp, KSPCG));
   PC pc;
   GF_PETSC(KSPGetPC(ksp, &pc));
   // Default preconditioner: see docs/performance.md (pressure preconditioners).
-  GF_PETSC(PCSetType(pc, PCBJACOBI));
+  // The matrix-free V-cycle is a shell that solve_system wires to the step's levels.
+  GF_PETSC(PCSetType(pc, matrix_free ? PCSHELL : PCBJACOBI));
+  if (matrix_free) GF_PETSC(PCShellSetName(pc, "mfmg: matrix-free geometric multigrid V-cycle"));
   GF_PETSC(KSPSetTolerances(ksp, rtol, 1e-30, PETSC_DEFAULT, 1000));
   GF_PETSC(KSPSetInitialGuessNonzero(ksp, PETSC_TRUE));
   GF_PETSC(KSPSetNormType(ksp, KSP_NORM_UNPRECONDITIONED));
@@ -94,7 +137,19 @@ void create_ksp(core::OwnedKSP& ksp, MPI_Comm comm, DM mg_dm, const std::string&
     GF_PETSC(KSPSetDM(ksp, mg_dm));
     GF_PETSC(KSPSetDMActive(ksp, PETSC_FALSE));  // the operator is ours; the DM gives the hierarchy
   }
-  GF_PETSC(KSPSetFromOptions(ksp));
+  if (matrix_free) {
+    // mfmg is ours, not a PETSc type: PCSetFromOptions sees "shell" (the PC
+    // set above) and the database keeps the user's value for the next solver.
+    const std::string key = "-" + prefix + "pc_type";
+    GF_PETSC(PetscOptionsSetValue(nullptr, key.c_str(), PCSHELL));
+    const PetscErrorCode err = KSPSetFromOptions(ksp);
+    GF_PETSC(PetscOptionsSetValue(nullptr, key.c_str(), "mfmg"));
+    PetscBool used = PETSC_FALSE;
+    GF_PETSC(PetscOptionsHasName(nullptr, nullptr, key.c_str(), &used));  // marks it used
+    GF_PETSC(err);
+  } else {
+    GF_PETSC(KSPSetFromOptions(ksp));
+  }
   // preonly applies the preconditioner to b once: no initial guess to use
   // (PETSc refuses a nonzero one).
   PetscBool preonly = PETSC_FALSE;
@@ -119,7 +174,30 @@ PressureSolver::PressureSolver(const Decomposition& dec, const std::string& pref
   // database so that -pressure_sub_pc_type and friends still override it.
   char type[64] = "";
   GF_PETSC(PetscOptionsGetString(nullptr, pre, "-pc_type", type, sizeof type, &set));
-  const bool bjacobi = !set || std::string(type) == PCBJACOBI;
+  const bool pc_given = set;
+  const std::string pc_type = type;
+  if (pc_given && pc_type == "mfmg") {
+    matrix_free_ = true;
+    PetscInt v = mg_options_.sweeps;
+    GF_PETSC(PetscOptionsGetInt(nullptr, pre, "-mfmg_sweeps", &v, &set));
+    if (set && v < 1)
+      throw core::InputError("option -" + prefix_ + "mfmg_sweeps: expected at least 1, got " + std::to_string(v));
+    mg_options_.sweeps = static_cast<int>(v);
+    v = mg_options_.max_levels;
+    GF_PETSC(PetscOptionsGetInt(nullptr, pre, "-mfmg_levels", &v, &set));
+    if (set && v < 1)
+      throw core::InputError("option -" + prefix_ + "mfmg_levels: expected at least 1, got " + std::to_string(v));
+    mg_options_.max_levels = static_cast<int>(v);
+    v = mg_options_.coarse_sweeps;
+    GF_PETSC(PetscOptionsGetInt(nullptr, pre, "-mfmg_coarse_sweeps", &v, &set));
+    if (set && v < 0)
+      throw core::InputError("option -" + prefix_ +
+                             "mfmg_coarse_sweeps: expected at least 0 (0: twice the coarsest "
+                             "level's largest extent), got " +
+                             std::to_string(v));
+    mg_options_.coarse_sweeps = static_cast<int>(v);
+  }
+  const bool bjacobi = !matrix_free_ && (!pc_given || pc_type == PCBJACOBI);
   GF_PETSC(PetscOptionsHasName(nullptr, pre, "-sub_pc_type", &set));
   // Only for block Jacobi, so that it is never an option left unused.
   if (!set && bjacobi) {
@@ -137,7 +215,7 @@ PressureSolver::PressureSolver(const Decomposition& dec, const std::string& pref
   GF_PETSC(PetscPushErrorHandler(PetscReturnErrorHandler, nullptr));
   std::string failed;
   try {
-    create_ksp(native_->ksp, decomposition::comm(dec_), native_->mg_dm, prefix_, rtol_);
+    create_ksp(native_->ksp, decomposition::comm(dec_), native_->mg_dm, prefix_, rtol_, matrix_free_);
   } catch (const std::exception& e) {
     failed = e.what();
   }
@@ -318,6 +396,76 @@ void PressureSolver::assemble(System& sys, const Field& phi, const FaceWeights& 
   GF_PETSC(MatAssemblyEnd(sys.A, MAT_FINAL_ASSEMBLY));
 }
 
+void PressureSolver::build_matrix_free(System& sys, const Field& phi, const FaceWeights& w, const Field& q,
+                                       const Rhs& rhs, const MacField* density) const {
+  // The same A as assemble() (the fine operator's stencil), held as
+  // coefficient fields on the grid: A_ii in diag, -A_ij in the coupling of
+  // the face between the two cells.
+  const Box3i own = dec_.owned(Stagger::Cell);
+  const Box3i gh = dec_.ghosted(Stagger::Cell);
+  const Index3& n = dec_.geometry().cells;
+  const double dx = dec_.geometry().dx;
+  auto coef = [&w, density](int a, int i, int j, int k) {
+    const double wf = w(a, i, j, k);
+    return density && wf > 0 ? wf / (*density)[a](i, j, k) : wf;
+  };
+  auto in_domain = [&](const Index3& c) {
+    return c[0] >= 0 && c[0] < n[0] && c[1] >= 0 && c[1] < n[1] && c[2] >= 0 && c[2] < n[2];
+  };
+  FineOperator f;
+  f.diag = dec_.make_field(Stagger::Cell, 0.0);
+  for (Field& c : f.coupling) c = dec_.make_field(Stagger::Cell, 0.0);
+  f.role = dec_.make_field<char>(Stagger::Cell, 0);
+  for_each(gh, [&](int i, int j, int k) {
+    if (!sys.unknown(i, j, k)) return;
+    for (int a = 0; a < 3; ++a) {
+      Index3 lo{i, j, k};
+      lo[a] -= 1;
+      if (lo[a] < gh.lo[a] || !sys.unknown(lo[0], lo[1], lo[2])) continue;
+      const double c = coef(a, i, j, k);
+      if (c > 0) f.coupling[a](i, j, k) = c;
+    }
+  });
+  const MPI_Comm comm = decomposition::comm(dec_);
+  GF_PETSC(VecCreateMPI(comm, sys.local, sys.rows, sys.b.out()));
+  GF_PETSC(VecDuplicate(sys.b, sys.x.out()));
+  PetscScalar *bb, *xx;
+  GF_PETSC(VecGetArray(sys.b, &bb));
+  GF_PETSC(VecGetArray(sys.x, &xx));
+  long long r = 0;
+  for_each(own, [&](int i, int j, int k) {
+    if (!sys.unknown(i, j, k)) {
+      bool open = false;
+      for_faces(i, j, k,
+                [&](int a, const Index3& fc, const Index3&, double) { open = open || w(a, fc[0], fc[1], fc[2]) > 0; });
+      f.role(i, j, k) = static_cast<char>(phi(i, j, k) >= 0 && open ? CellRole::Air : CellRole::None);
+      return;
+    }
+    f.role(i, j, k) = static_cast<char>(CellRole::Unknown);
+    double diag = 0;
+    for_faces(i, j, k, [&](int a, const Index3& fc, const Index3& nb, double) {
+      if (w(a, fc[0], fc[1], fc[2]) <= 0 || !in_domain(nb)) return;
+      const double c = coef(a, fc[0], fc[1], fc[2]);
+      if (sys.unknown(nb[0], nb[1], nb[2])) {
+        diag += c;
+      } else {
+        diag += c / theta(phi(nb[0], nb[1], nb[2]), dx, theta_min_);
+        ++sys.surface_faces;
+      }
+    });
+    f.diag(i, j, k) = diag;
+    bb[r] = rhs(i, j, k);
+    xx[r++] = q(i, j, k);  // warm start from the last solve
+  });
+  GF_PETSC(VecRestoreArray(sys.b, &bb));
+  GF_PETSC(VecRestoreArray(sys.x, &xx));
+  f.open = coef;
+  sys.mg = std::make_unique<Multigrid>(dec_, std::move(f), mg_options_);
+  if (sys.mg->rows() != sys.local) throw std::logic_error("multigrid rows differ from the pressure rows");
+  GF_PETSC(MatCreateShell(comm, sys.local, sys.local, sys.rows, sys.rows, sys.mg.get(), sys.A.out()));
+  GF_PETSC(MatShellSetOperation(sys.A, MATOP_MULT, reinterpret_cast<void (*)(void)>(shell_mult)));
+}
+
 void PressureSolver::solve_system(System& sys, ProjectionStats& st) {
   const MPI_Comm comm = decomposition::comm(dec_);
   if (st.singular) {
@@ -348,8 +496,14 @@ void PressureSolver::solve_system(System& sys, ProjectionStats& st) {
   // options again; it is destroyed right after, with its preconditioner (for
   // ICC a factored copy of A), so that it is not part of the step's memory peak.
   Phase ph(native_->solve);
-  if (!native_->ksp) create_ksp(native_->ksp, comm, native_->mg_dm, prefix_, rtol_);
+  if (!native_->ksp) create_ksp(native_->ksp, comm, native_->mg_dm, prefix_, rtol_, matrix_free_);
   GF_PETSC(KSPSetOperators(native_->ksp, sys.A, sys.A));
+  if (matrix_free_) {
+    PC pc;
+    GF_PETSC(KSPGetPC(native_->ksp, &pc));
+    GF_PETSC(PCShellSetContext(pc, sys.mg.get()));
+    GF_PETSC(PCShellSetApply(pc, shell_vcycle));
+  }
   GF_PETSC(KSPSolve(native_->ksp, sys.b, sys.x));
   KSPConvergedReason reason;
   PetscInt its;
@@ -454,13 +608,17 @@ ProjectionStats PressureSolver::solve_cells(const Field& phi, const FaceWeights&
     // multigrid; the neighbours learn the numbers through the halo.
     sys.local = full_box_ ? own.volume() : sys.liquid;
     sys.rows = dec_.sum(sys.local);
-    sys.index = dec_.make_field(Stagger::Cell, -1.0);
-    long long next = dec_.exscan(sys.local);
-    for_each(own, [&](int i, int j, int k) {
-      if (full_box_ || sys.unknown(i, j, k)) sys.index(i, j, k) = static_cast<double>(next++);
-    });
-    dec_.fill_halo(sys.index);
-    assemble(sys, phi, w, q, rhs, density);
+    if (matrix_free_) {
+      build_matrix_free(sys, phi, w, q, rhs, density);  // rows: the owned unknowns in order, no index field
+    } else {
+      sys.index = dec_.make_field(Stagger::Cell, -1.0);
+      long long next = dec_.exscan(sys.local);
+      for_each(own, [&](int i, int j, int k) {
+        if (full_box_ || sys.unknown(i, j, k)) sys.index(i, j, k) = static_cast<double>(next++);
+      });
+      dec_.fill_halo(sys.index);
+      assemble(sys, phi, w, q, rhs, density);
+    }
     st.singular = dec_.sum(sys.surface_faces) == 0;
   }
   solve_system(sys, st);
@@ -470,7 +628,7 @@ ProjectionStats PressureSolver::solve_cells(const Field& phi, const FaceWeights&
   GF_PETSC(VecGetArrayRead(sys.x, &xx));
   long long r = 0;
   for_each(own, [&](int i, int j, int k) {
-    if (sys.index(i, j, k) < 0) return;
+    if (matrix_free_ ? !sys.unknown(i, j, k) : sys.index(i, j, k) < 0) return;
     const double v = xx[r++];
     if (sys.unknown(i, j, k)) q(i, j, k) = v;
   });

@@ -10,6 +10,7 @@
 #include "decomposition/decomposition.hpp"
 #include "src/core/error.hpp"
 #include "src/grid/mac.hpp"
+#include "src/pressure/multigrid.hpp"
 #include "src/solids/solids.hpp"
 
 namespace ghostflip::pressure {
@@ -79,6 +80,10 @@ class PressureSolver {
   void setup_geometric_mg();
   /// b_i of an unknown cell (i, j, k).
   using Rhs = std::function<double(int, int, int)>;
+  /// The fine operator's coefficient fields and roles for the matrix-free
+  /// multigrid (-pressure_pc_type mfmg), and b, x as compact vectors.
+  void build_matrix_free(System& sys, const Field& phi, const FaceWeights& w, const Field& q, const Rhs& rhs,
+                         const MacField* density) const;
   /// Numbers the rows, assembles A q = b, solves and writes q (air 0, halos filled).
   ProjectionStats solve_cells(const Field& phi, const FaceWeights& w, Field& q, const Rhs& rhs,
                               const MacField* density = nullptr);
@@ -93,7 +98,9 @@ class PressureSolver {
   std::string prefix_;
   double rtol_ = 1e-6;
   double theta_min_ = 1e-2;
-  bool full_box_ = false;  ///< every owned cell is a row (geometric multigrid)
+  bool full_box_ = false;     ///< every owned cell is a row (geometric multigrid)
+  bool matrix_free_ = false;  ///< -pressure_pc_type mfmg: shell operator and V-cycle (multigrid.hpp)
+  MultigridOptions mg_options_;
   std::unique_ptr<Native> native_;
 };
 

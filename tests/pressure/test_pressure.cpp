@@ -31,7 +31,7 @@ class Pressure : public ::testing::TestWithParam<const char*> {
     PetscOptionsClearValue(nullptr, "-pressure_pc_mg_galerkin");
   }
 };
-INSTANTIATE_TEST_SUITE_P(Preconditioners, Pressure, ::testing::Values("default", "mg"));
+INSTANTIATE_TEST_SUITE_P(Preconditioners, Pressure, ::testing::Values("default", "mg", "mfmg", "bjacobi"));
 
 TEST_P(Pressure, UniformInflowInClosedBoxProjectsToZero) {
   PetscOptionsSetValue(nullptr, "-pressure_ksp_rtol", "1e-12");
@@ -98,6 +98,147 @@ TEST_P(Pressure, FreeSurfaceDivergenceAtSolverTolerance) {
   // divergence left is at most rtol |b| / dx^2; |b| <= dx^2 * 6 max|u|/dx * sqrt(n).
   const double bound = rtol * 6 * 2.0 / dx * std::sqrt(12.0 * 12 * 8);
   EXPECT_LT(dec.max(dmax), bound);
+  PetscOptionsClearValue(nullptr, "-pressure_ksp_rtol");
+}
+
+namespace {
+/// A tank of n^3 cells for the matrix-free multigrid: liquid below y = 0.6,
+/// air above (the ghost-fluid surface at 0.6 through theta, cut between
+/// cell centres), a solid cube of cells (closed faces, no role) in the
+/// liquid, walls around the box. Returns the fine operator of -dx^2 div grad
+/// as the pressure solver builds it.
+FineOperator tank_operator(const Decomposition& dec, int n) {
+  const double h = 0.6 * n;  // surface height in cells
+  auto solid = [&](int i, int j, int k) {
+    return i >= n / 4 && i < n / 2 && j >= n / 8 && j < n / 4 && k >= n / 4 && k < n / 2;
+  };
+  auto in = [&](int i, int j, int k) { return i >= 0 && i < n && j >= 0 && j < n && k >= 0 && k < n; };
+  auto role = [&](int i, int j, int k) {
+    if (solid(i, j, k)) return CellRole::None;
+    return j + 0.5 < h ? CellRole::Unknown : CellRole::Air;
+  };
+  // Face (a, i, j, k): the low face of cell (i,j,k) along a; open between
+  // two cells of the domain that are not solid.
+  auto open = [=](int a, int i, int j, int k) {
+    int lo[3] = {i, j, k};
+    lo[a] -= 1;
+    return in(i, j, k) && in(lo[0], lo[1], lo[2]) && !solid(i, j, k) && !solid(lo[0], lo[1], lo[2]) ? 1.0 : 0.0;
+  };
+  FineOperator f;
+  f.diag = dec.make_field(Stagger::Cell, 0.0);
+  for (Field& c : f.coupling) c = dec.make_field(Stagger::Cell, 0.0);
+  f.role = dec.make_field<char>(Stagger::Cell, 0);
+  for_each(dec.ghosted(Stagger::Cell), [&](int i, int j, int k) {
+    if (role(i, j, k) != CellRole::Unknown) return;
+    for (int a = 0; a < 3; ++a) {
+      int lo[3] = {i, j, k};
+      lo[a] -= 1;
+      if (in(lo[0], lo[1], lo[2]) && role(lo[0], lo[1], lo[2]) == CellRole::Unknown)
+        f.coupling[a](i, j, k) = open(a, i, j, k);
+    }
+  });
+  for_each(dec.owned(Stagger::Cell), [&](int i, int j, int k) {
+    f.role(i, j, k) = static_cast<char>(role(i, j, k));
+    if (role(i, j, k) != CellRole::Unknown) return;
+    double d = 0;
+    for (int a = 0; a < 3; ++a)
+      for (int s : {-1, 1}) {
+        int nb[3] = {i, j, k};
+        nb[a] += s;
+        int face[3] = {i, j, k};
+        if (s > 0) face[a] += 1;
+        const double c = in(nb[0], nb[1], nb[2]) ? open(a, face[0], face[1], face[2]) : 0.0;
+        // Ghost fluid: the air neighbour's centre lies (nb_y + 0.5 - h) cells above the surface.
+        d += role(nb[0], nb[1], nb[2]) == CellRole::Air ? c / std::max(0.01, 1.0 - (nb[1] + 0.5 - h)) : c;
+      }
+    f.diag(i, j, k) = d;
+  });
+  f.open = open;
+  return f;
+}
+
+/// Deterministic values of a global cell, the same on every rank count.
+double pattern(int i, int j, int k, int seed) {
+  return std::sin(1.7 * i + 0.3 * seed) * std::cos(2.3 * j - seed) + 0.5 * std::sin(0.9 * k + 3.1 * i * seed);
+}
+}  // namespace
+
+TEST(Multigrid, VCycleIsASymmetricPositiveMap) {
+  // CG needs a symmetric positive definite preconditioner: <B u, v> = <u, B
+  // v> and <B u, u> > 0. The V-cycle is symmetric because the sweeps after
+  // the coarse correction run the colours in the reverse order of those
+  // before, the coarsest level's likewise, and P = 8 R^T. Round-off: each
+  // entry of B u is a sum over a few hundred operations of values of order
+  // |u|, so the two products agree to about 1e-13 of their size; 1e-10 is
+  // far above that and far below what an asymmetric cycle gives (running
+  // the post-sweeps in the pre-sweeps' order: about 1e-3).
+  const int n = 16;
+  GridGeometry g{{n, n, n}, 1.0 / n};
+  Decomposition dec(g, 2);
+  Multigrid mg(dec, tank_operator(dec, n));
+  EXPECT_GE(mg.levels(), 3);
+  const long long rows = mg.rows();
+  std::vector<double> u(rows), v(rows), bu(rows), bv(rows);
+  long long r = 0;
+  const Box3i own = dec.owned(Stagger::Cell);
+  for_each(own, [&](int i, int j, int k) {
+    if (j + 0.5 < 0.6 * n && !(i >= n / 4 && i < n / 2 && j >= n / 8 && j < n / 4 && k >= n / 4 && k < n / 2)) {
+      u[r] = pattern(i, j, k, 1);
+      v[r++] = pattern(i, j, k, 2);
+    }
+  });
+  ASSERT_EQ(r, rows);
+  mg.precondition(u.data(), bu.data());
+  mg.precondition(v.data(), bv.data());
+  double buv = 0, ubv = 0, buu = 0, scale = 0;
+  for (long long i = 0; i < rows; ++i) {
+    buv += bu[i] * v[i];
+    ubv += u[i] * bv[i];
+    buu += bu[i] * u[i];
+    scale += std::abs(bu[i] * v[i]) + std::abs(u[i] * bv[i]);
+  }
+  buv = dec.sum(buv);
+  ubv = dec.sum(ubv);
+  buu = dec.sum(buu);
+  scale = dec.sum(scale);
+  std::printf("figure: <Bu,v> %.15g, <u,Bv> %.15g, relative difference %.2e\n", buv, ubv, std::abs(buv - ubv) / scale);
+  EXPECT_LT(std::abs(buv - ubv), 1e-10 * scale);
+  EXPECT_GT(buu, 0.0);
+}
+
+TEST(Multigrid, IterationsStayFlatFromCoarseToFineGrids) {
+  // The point of multigrid: CG's iterations to rtol 1e-8 barely grow with
+  // the grid (McAdams et al. 2010 report about 10-15 for a free surface and
+  // solids), where block-Jacobi ICC's double with each halving of dx. The
+  // bound 1.5x from 16^3 to 64^3 is the project's target (docs/performance.md,
+  // pressure preconditioners); a coarse level of the wrong scale (the mean
+  // of the fine faces without the 1/4) or trilinear transfers replaced by
+  // injection break it.
+  PetscOptionsSetValue(nullptr, "-pressure_pc_type", "mfmg");
+  PetscOptionsSetValue(nullptr, "-pressure_ksp_rtol", "1e-8");
+  std::vector<int> its;
+  for (const int n : {16, 32, 64}) {
+    const Scene s = test::scene_from_text(test::box_scene_text("box", n, "[1.0, 1.0, 1.0]"),
+                                          {"solid.sphere=[{center=[0.5,0.3,0.5],radius=0.18}]"});
+    Decomposition dec(s.grid, 2);
+    SolidGeometry solids(s.solids, s.grid, s.has("moving_solids"));
+    FaceWeights w = compute_face_weights(solids, dec);
+    PressureSolver solver(dec);
+    const double dx = s.grid.dx;
+    Field phi = dec.make_field(Stagger::Cell, 0.0), rhs = dec.make_field(Stagger::Cell, 0.0);
+    Field psi = dec.make_field(Stagger::Cell, 0.0);
+    for_each(phi.ghosted(), [&](int i, int j, int k) {
+      phi(i, j, k) = (j + 0.5) * dx - 0.63;                           // surface at y = 0.63, between cell centres
+      rhs(i, j, k) = pattern(i * 16 / n, j * 16 / n, k * 16 / n, 3);  // the same field at every n
+    });
+    const ProjectionStats st = solver.solve(rhs, phi, w, psi);
+    std::printf("figure: %d^3: %d CG iterations with the matrix-free V-cycle, %lld unknowns\n", n, st.iterations,
+                st.unknowns);
+    its.push_back(st.iterations);
+  }
+  EXPECT_LE(its.back(), 1.5 * its.front());
+  EXPECT_LE(its.back(), 20);
+  PetscOptionsClearValue(nullptr, "-pressure_pc_type");
   PetscOptionsClearValue(nullptr, "-pressure_ksp_rtol");
 }
 

@@ -1,0 +1,405 @@
+#include "src/pressure/multigrid.hpp"
+
+#include <algorithm>
+#include <utility>
+
+namespace ghostflip::pressure {
+
+using core::Box3i;
+using core::Index3;
+using grid::for_each;
+using grid::Stagger;
+
+namespace {}  // namespace
+
+Multigrid::Multigrid(const Decomposition& dec, FineOperator fine, const MultigridOptions& options)
+    : opt_(options), fine_open_(std::move(fine.open)), fine_role_(std::move(fine.role)) {
+  levels_.reserve(static_cast<size_t>(opt_.max_levels));
+  Level& l0 = levels_.emplace_back();
+  l0.dec = &dec;
+  l0.d = std::move(fine.diag);
+  l0.c = std::move(fine.coupling);
+  l0.x = dec.make_field(Stagger::Cell, 0.0);
+  l0.b = dec.make_field(Stagger::Cell, 0.0);
+  l0.r = dec.make_field(Stagger::Cell, 0.0);
+  list_cells(l0, 0);
+  rows_ = l0.cells;
+  for (;;) {
+    const Level& f = levels_.back();
+    const Index3& n = f.dec->geometry().cells;
+    bool ok = levels() < opt_.max_levels;
+    for (int a = 0; a < 3; ++a) ok = ok && n[a] / 2 >= opt_.min_cells;
+    if (!ok) break;
+    std::unique_ptr<Decomposition> cd = f.dec->coarsened(1);
+    if (!cd) break;
+    Level& c = levels_.emplace_back();
+    c.owned_dec = std::move(cd);
+    c.dec = c.owned_dec.get();
+    build_coarse(levels() - 1);
+    mark_regular(levels() - 1);
+  }
+  for (Level& l : levels_) l.unknowns = l.dec->sum(l.cells);
+  // The fine faces' coefficients were needed for level 1 only.
+  fine_open_ = nullptr;
+  fine_role_ = {};
+  for (Level& l : levels_)
+    for (Field& o : l.open) o = {};
+}
+
+Multigrid::~Multigrid() = default;
+
+long long Multigrid::unknowns(int level) const {
+  return levels_[static_cast<size_t>(level)].unknowns;
+}
+
+CellRole Multigrid::role(const Level& l, int level, int i, int j, int k) const {
+  if (level == 0) return static_cast<CellRole>(fine_role_(i, j, k));
+  return static_cast<CellRole>(static_cast<int>(l.role(i, j, k)));
+}
+
+void Multigrid::list_cells(Level& l, int level) {
+  const Box3i own = l.dec->owned(Stagger::Cell);
+  const Box3i gh = l.dec->ghosted(Stagger::Cell);
+  long long row = 0;
+  // A coarse cell sealed from its neighbours (d = 0) has no equation; every
+  // fine unknown has an open face and so a diagonal.
+  auto unknown = [&](int i, int j, int k) {
+    return role(l, level, i, j, k) == CellRole::Unknown && (level == 0 || l.d(i, j, k) > 0);
+  };
+  for (int k = own.lo[2]; k < own.hi[2]; ++k)
+    for (int j = own.lo[1]; j < own.hi[1]; ++j)
+      for (int i = own.lo[0]; i < own.hi[0];) {
+        if (!unknown(i, j, k)) {
+          ++i;
+          continue;
+        }
+        const int i0 = i;
+        while (i < own.hi[0] && unknown(i, j, k)) ++i;
+        const bool edge = k - 1 < gh.lo[2] || k + 1 >= gh.hi[2];
+        l.runs.push_back(Run{static_cast<int>(l.d.at(i0, j, k)), static_cast<int>(row), static_cast<short>(i0),
+                             static_cast<short>(j), static_cast<short>(k), static_cast<short>(i - i0), edge});
+        row += i - i0;
+      }
+  l.cells = row;
+}
+
+void Multigrid::build_coarse(int level) {
+  Level& f = levels_[static_cast<size_t>(level - 1)];
+  Level& c = levels_[static_cast<size_t>(level)];
+  const Decomposition& cd = *c.dec;
+  const Box3i own = cd.owned(Stagger::Cell);
+  const Box3i gh = cd.ghosted(Stagger::Cell);
+  const Index3& n = cd.geometry().cells;
+  c.role = cd.make_field(Stagger::Cell, 0.0);
+  for (Field& o : c.open) o = cd.make_field(Stagger::Cell, 0.0);
+  // Roles, air first, and the mean of the 4 fine faces over each coarse
+  // face, over 4 (the class comment says why); the children are owned by
+  // this rank on the fine level.
+  for_each(own, [&](int I, int J, int K) {
+    bool air = false, unknown = false;
+    for (int o = 0; o < 8; ++o) {
+      const CellRole r = role(f, level - 1, 2 * I + (o & 1), 2 * J + ((o >> 1) & 1), 2 * K + (o >> 2));
+      air = air || r == CellRole::Air;
+      unknown = unknown || r == CellRole::Unknown;
+    }
+    c.role(I, J, K) = static_cast<double>(air ? CellRole::Air : (unknown ? CellRole::Unknown : CellRole::None));
+    for (int a = 0; a < 3; ++a) {
+      const int b1 = (a + 1) % 3, b2 = (a + 2) % 3;
+      double s = 0;
+      for (int o = 0; o < 4; ++o) {
+        Index3 fc{2 * I, 2 * J, 2 * K};
+        fc[b1] += o & 1;
+        fc[b2] += o >> 1;
+        s += level == 1 ? fine_open_(a, fc[0], fc[1], fc[2]) : f.open[a](fc[0], fc[1], fc[2]);
+      }
+      c.open[a](I, J, K) = s / 16;
+    }
+  });
+  cd.fill_halo(c.role);
+  for (Field& o : c.open) cd.fill_halo(o);
+  c.d = cd.make_field(Stagger::Cell, 0.0);
+  for (Field& ca : c.c) ca = cd.make_field(Stagger::Cell, 0.0);
+  auto r = [&](int i, int j, int k) { return role(c, level, i, j, k); };
+  for_each(gh, [&](int i, int j, int k) {
+    if (r(i, j, k) != CellRole::Unknown) return;
+    const Index3 p{i, j, k};
+    for (int a = 0; a < 3; ++a) {
+      Index3 lo = p;
+      lo[a] -= 1;
+      if (lo[a] >= gh.lo[a] && r(lo[0], lo[1], lo[2]) == CellRole::Unknown) c.c[a](i, j, k) = c.open[a](i, j, k);
+    }
+  });
+  for_each(own, [&](int i, int j, int k) {
+    if (r(i, j, k) != CellRole::Unknown) return;
+    const Index3 p{i, j, k};
+    double d = 0;
+    for (int a = 0; a < 3; ++a) {
+      Index3 lo = p, hi = p;
+      lo[a] -= 1;
+      hi[a] += 1;
+      if (lo[a] >= 0 && r(lo[0], lo[1], lo[2]) != CellRole::None) d += c.open[a](i, j, k);
+      if (hi[a] < n[a] && r(hi[0], hi[1], hi[2]) != CellRole::None) d += c.open[a](hi[0], hi[1], hi[2]);
+    }
+    c.d(i, j, k) = d;  // 0: a pocket sealed from its neighbours, left out of the lists
+  });
+  c.x = cd.make_field(Stagger::Cell, 0.0);
+  c.b = cd.make_field(Stagger::Cell, 0.0);
+  c.r = cd.make_field(Stagger::Cell, 0.0);
+  list_cells(c, level);
+}
+
+namespace {
+/// sum over the neighbours of c x_neighbour for a cell whose neighbours all
+/// lie in the ghosted box.
+inline double neighbour_sum(const double* x, const double* c0, const double* c1, const double* c2, long long n,
+                            long long sy, long long sz) {
+  return c0[n] * x[n - 1] + c0[n + 1] * x[n + 1] + c1[n] * x[n - sy] + c1[n + sy] * x[n + sy] + c2[n] * x[n - sz] +
+         c2[n + sz] * x[n + sz];
+}
+
+/// The same sum for cell (i,j,k) at linear index n at the ghosted box's
+/// boundary (the domain's walls), where some neighbours do not exist.
+double edge_sum(const std::array<Field, 3>& c, const Field& x, int i, int j, int k, long long n) {
+  const Box3i& gh = x.ghosted();
+  const int ijk[3] = {i, j, k};
+  double s = 0;
+  for (int a = 0; a < 3; ++a) {
+    const long long st = x.stride(a);
+    if (ijk[a] - 1 >= gh.lo[a]) s += c[a].data()[n] * x.data()[n - st];
+    if (ijk[a] + 1 < gh.hi[a]) s += c[a].data()[n + st] * x.data()[n + st];
+  }
+  return s;
+}
+}  // namespace
+
+void Multigrid::sweep(Level& l, int colour, bool from_zero) {
+  double* x = l.x.data();
+  const double* b = l.b.data();
+  const double* d = l.d.data();
+  const double *c0 = l.c[0].data(), *c1 = l.c[1].data(), *c2 = l.c[2].data();
+  const long long sy = l.x.stride(1), sz = l.x.stride(2);
+  for (const Run& run : l.runs) {
+    const int first = (colour - (run.i0 + run.j + run.k)) & 1;
+    const long long end = run.idx + run.len;
+    if (from_zero) {
+      for (long long n = run.idx + first; n < end; n += 2) x[n] = b[n] / d[n];
+    } else if (!run.edge) {
+      for (long long n = run.idx + first; n < end; n += 2)
+        x[n] = (b[n] + neighbour_sum(x, c0, c1, c2, n, sy, sz)) / d[n];
+    } else {
+      for (int o = first; o < run.len; o += 2) {
+        const long long n = run.idx + o;
+        x[n] = (b[n] + edge_sum(l.c, l.x, run.i0 + o, run.j, run.k, n)) / d[n];
+      }
+    }
+  }
+  l.dec->fill_halo(l.x);
+}
+
+void Multigrid::residual(Level& l) {
+  const double* x = l.x.data();
+  const double* b = l.b.data();
+  const double* d = l.d.data();
+  double* r = l.r.data();
+  const double *c0 = l.c[0].data(), *c1 = l.c[1].data(), *c2 = l.c[2].data();
+  const long long sy = l.x.stride(1), sz = l.x.stride(2);
+  for (const Run& run : l.runs)
+    for (int o = 0; o < run.len; ++o) {
+      const long long n = run.idx + o;
+      const double s =
+          run.edge ? edge_sum(l.c, l.x, run.i0 + o, run.j, run.k, n) : neighbour_sum(x, c0, c1, c2, n, sy, sz);
+      r[n] = b[n] - (d[n] * x[n] - s);
+    }
+}
+
+int Multigrid::corners(const Level& coarse, int level, int i, int j, int k, long long* idx, double* w) const {
+  // Trilinear weights per axis: 3/4 from the parent, 1/4 from the parent's
+  // neighbour on the child's side. A neighbour with no role or outside the
+  // domain is a Neumann wall: its value is taken as the parent's (the
+  // mirror image), so the parent gets its weight; an air neighbour holds 0.
+  const Box3i cg = coarse.x.ghosted();
+  const int f[3] = {i, j, k};
+  int c[3][2];
+  for (int a = 0; a < 3; ++a) {
+    c[a][0] = f[a] >> 1;
+    c[a][1] = c[a][0] + ((f[a] & 1) ? 1 : -1);
+  }
+  constexpr double wt[2] = {0.75, 0.25};
+  const long long parent = coarse.x.at(c[0][0], c[1][0], c[2][0]);
+  int m = 0;
+  for (int o = 0; o < 8; ++o) {
+    const int ox = o & 1, oy = (o >> 1) & 1, oz = o >> 2;
+    const int I = c[0][ox], J = c[1][oy], K = c[2][oz];
+    long long at = parent;
+    if (o == 0 || (cg.contains(I, J, K) && role(coarse, level, I, J, K) != CellRole::None)) at = coarse.x.at(I, J, K);
+    idx[m] = at;
+    w[m++] = wt[ox] * wt[oy] * wt[oz];
+  }
+  return m;
+}
+
+void Multigrid::mark_regular(int level) {
+  Level& f = levels_[static_cast<size_t>(level - 1)];
+  const Level& c = levels_[static_cast<size_t>(level)];
+  long long idx[8];
+  double w[8];
+  std::vector<Run> split;
+  split.reserve(f.runs.size());
+  for (const Run& run : f.runs) {
+    Run cur = run;
+    cur.len = 0;
+    for (int o = 0; o < run.len; ++o) {
+      corners(c, level, run.i0 + o, run.j, run.k, idx, w);
+      // Regular: no corner fell back to the parent, and all are in the box.
+      const int i = run.i0 + o;
+      bool regular = true;
+      const Box3i cg = c.x.ghosted();
+      for (int q = 1; q < 8 && regular; ++q) {
+        const int I = (i >> 1) + ((q & 1) ? ((i & 1) ? 1 : -1) : 0);
+        const int J = (run.j >> 1) + (((q >> 1) & 1) ? ((run.j & 1) ? 1 : -1) : 0);
+        const int K = (run.k >> 1) + ((q >> 2) ? ((run.k & 1) ? 1 : -1) : 0);
+        regular = cg.contains(I, J, K) && idx[q] == c.x.at(I, J, K);
+      }
+      if (cur.len > 0 && regular != cur.regular) {
+        split.push_back(cur);
+        cur.idx += cur.len;
+        cur.row += cur.len;
+        cur.i0 = static_cast<short>(cur.i0 + cur.len);
+        cur.len = 0;
+      }
+      cur.regular = regular;
+      ++cur.len;
+    }
+    split.push_back(cur);
+  }
+  f.runs = std::move(split);
+}
+
+void Multigrid::restrict_to(const Level& fine, Level& coarse, int level) const {
+  // R = P^T / 8 exactly (the symmetry CG needs): each fine residual is
+  // pushed to the coarse cells its prolongation reads, the ghost coarse
+  // cells' shares then added to their owners.
+  coarse.b.fill(0);
+  double* b = coarse.b.data();
+  const double* r = fine.r.data();
+  long long idx[8];
+  double w[8];
+  const long long cy = coarse.b.stride(1), cz = coarse.b.stride(2);
+  for (const Run& run : fine.runs) {
+    if (run.regular) {
+      // The 8 corners at fixed offsets from the parent.
+      const long long dy = (run.j & 1) ? cy : -cy, dz = (run.k & 1) ? cz : -cz;
+      for (int o = 0; o < run.len; ++o) {
+        const int i = run.i0 + o;
+        const double rv = r[run.idx + o] * 0.125;
+        const long long p = coarse.b.at(i >> 1, run.j >> 1, run.k >> 1);
+        const long long dx = (i & 1) ? 1 : -1;
+        const double a = 0.75 * rv, e = 0.25 * rv;  // x weights
+        b[p] += 0.5625 * a;
+        b[p + dx] += 0.5625 * e;
+        b[p + dy] += 0.1875 * a;
+        b[p + dx + dy] += 0.1875 * e;
+        b[p + dz] += 0.1875 * a;
+        b[p + dx + dz] += 0.1875 * e;
+        b[p + dy + dz] += 0.0625 * a;
+        b[p + dx + dy + dz] += 0.0625 * e;
+      }
+      continue;
+    }
+    for (int o = 0; o < run.len; ++o) {
+      const double rv = r[run.idx + o] * 0.125;
+      const int m = corners(coarse, level, run.i0 + o, run.j, run.k, idx, w);
+      for (int c = 0; c < m; ++c) b[idx[c]] += w[c] * rv;
+    }
+  }
+  coarse.dec->sum_halo(coarse.b);
+}
+
+void Multigrid::prolong_from(const Level& coarse, Level& fine, int level) const {
+  // P: trilinear from the coarse cells (corners()), the coarse x's halo filled.
+  const double* x = coarse.x.data();
+  long long idx[8];
+  double w[8];
+  const long long cy = coarse.x.stride(1), cz = coarse.x.stride(2);
+  double* xf = fine.x.data();
+  for (const Run& run : fine.runs) {
+    if (run.regular) {
+      const long long dy = (run.j & 1) ? cy : -cy, dz = (run.k & 1) ? cz : -cz;
+      for (int o = 0; o < run.len; ++o) {
+        const int i = run.i0 + o;
+        const long long p = coarse.x.at(i >> 1, run.j >> 1, run.k >> 1);
+        const long long dx = (i & 1) ? 1 : -1;
+        // y-z weights 9/16, 3/16, 3/16, 1/16 of (3/4 x_p + 1/4 x_p+dx).
+        auto line = [&](long long q) { return 0.75 * x[q] + 0.25 * x[q + dx]; };
+        xf[run.idx + o] += 0.5625 * line(p) + 0.1875 * (line(p + dy) + line(p + dz)) + 0.0625 * line(p + dy + dz);
+      }
+      continue;
+    }
+    for (int o = 0; o < run.len; ++o) {
+      const int m = corners(coarse, level, run.i0 + o, run.j, run.k, idx, w);
+      double s = 0;
+      for (int c = 0; c < m; ++c) s += w[c] * x[idx[c]];
+      xf[run.idx + o] += s;
+    }
+  }
+  fine.dec->fill_halo(fine.x);
+}
+
+void Multigrid::vcycle(int level) {
+  Level& l = levels_[static_cast<size_t>(level)];
+  if (level + 1 == levels()) {
+    int sweeps = opt_.coarse_sweeps;
+    if (sweeps <= 0) {
+      const Index3& n = l.dec->geometry().cells;
+      sweeps = 2 * std::max({n[0], n[1], n[2]});
+    }
+    for (int s = 0; s < sweeps; ++s) {
+      sweep(l, 0, s == 0);
+      sweep(l, 1);
+    }
+    for (int s = 0; s < sweeps; ++s) {
+      sweep(l, 1);
+      sweep(l, 0);
+    }
+    return;
+  }
+  for (int s = 0; s < opt_.sweeps; ++s) {
+    sweep(l, 0, s == 0);
+    sweep(l, 1);
+  }
+  residual(l);
+  Level& c = levels_[static_cast<size_t>(level + 1)];
+  restrict_to(l, c, level + 1);
+  vcycle(level + 1);
+  prolong_from(c, l, level + 1);
+  for (int s = 0; s < opt_.sweeps; ++s) {
+    sweep(l, 1);
+    sweep(l, 0);
+  }
+}
+
+void Multigrid::apply(const double* x, double* y) {
+  Level& l = levels_[0];
+  double* xx = l.x.data();
+  for (const Run& run : l.runs) std::copy(x + run.row, x + run.row + run.len, xx + run.idx);
+  l.dec->fill_halo(l.x);
+  const double* d = l.d.data();
+  const double *c0 = l.c[0].data(), *c1 = l.c[1].data(), *c2 = l.c[2].data();
+  const long long sy = l.x.stride(1), sz = l.x.stride(2);
+  for (const Run& run : l.runs)
+    for (int o = 0; o < run.len; ++o) {
+      const long long n = run.idx + o;
+      const double s =
+          run.edge ? edge_sum(l.c, l.x, run.i0 + o, run.j, run.k, n) : neighbour_sum(xx, c0, c1, c2, n, sy, sz);
+      y[run.row + o] = d[n] * xx[n] - s;
+    }
+}
+
+void Multigrid::precondition(const double* r, double* z) {
+  Level& l = levels_[0];
+  for (const Run& run : l.runs) std::copy(r + run.row, r + run.row + run.len, l.b.data() + run.idx);
+  vcycle(0);
+  for (const Run& run : l.runs) std::copy(l.x.data() + run.idx, l.x.data() + run.idx + run.len, z + run.row);
+}
+
+}  // namespace ghostflip::pressure

@@ -1,0 +1,133 @@
+#pragma once
+// Matrix-free geometric multigrid for the pressure system on the liquid cells
+// (McAdams, Sifakis & Teran 2010): the operator is applied from coefficient
+// fields on the grid, never assembled; one V-cycle is the preconditioner of
+// PETSc's CG (a PCSHELL, pressure.cpp) and the fine level's stencil is CG's
+// operator (a MATSHELL).
+#include <array>
+#include <functional>
+#include <memory>
+#include <vector>
+
+#include "decomposition/decomposition.hpp"
+#include "src/grid/field.hpp"
+
+namespace ghostflip::pressure {
+
+using decomposition::Decomposition;
+using grid::Field;
+
+/// A cell's role in the pressure system on a level.
+enum class CellRole : char {
+  None = 0,     ///< no equation and no boundary value (sealed in a solid, or empty of both)
+  Unknown = 1,  ///< a row of the system (liquid with an open face)
+  Air = 2,      ///< the free surface's Dirichlet side: p = 0 (air with an open face)
+};
+
+struct MultigridOptions {
+  int sweeps = 2;         ///< red-black Gauss-Seidel sweeps before and after each coarse correction
+  int coarse_sweeps = 0;  ///< sweeps on the coarsest level each way (0: twice its largest extent)
+  int max_levels = 12;
+  int min_cells = 4;  ///< stop coarsening before an axis would have fewer global cells than this
+};
+
+/// The fine level: the system A x = b over the unknown cells, A x = d x -
+/// sum over faces of c x_neighbour, in the cell layout of `dec`.
+struct FineOperator {
+  Field diag;                     ///< A_ii on unknown cells (ghost-fluid free surface included), 0 elsewhere
+  std::array<Field, 3> coupling;  ///< [a](i,j,k): -A between (i,j,k)-e_a and (i,j,k), both unknown; 0 otherwise
+  /// open(a, i, j, k): the coefficient of the low face of cell (i,j,k) along
+  /// axis a, w / (rho/rho0), whatever its sides are (for the coarse levels;
+  /// read on owned faces only while the levels are built).
+  std::function<double(int, int, int, int)> open;
+  grid::BasicField<char> role;  ///< CellRole of each owned cell
+};
+
+/// Not collective unless said. Levels are built once per system (the liquid
+/// changes every substep); the V-cycle is a fixed symmetric linear map, so
+/// CG's theory holds: red-black sweeps in one order before the coarse
+/// correction and in the reverse order after, restriction R with the
+/// [1 3 3 1]/8 stencil per axis and prolongation 8 R^T (trilinear), the
+/// coarsest level solved by a fixed number of sweeps each way.
+class Multigrid {
+ public:
+  /// Collective: builds the coarse levels (their decompositions and
+  /// operators). Coarse cells take the role of their 8 children with the air
+  /// first (McAdams et al.: a coarse cell with any Dirichlet child is
+  /// Dirichlet, else an unknown if any child is one), so the coarse free
+  /// surface never lies outside the fine one; a coarse face's coefficient
+  /// is the mean of its 4 fine faces' over 4, the Galerkin scaling of a
+  /// Laplacian with twice the spacing (R A P ~ A_2h / 4 for A ~ -h^2 div grad).
+  Multigrid(const Decomposition& dec, FineOperator fine, const MultigridOptions& options = {});
+  ~Multigrid();
+  Multigrid(const Multigrid&) = delete;
+  Multigrid& operator=(const Multigrid&) = delete;
+
+  int levels() const { return static_cast<int>(levels_.size()); }
+  /// Global unknowns of a level.
+  long long unknowns(int level) const;
+  /// Owned unknown cells of the fine level in the for_each order of the
+  /// owned box: the rows of this rank, numbered 0..rows()-1.
+  long long rows() const { return rows_; }
+
+  /// y = A x over the rows (compact arrays of rows() values). Collective
+  /// (x's halo).
+  void apply(const double* x, double* y);
+  /// z = B r: one V-cycle from a zero guess. Collective.
+  void precondition(const double* r, double* z);
+
+ private:
+  /// A run of owned unknown cells (i0 .. i0 + len - 1, j, k) along x: the
+  /// kernels loop over runs, so that they touch the liquid only, in memory
+  /// order, without an index per cell.
+  struct Run {
+    int idx;  ///< linear index of (i0, j, k) in the level's fields
+    int row;  ///< fine level: the compact row of (i0, j, k); coarse: unused
+    short i0, j, k, len;
+    /// The run's plane is the ghosted box's first or last along z, where a
+    /// neighbour's linear index would leave the array; elsewhere a missing
+    /// neighbour (a wall) wraps to another row of the box, whose coupling
+    /// is 0, so the unchecked stencil is exact there.
+    bool edge;
+    /// All 8 cells that prolong to each cell of the run (corners()) are
+    /// inside the coarse level's ghosted box and have a role: the transfers
+    /// take them without checks (set once the coarse level exists).
+    bool regular = false;
+  };
+  struct Level {
+    std::unique_ptr<Decomposition> owned_dec;  ///< coarse levels
+    const Decomposition* dec = nullptr;
+    Field d;
+    std::array<Field, 3> c, open;  ///< open: coarse levels only
+    Field role;                    ///< CellRole as a double (halo exchanged); coarse levels only
+    Field x, b, r;
+    std::vector<Run> runs;   ///< owned unknown cells
+    long long cells = 0;     ///< owned unknown cells
+    long long unknowns = 0;  ///< global unknown cells
+  };
+  /// The role of cell (i,j,k) of level l (owned or ghost).
+  CellRole role(const Level& l, int level, int i, int j, int k) const;
+  void build_coarse(int level);
+  /// Splits the runs of level - 1 where Run::regular changes.
+  void mark_regular(int level);
+  void list_cells(Level& l, int level);
+  /// One half-sweep of red-black Gauss-Seidel over the cells with (i + j +
+  /// k) % 2 == colour; from_zero: the first of a V-cycle, x = 0 everywhere
+  /// before it (the neighbours are not read).
+  void sweep(Level& l, int colour, bool from_zero = false);
+  void residual(Level& l);
+  /// The coarse cells (linear indices in `coarse`, level `level`) whose
+  /// values prolong to fine cell (i,j,k), and their weights; returns 8.
+  int corners(const Level& coarse, int level, int i, int j, int k, long long* idx, double* w) const;
+  void restrict_to(const Level& fine, Level& coarse, int level) const;
+  void prolong_from(const Level& coarse, Level& fine, int level) const;
+  void vcycle(int level);
+
+  MultigridOptions opt_;
+  std::function<double(int, int, int, int)> fine_open_;
+  grid::BasicField<char> fine_role_;
+  std::vector<Level> levels_;
+  long long rows_ = 0;
+};
+
+}  // namespace ghostflip::pressure
