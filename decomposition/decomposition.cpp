@@ -178,6 +178,7 @@ void Decomposition::build_from_cell_dm() {
         for (int a = 0; a < 3; ++a) inside = inside && c[a] >= 0 && c[a] < procs_[a];
         if (!inside) continue;
         neighbours_.push_back(c[0] + procs_[0] * (c[1] + procs_[1] * c[2]));
+        neighbour_dirs_.push_back({di, dj, dk});
       }
 }
 

@@ -109,6 +109,14 @@ class Decomposition {
   /// Ghost to owner (add): each owned value gains the deposits other ranks made
   /// into their ghost copy of it, then ghosts are refreshed. Collective.
   void sum_halo(Field& f) const;
+  /// The same for the first `width` ghost layers of a cell field only
+  /// (width <= halo()), by messages to the neighbours of the layers alone:
+  /// for kernels with a narrow stencil that exchange often (the pressure
+  /// multigrid's sweeps), where the DMDA's scatters copy the whole array.
+  /// sum_halo(f, width) adds the ghost layers into their owners and leaves
+  /// the ghosts as they were. Collective.
+  void fill_halo(Field& f, int width) const;
+  void sum_halo(Field& f, int width) const;
 
   /// Moves every particle to the rank owning its cell. Assumes a particle moved
   /// at most one subdomain since the last migration (CFL <= halo keeps it in a
@@ -172,6 +180,8 @@ class Decomposition {
   std::array<std::vector<int>, 3> cell_starts_;  ///< per axis, start of each process slab, plus end
   std::array<Box3i, 4> owned_{}, ghosted_{};
   std::vector<int> neighbours_;
+  std::vector<Index3> neighbour_dirs_;  ///< process-grid offset of each neighbour
+  void exchange_layers(Field& f, int width, bool add) const;
 };
 
 }  // namespace ghostflip::decomposition

@@ -39,6 +39,63 @@ void Decomposition::exchange(const std::vector<std::vector<char>>& send, std::ve
   MPI_Waitall(nreq, req.data(), MPI_STATUSES_IGNORE);
 }
 
+void Decomposition::fill_halo(Field& f, int width) const {
+  exchange_layers(f, width, false);
+}
+
+void Decomposition::sum_halo(Field& f, int width) const {
+  exchange_layers(f, width, true);
+}
+
+void Decomposition::exchange_layers(Field& f, int width, bool add) const {
+  if (size_ == 1) return;
+  if (f.stagger() != Stagger::Cell || width < 1 || width > halo_)
+    throw std::invalid_argument("halo layers: a cell field and 1 <= width <= halo expected");
+  const Box3i own = f.owned();
+  // The owned layers next to neighbour d, or the ghost layers toward it; the
+  // neighbour's own box has the same extent along the axes where d is 0
+  // (a tensor-product process grid), so both ends agree on every size.
+  auto region = [&](const Index3& d, bool ghost) {
+    Box3i b = own;
+    for (int a = 0; a < 3; ++a) {
+      if (d[a] < 0) {
+        b.lo[a] = ghost ? own.lo[a] - width : own.lo[a];
+        b.hi[a] = ghost ? own.lo[a] : own.lo[a] + width;
+      } else if (d[a] > 0) {
+        b.lo[a] = ghost ? own.hi[a] : own.hi[a] - width;
+        b.hi[a] = ghost ? own.hi[a] + width : own.hi[a];
+      }
+    }
+    return b;
+  };
+  const int n = static_cast<int>(neighbours_.size());
+  std::vector<std::vector<double>> send(n), recv(n);
+  std::vector<MPI_Request> req(2 * static_cast<size_t>(n));
+  for (int s = 0; s < n; ++s) {
+    // fill: my owned layers to the neighbour's ghosts; add: my ghosts to its owned layers.
+    const Box3i rb = region(neighbour_dirs_[s], !add);
+    recv[s].resize(static_cast<size_t>(rb.volume()));
+    MPI_Irecv(recv[s].data(), static_cast<int>(recv[s].size()), MPI_DOUBLE, neighbours_[s], 103, native_->comm,
+              &req[s]);
+  }
+  for (int s = 0; s < n; ++s) {
+    const Box3i sb = region(neighbour_dirs_[s], add);
+    auto& buf = send[s];
+    buf.reserve(static_cast<size_t>(sb.volume()));
+    grid::for_each(sb, [&](int i, int j, int k) { buf.push_back(f(i, j, k)); });
+    MPI_Isend(buf.data(), static_cast<int>(buf.size()), MPI_DOUBLE, neighbours_[s], 103, native_->comm, &req[n + s]);
+  }
+  MPI_Waitall(2 * n, req.data(), MPI_STATUSES_IGNORE);
+  for (int s = 0; s < n; ++s) {
+    const Box3i rb = region(neighbour_dirs_[s], !add);
+    size_t m = 0;
+    if (add)
+      grid::for_each(rb, [&](int i, int j, int k) { f(i, j, k) += recv[s][m++]; });
+    else
+      grid::for_each(rb, [&](int i, int j, int k) { f(i, j, k) = recv[s][m++]; });
+  }
+}
+
 void Decomposition::migrate(Particles& p) const {
   const size_t rec = p.packed_bytes();
   const int n = static_cast<int>(neighbours_.size());

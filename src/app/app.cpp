@@ -35,7 +35,7 @@ const char* const kUsage =
     "                   results, bit for bit, as the run that was not stopped.\n"
     "  checkpoints      output.checkpoint_every=N writes one every N frames; SIGTERM, SIGINT\n"
     "                   or SIGUSR1 finish the substep, write one and stop (exit 4)\n"
-    "  PETSc options    e.g. -pressure_ksp_type cg -pressure_pc_type gamg|hypre|mg|bjacobi|jacobi\n"
+    "  PETSc options    e.g. -pressure_ksp_type cg -pressure_pc_type mfmg|gamg|hypre|mg|bjacobi|jacobi\n"
     "                   -pressure_ksp_rtol 1e-6 -pressure_ksp_monitor -log_view -options_left\n"
     "                   -pressure_theta_min 0.01 (smallest ghost-fluid surface fraction)\n"
     "\n"

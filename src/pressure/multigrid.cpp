@@ -12,7 +12,7 @@ using grid::Stagger;
 
 namespace {}  // namespace
 
-Multigrid::Multigrid(const Decomposition& dec, FineOperator fine, const MultigridOptions& options)
+Multigrid::Multigrid(const Decomposition& dec, FineOperator fine, CoarseGrids& coarse, const MultigridOptions& options)
     : opt_(options), fine_open_(std::move(fine.open)), fine_role_(std::move(fine.role)) {
   levels_.reserve(static_cast<size_t>(opt_.max_levels));
   Level& l0 = levels_.emplace_back();
@@ -30,11 +30,13 @@ Multigrid::Multigrid(const Decomposition& dec, FineOperator fine, const Multigri
     bool ok = levels() < opt_.max_levels;
     for (int a = 0; a < 3; ++a) ok = ok && n[a] / 2 >= opt_.min_cells;
     if (!ok) break;
-    std::unique_ptr<Decomposition> cd = f.dec->coarsened(1);
-    if (!cd) break;
+    // The coarse decompositions depend on the grid alone: made once, kept
+    // by the caller across systems (a DMDA per level is collective and slow).
+    const size_t l = levels_.size() - 1;
+    if (coarse.size() <= l) coarse.push_back(f.dec->coarsened(1));
+    if (!coarse[l]) break;
     Level& c = levels_.emplace_back();
-    c.owned_dec = std::move(cd);
-    c.dec = c.owned_dec.get();
+    c.dec = coarse[l].get();
     build_coarse(levels() - 1);
     mark_regular(levels() - 1);
   }
@@ -115,8 +117,8 @@ void Multigrid::build_coarse(int level) {
       c.open[a](I, J, K) = s / 16;
     }
   });
-  cd.fill_halo(c.role);
-  for (Field& o : c.open) cd.fill_halo(o);
+  cd.fill_halo(c.role, 1);
+  for (Field& o : c.open) cd.fill_halo(o, 1);
   c.d = cd.make_field(Stagger::Cell, 0.0);
   for (Field& ca : c.c) ca = cd.make_field(Stagger::Cell, 0.0);
   auto r = [&](int i, int j, int k) { return role(c, level, i, j, k); };
@@ -193,7 +195,7 @@ void Multigrid::sweep(Level& l, int colour, bool from_zero) {
       }
     }
   }
-  l.dec->fill_halo(l.x);
+  l.dec->fill_halo(l.x, 1);
 }
 
 void Multigrid::residual(Level& l) {
@@ -212,31 +214,53 @@ void Multigrid::residual(Level& l) {
     }
 }
 
-int Multigrid::corners(const Level& coarse, int level, int i, int j, int k, long long* idx, double* w) const {
+bool Multigrid::corners(const Level& coarse, int level, int i, int j, int k, long long* idx, double* w) const {
   // Trilinear weights per axis: 3/4 from the parent, 1/4 from the parent's
-  // neighbour on the child's side. A neighbour with no role or outside the
-  // domain is a Neumann wall: its value is taken as the parent's (the
-  // mirror image), so the parent gets its weight; an air neighbour holds 0.
+  // neighbour on the child's side. Neumann boundaries take the mirror
+  // image: past the domain's wall along an axis the neighbour is the cell
+  // on this side (the offset along that axis is dropped), and a corner
+  // cell with no role (a solid) gives its weight to the parent. An air
+  // corner holds 0 (Dirichlet).
   const Box3i cg = coarse.x.ghosted();
   const int f[3] = {i, j, k};
   int c[3][2];
   for (int a = 0; a < 3; ++a) {
     c[a][0] = f[a] >> 1;
     c[a][1] = c[a][0] + ((f[a] & 1) ? 1 : -1);
+    if (c[a][1] < cg.lo[a] || c[a][1] >= cg.hi[a]) c[a][1] = c[a][0];  // the wall (the parent is owned)
   }
   constexpr double wt[2] = {0.75, 0.25};
   const long long parent = coarse.x.at(c[0][0], c[1][0], c[2][0]);
-  int m = 0;
+  bool regular = true;
   for (int o = 0; o < 8; ++o) {
     const int ox = o & 1, oy = (o >> 1) & 1, oz = o >> 2;
     const int I = c[0][ox], J = c[1][oy], K = c[2][oz];
-    long long at = parent;
-    if (o == 0 || (cg.contains(I, J, K) && role(coarse, level, I, J, K) != CellRole::None)) at = coarse.x.at(I, J, K);
-    idx[m] = at;
-    w[m++] = wt[ox] * wt[oy] * wt[oz];
+    const bool solid = o > 0 && role(coarse, level, I, J, K) == CellRole::None;
+    regular = regular && !solid;
+    idx[o] = solid ? parent : coarse.x.at(I, J, K);
+    w[o] = wt[ox] * wt[oy] * wt[oz];
   }
-  return m;
+  return regular;
 }
+
+namespace {
+/// The linear offsets from a fine cell's parent to its neighbours along y
+/// and z in the coarse field (0 past a wall: corners() mirrors there), and
+/// along x for fine cell i.
+template <class L, class R>
+void offsets(const L& coarse, const R& run, long long& dy, long long& dz) {
+  const Box3i& cg = coarse.x.ghosted();
+  const int nj = (run.j >> 1) + ((run.j & 1) ? 1 : -1), nk = (run.k >> 1) + ((run.k & 1) ? 1 : -1);
+  dy = nj < cg.lo[1] || nj >= cg.hi[1] ? 0 : (nj - (run.j >> 1)) * coarse.x.stride(1);
+  dz = nk < cg.lo[2] || nk >= cg.hi[2] ? 0 : (nk - (run.k >> 1)) * coarse.x.stride(2);
+}
+template <class L>
+long long x_offset(const L& coarse, int i) {
+  const Box3i& cg = coarse.x.ghosted();
+  const int ni = (i >> 1) + ((i & 1) ? 1 : -1);
+  return ni < cg.lo[0] || ni >= cg.hi[0] ? 0 : ni - (i >> 1);
+}
+}  // namespace
 
 void Multigrid::mark_regular(int level) {
   Level& f = levels_[static_cast<size_t>(level - 1)];
@@ -249,17 +273,7 @@ void Multigrid::mark_regular(int level) {
     Run cur = run;
     cur.len = 0;
     for (int o = 0; o < run.len; ++o) {
-      corners(c, level, run.i0 + o, run.j, run.k, idx, w);
-      // Regular: no corner fell back to the parent, and all are in the box.
-      const int i = run.i0 + o;
-      bool regular = true;
-      const Box3i cg = c.x.ghosted();
-      for (int q = 1; q < 8 && regular; ++q) {
-        const int I = (i >> 1) + ((q & 1) ? ((i & 1) ? 1 : -1) : 0);
-        const int J = (run.j >> 1) + (((q >> 1) & 1) ? ((run.j & 1) ? 1 : -1) : 0);
-        const int K = (run.k >> 1) + ((q >> 2) ? ((run.k & 1) ? 1 : -1) : 0);
-        regular = cg.contains(I, J, K) && idx[q] == c.x.at(I, J, K);
-      }
+      const bool regular = corners(c, level, run.i0 + o, run.j, run.k, idx, w);
       if (cur.len > 0 && regular != cur.regular) {
         split.push_back(cur);
         cur.idx += cur.len;
@@ -284,16 +298,16 @@ void Multigrid::restrict_to(const Level& fine, Level& coarse, int level) const {
   const double* r = fine.r.data();
   long long idx[8];
   double w[8];
-  const long long cy = coarse.b.stride(1), cz = coarse.b.stride(2);
   for (const Run& run : fine.runs) {
     if (run.regular) {
-      // The 8 corners at fixed offsets from the parent.
-      const long long dy = (run.j & 1) ? cy : -cy, dz = (run.k & 1) ? cz : -cz;
+      // The 8 corners at fixed offsets from the parent (offsets()).
+      long long dy, dz;
+      offsets(coarse, run, dy, dz);
       for (int o = 0; o < run.len; ++o) {
         const int i = run.i0 + o;
         const double rv = r[run.idx + o] * 0.125;
         const long long p = coarse.b.at(i >> 1, run.j >> 1, run.k >> 1);
-        const long long dx = (i & 1) ? 1 : -1;
+        const long long dx = x_offset(coarse, i);
         const double a = 0.75 * rv, e = 0.25 * rv;  // x weights
         b[p] += 0.5625 * a;
         b[p + dx] += 0.5625 * e;
@@ -308,11 +322,12 @@ void Multigrid::restrict_to(const Level& fine, Level& coarse, int level) const {
     }
     for (int o = 0; o < run.len; ++o) {
       const double rv = r[run.idx + o] * 0.125;
-      const int m = corners(coarse, level, run.i0 + o, run.j, run.k, idx, w);
+      corners(coarse, level, run.i0 + o, run.j, run.k, idx, w);
+      const int m = 8;
       for (int c = 0; c < m; ++c) b[idx[c]] += w[c] * rv;
     }
   }
-  coarse.dec->sum_halo(coarse.b);
+  coarse.dec->sum_halo(coarse.b, 1);
 }
 
 void Multigrid::prolong_from(const Level& coarse, Level& fine, int level) const {
@@ -320,15 +335,15 @@ void Multigrid::prolong_from(const Level& coarse, Level& fine, int level) const 
   const double* x = coarse.x.data();
   long long idx[8];
   double w[8];
-  const long long cy = coarse.x.stride(1), cz = coarse.x.stride(2);
   double* xf = fine.x.data();
   for (const Run& run : fine.runs) {
     if (run.regular) {
-      const long long dy = (run.j & 1) ? cy : -cy, dz = (run.k & 1) ? cz : -cz;
+      long long dy, dz;
+      offsets(coarse, run, dy, dz);
       for (int o = 0; o < run.len; ++o) {
         const int i = run.i0 + o;
         const long long p = coarse.x.at(i >> 1, run.j >> 1, run.k >> 1);
-        const long long dx = (i & 1) ? 1 : -1;
+        const long long dx = x_offset(coarse, i);
         // y-z weights 9/16, 3/16, 3/16, 1/16 of (3/4 x_p + 1/4 x_p+dx).
         auto line = [&](long long q) { return 0.75 * x[q] + 0.25 * x[q + dx]; };
         xf[run.idx + o] += 0.5625 * line(p) + 0.1875 * (line(p + dy) + line(p + dz)) + 0.0625 * line(p + dy + dz);
@@ -336,13 +351,14 @@ void Multigrid::prolong_from(const Level& coarse, Level& fine, int level) const 
       continue;
     }
     for (int o = 0; o < run.len; ++o) {
-      const int m = corners(coarse, level, run.i0 + o, run.j, run.k, idx, w);
+      corners(coarse, level, run.i0 + o, run.j, run.k, idx, w);
+      const int m = 8;
       double s = 0;
       for (int c = 0; c < m; ++c) s += w[c] * x[idx[c]];
       xf[run.idx + o] += s;
     }
   }
-  fine.dec->fill_halo(fine.x);
+  fine.dec->fill_halo(fine.x, 1);
 }
 
 void Multigrid::vcycle(int level) {
@@ -382,7 +398,7 @@ void Multigrid::apply(const double* x, double* y) {
   Level& l = levels_[0];
   double* xx = l.x.data();
   for (const Run& run : l.runs) std::copy(x + run.row, x + run.row + run.len, xx + run.idx);
-  l.dec->fill_halo(l.x);
+  l.dec->fill_halo(l.x, 1);
   const double* d = l.d.data();
   const double *c0 = l.c[0].data(), *c1 = l.c[1].data(), *c2 = l.c[2].data();
   const long long sy = l.x.stride(1), sz = l.x.stride(2);

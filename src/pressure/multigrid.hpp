@@ -58,7 +58,11 @@ class Multigrid {
   /// surface never lies outside the fine one; a coarse face's coefficient
   /// is the mean of its 4 fine faces' over 4, the Galerkin scaling of a
   /// Laplacian with twice the spacing (R A P ~ A_2h / 4 for A ~ -h^2 div grad).
-  Multigrid(const Decomposition& dec, FineOperator fine, const MultigridOptions& options = {});
+  /// coarse: the coarse levels' decompositions, [l] for level l + 1 (null:
+  /// the grid does not halve further); made here where missing and reused
+  /// by the next system on the same grid.
+  using CoarseGrids = std::vector<std::unique_ptr<Decomposition>>;
+  Multigrid(const Decomposition& dec, FineOperator fine, CoarseGrids& coarse, const MultigridOptions& options = {});
   ~Multigrid();
   Multigrid(const Multigrid&) = delete;
   Multigrid& operator=(const Multigrid&) = delete;
@@ -89,13 +93,12 @@ class Multigrid {
     /// neighbour (a wall) wraps to another row of the box, whose coupling
     /// is 0, so the unchecked stencil is exact there.
     bool edge;
-    /// All 8 cells that prolong to each cell of the run (corners()) are
-    /// inside the coarse level's ghosted box and have a role: the transfers
-    /// take them without checks (set once the coarse level exists).
+    /// None of the 8 cells that prolong to each cell of the run (corners())
+    /// is a solid: the transfers take them at fixed offsets from the parent
+    /// (set once the coarse level exists).
     bool regular = false;
   };
   struct Level {
-    std::unique_ptr<Decomposition> owned_dec;  ///< coarse levels
     const Decomposition* dec = nullptr;
     Field d;
     std::array<Field, 3> c, open;  ///< open: coarse levels only
@@ -117,8 +120,9 @@ class Multigrid {
   void sweep(Level& l, int colour, bool from_zero = false);
   void residual(Level& l);
   /// The coarse cells (linear indices in `coarse`, level `level`) whose
-  /// values prolong to fine cell (i,j,k), and their weights; returns 8.
-  int corners(const Level& coarse, int level, int i, int j, int k, long long* idx, double* w) const;
+  /// values prolong to fine cell (i,j,k), and their 8 weights; false where
+  /// a solid corner fell back to the parent.
+  bool corners(const Level& coarse, int level, int i, int j, int k, long long* idx, double* w) const;
   void restrict_to(const Level& fine, Level& coarse, int level) const;
   void prolong_from(const Level& coarse, Level& fine, int level) const;
   void vcycle(int level);

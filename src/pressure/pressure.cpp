@@ -139,13 +139,18 @@ void create_ksp(core::OwnedKSP& ksp, MPI_Comm comm, DM mg_dm, const std::string&
   }
   if (matrix_free) {
     // mfmg is ours, not a PETSc type: PCSetFromOptions sees "shell" (the PC
-    // set above) and the database keeps the user's value for the next solver.
+    // set above), and the database is left as it was for the next solver
+    // (the user's value, or none for the default).
     const std::string key = "-" + prefix + "pc_type";
+    PetscBool given = PETSC_FALSE;
+    GF_PETSC(PetscOptionsHasName(nullptr, nullptr, key.c_str(), &given));  // (marks it used)
     GF_PETSC(PetscOptionsSetValue(nullptr, key.c_str(), PCSHELL));
     const PetscErrorCode err = KSPSetFromOptions(ksp);
-    GF_PETSC(PetscOptionsSetValue(nullptr, key.c_str(), "mfmg"));
-    PetscBool used = PETSC_FALSE;
-    GF_PETSC(PetscOptionsHasName(nullptr, nullptr, key.c_str(), &used));  // marks it used
+    if (given)
+      GF_PETSC(PetscOptionsSetValue(nullptr, key.c_str(), "mfmg"));
+    else
+      GF_PETSC(PetscOptionsClearValue(nullptr, key.c_str()));
+    GF_PETSC(PetscOptionsHasName(nullptr, nullptr, key.c_str(), &given));
     GF_PETSC(err);
   } else {
     GF_PETSC(KSPSetFromOptions(ksp));
@@ -169,14 +174,18 @@ PressureSolver::PressureSolver(const Decomposition& dec, const std::string& pref
     throw core::InputError("option -" + prefix_ + "theta_min: expected a number in (0, 1], got " +
                            std::to_string(theta_min));
   theta_min_ = theta_min;
-  // Default: block Jacobi over ranks with ICC(0) in each block, the fastest
-  // per solve in scripts/bench (docs/performance.md). Set through the options
-  // database so that -pressure_sub_pc_type and friends still override it.
+  // Block Jacobi (the default before the matrix-free multigrid) takes ICC(0)
+  // in each block unless -pressure_sub_pc_type says otherwise: set through
+  // the options database so that -pressure_sub_pc_type and friends still
+  // override it.
   char type[64] = "";
   GF_PETSC(PetscOptionsGetString(nullptr, pre, "-pc_type", type, sizeof type, &set));
   const bool pc_given = set;
   const std::string pc_type = type;
-  if (pc_given && pc_type == "mfmg") {
+  // Default: the matrix-free multigrid V-cycle, the fastest per solve in
+  // scripts/bench from 32^3 up and the one whose iterations stay flat
+  // (docs/performance.md, pressure preconditioners).
+  if (!pc_given || pc_type == "mfmg") {
     matrix_free_ = true;
     PetscInt v = mg_options_.sweeps;
     GF_PETSC(PetscOptionsGetInt(nullptr, pre, "-mfmg_sweeps", &v, &set));
@@ -197,7 +206,7 @@ PressureSolver::PressureSolver(const Decomposition& dec, const std::string& pref
                              std::to_string(v));
     mg_options_.coarse_sweeps = static_cast<int>(v);
   }
-  const bool bjacobi = !matrix_free_ && (!pc_given || pc_type == PCBJACOBI);
+  const bool bjacobi = pc_given && pc_type == PCBJACOBI;
   GF_PETSC(PetscOptionsHasName(nullptr, pre, "-sub_pc_type", &set));
   // Only for block Jacobi, so that it is never an option left unused.
   if (!set && bjacobi) {
@@ -397,7 +406,7 @@ void PressureSolver::assemble(System& sys, const Field& phi, const FaceWeights& 
 }
 
 void PressureSolver::build_matrix_free(System& sys, const Field& phi, const FaceWeights& w, const Field& q,
-                                       const Rhs& rhs, const MacField* density) const {
+                                       const Rhs& rhs, const MacField* density) {
   // The same A as assemble() (the fine operator's stencil), held as
   // coefficient fields on the grid: A_ii in diag, -A_ij in the coupling of
   // the face between the two cells.
@@ -460,7 +469,7 @@ void PressureSolver::build_matrix_free(System& sys, const Field& phi, const Face
   GF_PETSC(VecRestoreArray(sys.b, &bb));
   GF_PETSC(VecRestoreArray(sys.x, &xx));
   f.open = coef;
-  sys.mg = std::make_unique<Multigrid>(dec_, std::move(f), mg_options_);
+  sys.mg = std::make_unique<Multigrid>(dec_, std::move(f), mg_grids_, mg_options_);
   if (sys.mg->rows() != sys.local) throw std::logic_error("multigrid rows differ from the pressure rows");
   GF_PETSC(MatCreateShell(comm, sys.local, sys.local, sys.rows, sys.rows, sys.mg.get(), sys.A.out()));
   GF_PETSC(MatShellSetOperation(sys.A, MATOP_MULT, reinterpret_cast<void (*)(void)>(shell_mult)));

@@ -1,8 +1,10 @@
 #pragma once
-// Pressure projection: one assembled SPD matrix over the liquid cells only,
+// Pressure projection: one SPD system over the liquid cells only,
 // variational solid weights (Batty et al. 2007) and the ghost-fluid free
 // surface (Gibou et al. 2002; Enright et al. 2003), solved by PETSc KSP under
-// the options prefix "pressure_".
+// the options prefix "pressure_": by default CG with the matrix-free
+// multigrid V-cycle (multigrid.hpp) and the operator as a stencil, otherwise
+// the assembled matrix with any PETSc preconditioner.
 #include <functional>
 #include <memory>
 #include <string>
@@ -30,9 +32,11 @@ struct ProjectionStats {
 class PressureSolver {
  public:
   /// Collective. Reads the options -pressure_theta_min (default 0.01, the
-  /// smallest ghost-fluid fraction) and -pressure_pc_type (mg: geometric
-  /// multigrid on the DMDA hierarchy); the KSP (CG, block Jacobi with ICC by
-  /// default) takes every other -pressure_ option at each solve
+  /// smallest ghost-fluid fraction), -pressure_pc_type (mfmg, the default:
+  /// the matrix-free V-cycle, with -pressure_mfmg_sweeps, _levels and
+  /// _coarse_sweeps; mg: PETSc's PCMG on the DMDA hierarchy; any other PETSc
+  /// type on the assembled matrix, bjacobi with ICC in its blocks); the KSP
+  /// (CG) takes every other -pressure_ option at each solve
   /// (KSPSetFromOptions). Throws core::InputError for a bad option value.
   /// prefix: the options prefix of the solver and its KSP ("pressure_" for
   /// the projection; "-<prefix>theta_min" etc.); rtol: the KSP's default
@@ -83,7 +87,7 @@ class PressureSolver {
   /// The fine operator's coefficient fields and roles for the matrix-free
   /// multigrid (-pressure_pc_type mfmg), and b, x as compact vectors.
   void build_matrix_free(System& sys, const Field& phi, const FaceWeights& w, const Field& q, const Rhs& rhs,
-                         const MacField* density) const;
+                         const MacField* density);
   /// Numbers the rows, assembles A q = b, solves and writes q (air 0, halos filled).
   ProjectionStats solve_cells(const Field& phi, const FaceWeights& w, Field& q, const Rhs& rhs,
                               const MacField* density = nullptr);
@@ -101,6 +105,7 @@ class PressureSolver {
   bool full_box_ = false;     ///< every owned cell is a row (geometric multigrid)
   bool matrix_free_ = false;  ///< -pressure_pc_type mfmg: shell operator and V-cycle (multigrid.hpp)
   MultigridOptions mg_options_;
+  Multigrid::CoarseGrids mg_grids_;  ///< the matrix-free multigrid's coarse decompositions, made at the first solve
   std::unique_ptr<Native> native_;
 };
 

@@ -175,7 +175,8 @@ TEST(Multigrid, VCycleIsASymmetricPositiveMap) {
   const int n = 16;
   GridGeometry g{{n, n, n}, 1.0 / n};
   Decomposition dec(g, 2);
-  Multigrid mg(dec, tank_operator(dec, n));
+  Multigrid::CoarseGrids grids;
+  Multigrid mg(dec, tank_operator(dec, n), grids);
   EXPECT_GE(mg.levels(), 3);
   const long long rows = mg.rows();
   std::vector<double> u(rows), v(rows), bu(rows), bv(rows);
