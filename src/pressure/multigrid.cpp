@@ -1,6 +1,7 @@
 #include "src/pressure/multigrid.hpp"
 
 #include <algorithm>
+#include <cstring>
 #include <utility>
 
 namespace ghostflip::pressure {
@@ -10,7 +11,10 @@ using core::Index3;
 using grid::for_each;
 using grid::Stagger;
 
-namespace {}  // namespace
+namespace {
+/// The largest coarsest grid gathered onto every rank (32^3 cells).
+constexpr double kMaxReplicaCells = 32768;
+}  // namespace
 
 Multigrid::Multigrid(const Decomposition& dec, FineOperator fine, CoarseGrids& coarse, const MultigridOptions& options)
     : opt_(options), fine_open_(std::move(fine.open)), fine_role_(std::move(fine.role)) {
@@ -33,14 +37,22 @@ Multigrid::Multigrid(const Decomposition& dec, FineOperator fine, CoarseGrids& c
     // The coarse decompositions depend on the grid alone: made once, kept
     // by the caller across systems (a DMDA per level is collective and slow).
     const size_t l = levels_.size() - 1;
-    if (coarse.size() <= l) coarse.push_back(f.dec->coarsened(1));
-    if (!coarse[l]) break;
+    if (coarse.levels.size() <= l) coarse.levels.push_back(f.dec->coarsened(1));
+    if (!coarse.levels[l]) break;
     Level& c = levels_.emplace_back();
-    c.dec = coarse[l].get();
+    c.dec = coarse.levels[l].get();
     build_coarse(levels() - 1);
     mark_regular(levels() - 1);
   }
   for (Level& l : levels_) l.unknowns = l.dec->sum(l.cells);
+  // (A coarsest grid too large to hold whole on every rank, where the grid
+  // does not halve far, keeps the distributed sweeps.)
+  const Index3& nc = levels_.back().dec->geometry().cells;
+  if (levels_.back().dec->size() > 1 && static_cast<double>(nc[0]) * nc[1] * nc[2] <= kMaxReplicaCells) {
+    if (!coarse.replica)
+      coarse.replica = std::make_unique<Decomposition>(levels_.back().dec->geometry(), 1, Decomposition::Scope::Self);
+    build_replica(*coarse.replica);
+  }
   // The fine faces' coefficients were needed for level 1 only.
   fine_open_ = nullptr;
   fine_role_ = {};
@@ -361,22 +373,102 @@ void Multigrid::prolong_from(const Level& coarse, Level& fine, int level) const 
   fine.dec->fill_halo(fine.x, 1);
 }
 
+void Multigrid::build_replica(const Decomposition& grid) {
+  // Every rank sends (linear index in the whole grid, d, c0, c1, c2) of its
+  // owned unknowns in run order; the order is also that of the right-hand
+  // side gathered each cycle.
+  const Level& l = levels_.back();
+  const Index3& n = grid.geometry().cells;
+  std::vector<char> mine;
+  mine.reserve(static_cast<size_t>(l.cells) * 5 * sizeof(double));
+  auto put = [&](double v) {
+    const char* p = reinterpret_cast<const char*>(&v);
+    mine.insert(mine.end(), p, p + sizeof v);
+  };
+  for (const Run& run : l.runs)
+    for (int o = 0; o < run.len; ++o) {
+      const long long m = run.idx + o;
+      const int i = run.i0 + o;
+      put(static_cast<double>(i + static_cast<long long>(n[0]) * (run.j + static_cast<long long>(n[1]) * run.k)));
+      put(l.d.data()[m]);
+      for (int a = 0; a < 3; ++a) put(l.c[a].data()[m]);
+    }
+  const std::vector<char> all = l.dec->allgather(mine);
+  replica_ = std::make_unique<Level>();
+  Level& r = *replica_;
+  r.dec = &grid;
+  r.d = grid.make_field(Stagger::Cell, 0.0);
+  for (Field& c : r.c) c = grid.make_field(Stagger::Cell, 0.0);
+  r.x = grid.make_field(Stagger::Cell, 0.0);
+  r.b = grid.make_field(Stagger::Cell, 0.0);
+  const size_t count = all.size() / (5 * sizeof(double));
+  replica_cells_.resize(count);
+  for (size_t q = 0; q < count; ++q) {
+    double v[5];
+    std::memcpy(v, all.data() + q * sizeof v, sizeof v);
+    const long long g = static_cast<long long>(v[0]);
+    const int i = static_cast<int>(g % n[0]), j = static_cast<int>((g / n[0]) % n[1]),
+              k = static_cast<int>(g / (static_cast<long long>(n[0]) * n[1]));
+    const long long m = r.d.at(i, j, k);
+    replica_cells_[q] = m;
+    r.d.data()[m] = v[1];
+    for (int a = 0; a < 3; ++a) r.c[a].data()[m] = v[2 + a];
+  }
+  // Runs of the replica: its unknowns are the cells with a diagonal.
+  const Box3i all_cells = grid.owned(Stagger::Cell);
+  for (int k = 0; k < n[2]; ++k)
+    for (int j = 0; j < n[1]; ++j)
+      for (int i = 0; i < n[0];) {
+        if (!(r.d(i, j, k) > 0)) {
+          ++i;
+          continue;
+        }
+        const int i0 = i;
+        while (i < n[0] && r.d(i, j, k) > 0) ++i;
+        r.runs.push_back(Run{static_cast<int>(r.d.at(i0, j, k)), 0, static_cast<short>(i0), static_cast<short>(j),
+                             static_cast<short>(k), static_cast<short>(i - i0),
+                             k - 1 < all_cells.lo[2] || k + 1 >= all_cells.hi[2]});
+        r.cells += i - i0;
+      }
+}
+
+void Multigrid::sweep_coarsest(Level& l) {
+  int sweeps = opt_.coarse_sweeps;
+  if (sweeps <= 0) {
+    const Index3& n = l.dec->geometry().cells;
+    sweeps = 2 * std::max({n[0], n[1], n[2]});
+  }
+  for (int s = 0; s < sweeps; ++s) {
+    sweep(l, 0, s == 0);
+    sweep(l, 1);
+  }
+  for (int s = 0; s < sweeps; ++s) {
+    sweep(l, 1);
+    sweep(l, 0);
+  }
+}
+
+void Multigrid::solve_coarsest(Level& l) {
+  if (!replica_) {
+    sweep_coarsest(l);
+    return;
+  }
+  Level& r = *replica_;
+  std::vector<char> mine(static_cast<size_t>(l.cells) * sizeof(double));
+  double* bm = reinterpret_cast<double*>(mine.data());
+  for (const Run& run : l.runs) bm = std::copy(l.b.data() + run.idx, l.b.data() + run.idx + run.len, bm);
+  const std::vector<char> all = l.dec->allgather(mine);
+  const double* ba = reinterpret_cast<const double*>(all.data());
+  for (size_t q = 0; q < replica_cells_.size(); ++q) r.b.data()[replica_cells_[q]] = ba[q];
+  sweep_coarsest(r);
+  // The owned cells and the halo: the transfers read both.
+  for_each(l.x.ghosted(), [&](int i, int j, int k) { l.x(i, j, k) = r.x(i, j, k); });
+}
+
 void Multigrid::vcycle(int level) {
   Level& l = levels_[static_cast<size_t>(level)];
   if (level + 1 == levels()) {
-    int sweeps = opt_.coarse_sweeps;
-    if (sweeps <= 0) {
-      const Index3& n = l.dec->geometry().cells;
-      sweeps = 2 * std::max({n[0], n[1], n[2]});
-    }
-    for (int s = 0; s < sweeps; ++s) {
-      sweep(l, 0, s == 0);
-      sweep(l, 1);
-    }
-    for (int s = 0; s < sweeps; ++s) {
-      sweep(l, 1);
-      sweep(l, 0);
-    }
+    solve_coarsest(l);
     return;
   }
   for (int s = 0; s < opt_.sweeps; ++s) {

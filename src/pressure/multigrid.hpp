@@ -61,7 +61,12 @@ class Multigrid {
   /// coarse: the coarse levels' decompositions, [l] for level l + 1 (null:
   /// the grid does not halve further); made here where missing and reused
   /// by the next system on the same grid.
-  using CoarseGrids = std::vector<std::unique_ptr<Decomposition>>;
+  struct CoarseGrids {
+    std::vector<std::unique_ptr<Decomposition>> levels;
+    /// The coarsest level's grid whole on each rank (Scope::Self), where
+    /// several ranks share it.
+    std::unique_ptr<Decomposition> replica;
+  };
   Multigrid(const Decomposition& dec, FineOperator fine, CoarseGrids& coarse, const MultigridOptions& options = {});
   ~Multigrid();
   Multigrid(const Multigrid&) = delete;
@@ -126,11 +131,23 @@ class Multigrid {
   void restrict_to(const Level& fine, Level& coarse, int level) const;
   void prolong_from(const Level& coarse, Level& fine, int level) const;
   void vcycle(int level);
+  /// The coarsest level's sweeps (solve_coarsest: on the level itself on
+  /// one rank, on the replica where several ranks share it).
+  void sweep_coarsest(Level& l);
+  void solve_coarsest(Level& l);
+  /// Gathers the coarsest operator onto every rank (the replica level).
+  void build_replica(const Decomposition& grid);
 
   MultigridOptions opt_;
   std::function<double(int, int, int, int)> fine_open_;
   grid::BasicField<char> fine_role_;
   std::vector<Level> levels_;
+  /// The coarsest level on every rank: its sweeps need messages to the
+  /// neighbours twice per sweep (tens per cycle, the latency that made the
+  /// cycle on 2 ranks slower than on 1 at 32^3); gathered, they need one
+  /// allgather of the right-hand side and are repeated on every rank.
+  std::unique_ptr<Level> replica_;
+  std::vector<long long> replica_cells_;  ///< the replica's linear index of each gathered unknown, in rank order
   long long rows_ = 0;
 };
 

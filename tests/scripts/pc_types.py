@@ -1,5 +1,5 @@
-"""Every documented pressure preconditioner runs (-pressure_pc_type jacobi,
-bjacobi, gamg, hypre, mg) on 2 ranks and gives the same flow: each solve stops
+"""Every documented pressure preconditioner runs (-pressure_pc_type mfmg,
+the default, jacobi, bjacobi, gamg, hypre, mg) on 2 ranks and gives the same flow: each solve stops
 at rtol 1e-9, so after s substeps the kinetic energies agree to 2*s*1e-9
 relative (see compare_ranks.py for the argument)."""
 import os
@@ -10,7 +10,7 @@ args = gftest.parse_args()
 scene = os.path.join(args.scenes, "dam_break.toml")
 c = gftest.Checks()
 ke = {}
-for pc in ("bjacobi", "jacobi", "gamg", "hypre", "mg"):
+for pc in ("bjacobi", "mfmg", "jacobi", "gamg", "hypre", "mg"):
     out = gftest.fresh_dir(os.path.join(args.work, f"pc_{pc}"))
     r = gftest.run(args, 2, scene, [f"output.folder={out}", "effects=[]", "domain.cells=[16,16,16]", "time.end=0.1", "time.fps=10",
                                     "output.frames=false"],
