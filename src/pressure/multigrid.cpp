@@ -23,9 +23,10 @@ Multigrid::Multigrid(const Decomposition& dec, FineOperator fine, CoarseGrids& c
   l0.dec = &dec;
   l0.d = std::move(fine.diag);
   l0.c = std::move(fine.coupling);
+  l0.cf = std::move(fine.coupling_f);
+  l0.float_c = l0.cf[0].size() > 0;
   l0.x = dec.make_field(Stagger::Cell, 0.0);
   l0.b = dec.make_field(Stagger::Cell, 0.0);
-  l0.r = dec.make_field(Stagger::Cell, 0.0);
   list_cells(l0, 0);
   rows_ = l0.cells;
   for (;;) {
@@ -132,7 +133,9 @@ void Multigrid::build_coarse(int level) {
   cd.fill_halo(c.role, 1);
   for (Field& o : c.open) cd.fill_halo(o, 1);
   c.d = cd.make_field(Stagger::Cell, 0.0);
-  for (Field& ca : c.c) ca = cd.make_field(Stagger::Cell, 0.0);
+  // The coarse operator is any fixed SPD approximation: its couplings in float.
+  c.float_c = true;
+  for (auto& ca : c.cf) ca = cd.make_field<float>(Stagger::Cell, 0.0f);
   auto r = [&](int i, int j, int k) { return role(c, level, i, j, k); };
   for_each(gh, [&](int i, int j, int k) {
     if (r(i, j, k) != CellRole::Unknown) return;
@@ -140,7 +143,8 @@ void Multigrid::build_coarse(int level) {
     for (int a = 0; a < 3; ++a) {
       Index3 lo = p;
       lo[a] -= 1;
-      if (lo[a] >= gh.lo[a] && r(lo[0], lo[1], lo[2]) == CellRole::Unknown) c.c[a](i, j, k) = c.open[a](i, j, k);
+      if (lo[a] >= gh.lo[a] && r(lo[0], lo[1], lo[2]) == CellRole::Unknown)
+        c.cf[a](i, j, k) = static_cast<float>(c.open[a](i, j, k));
     }
   });
   for_each(own, [&](int i, int j, int k) {
@@ -158,31 +162,46 @@ void Multigrid::build_coarse(int level) {
   });
   c.x = cd.make_field(Stagger::Cell, 0.0);
   c.b = cd.make_field(Stagger::Cell, 0.0);
-  c.r = cd.make_field(Stagger::Cell, 0.0);
   list_cells(c, level);
 }
 
 namespace {
-/// sum over the neighbours of c x_neighbour for a cell whose neighbours all
-/// lie in the ghosted box.
-inline double neighbour_sum(const double* x, const double* c0, const double* c1, const double* c2, long long n,
-                            long long sy, long long sz) {
-  return c0[n] * x[n - 1] + c0[n + 1] * x[n + 1] + c1[n] * x[n - sy] + c1[n + sy] * x[n + sy] + c2[n] * x[n - sz] +
-         c2[n + sz] * x[n + sz];
-}
-
-/// The same sum for cell (i,j,k) at linear index n at the ghosted box's
-/// boundary (the domain's walls), where some neighbours do not exist.
-double edge_sum(const std::array<Field, 3>& c, const Field& x, int i, int j, int k, long long n) {
-  const Box3i& gh = x.ghosted();
-  const int ijk[3] = {i, j, k};
-  double s = 0;
-  for (int a = 0; a < 3; ++a) {
-    const long long st = x.stride(a);
-    if (ijk[a] - 1 >= gh.lo[a]) s += c[a].data()[n] * x.data()[n - st];
-    if (ijk[a] + 1 < gh.hi[a]) s += c[a].data()[n + st] * x.data()[n + st];
+/// The off-diagonal part of a level's stencil, with couplings stored as C
+/// (double, or float where the values are floats anyway: see
+/// FineOperator::coupling_f).
+template <class C>
+struct Stencil {
+  const C* c[3];
+  long long sy, sz;
+  /// sum over the neighbours of c x_neighbour, for a cell whose neighbours
+  /// all lie in the ghosted box (or wrap to a row whose coupling is 0).
+  double sum(const double* x, long long n) const {
+    return c[0][n] * x[n - 1] + c[0][n + 1] * x[n + 1] + c[1][n] * x[n - sy] + c[1][n + sy] * x[n + sy] +
+           c[2][n] * x[n - sz] + c[2][n + sz] * x[n + sz];
   }
-  return s;
+  /// The same for cell (i,j,k) at the ghosted box's first or last z plane,
+  /// where some neighbours' linear indices leave the array.
+  double edge(const Field& x, int i, int j, int k, long long n) const {
+    const Box3i& gh = x.ghosted();
+    const int ijk[3] = {i, j, k};
+    double s = 0;
+    for (int a = 0; a < 3; ++a) {
+      const long long st = x.stride(a);
+      if (ijk[a] - 1 >= gh.lo[a]) s += c[a][n] * x.data()[n - st];
+      if (ijk[a] + 1 < gh.hi[a]) s += c[a][n + st] * x.data()[n + st];
+    }
+    return s;
+  }
+};
+
+/// Calls f with the level's stencil in the type its couplings are stored in.
+template <class L, class F>
+void with_stencil(const L& l, F&& f) {
+  const long long sy = l.x.stride(1), sz = l.x.stride(2);
+  if (l.float_c)
+    f(Stencil<float>{{l.cf[0].data(), l.cf[1].data(), l.cf[2].data()}, sy, sz});
+  else
+    f(Stencil<double>{{l.c[0].data(), l.c[1].data(), l.c[2].data()}, sy, sz});
 }
 }  // namespace
 
@@ -190,40 +209,23 @@ void Multigrid::sweep(Level& l, int colour, bool from_zero) {
   double* x = l.x.data();
   const double* b = l.b.data();
   const double* d = l.d.data();
-  const double *c0 = l.c[0].data(), *c1 = l.c[1].data(), *c2 = l.c[2].data();
-  const long long sy = l.x.stride(1), sz = l.x.stride(2);
-  for (const Run& run : l.runs) {
-    const int first = (colour - (run.i0 + run.j + run.k)) & 1;
-    const long long end = run.idx + run.len;
-    if (from_zero) {
-      for (long long n = run.idx + first; n < end; n += 2) x[n] = b[n] / d[n];
-    } else if (!run.edge) {
-      for (long long n = run.idx + first; n < end; n += 2)
-        x[n] = (b[n] + neighbour_sum(x, c0, c1, c2, n, sy, sz)) / d[n];
-    } else {
-      for (int o = first; o < run.len; o += 2) {
-        const long long n = run.idx + o;
-        x[n] = (b[n] + edge_sum(l.c, l.x, run.i0 + o, run.j, run.k, n)) / d[n];
+  with_stencil(l, [&](const auto& st) {
+    for (const Run& run : l.runs) {
+      const int first = (colour - (run.i0 + run.j + run.k)) & 1;
+      const long long end = run.idx + run.len;
+      if (from_zero) {
+        for (long long n = run.idx + first; n < end; n += 2) x[n] = b[n] / d[n];
+      } else if (!run.edge) {
+        for (long long n = run.idx + first; n < end; n += 2) x[n] = (b[n] + st.sum(x, n)) / d[n];
+      } else {
+        for (int o = first; o < run.len; o += 2) {
+          const long long n = run.idx + o;
+          x[n] = (b[n] + st.edge(l.x, run.i0 + o, run.j, run.k, n)) / d[n];
+        }
       }
     }
-  }
+  });
   l.dec->fill_halo(l.x, 1);
-}
-
-void Multigrid::residual(Level& l) {
-  const double* x = l.x.data();
-  const double* b = l.b.data();
-  const double* d = l.d.data();
-  double* r = l.r.data();
-  const double *c0 = l.c[0].data(), *c1 = l.c[1].data(), *c2 = l.c[2].data();
-  const long long sy = l.x.stride(1), sz = l.x.stride(2);
-  for (const Run& run : l.runs)
-    for (int o = 0; o < run.len; ++o) {
-      const long long n = run.idx + o;
-      const double s =
-          run.edge ? edge_sum(l.c, l.x, run.i0 + o, run.j, run.k, n) : neighbour_sum(x, c0, c1, c2, n, sy, sz);
-      r[n] = b[n] - (d[n] * x[n] - s);
-    }
 }
 
 bool Multigrid::corners(const Level& coarse, int level, int i, int j, int k, long long* idx, double* w) const {
@@ -302,43 +304,53 @@ void Multigrid::mark_regular(int level) {
 }
 
 void Multigrid::restrict_to(const Level& fine, Level& coarse, int level) const {
-  // R = P^T / 8 exactly (the symmetry CG needs): each fine residual is
-  // pushed to the coarse cells its prolongation reads, the ghost coarse
-  // cells' shares then added to their owners.
+  // R = P^T / 8 exactly (the symmetry CG needs): each fine residual
+  // b - A x, computed here and never stored, is pushed to the coarse cells
+  // its prolongation reads, the ghost coarse cells' shares then added to
+  // their owners.
   coarse.b.fill(0);
   double* b = coarse.b.data();
-  const double* r = fine.r.data();
+  const double* x = fine.x.data();
+  const double* fb = fine.b.data();
+  const double* d = fine.d.data();
   long long idx[8];
   double w[8];
-  for (const Run& run : fine.runs) {
-    if (run.regular) {
-      // The 8 corners at fixed offsets from the parent (offsets()).
-      long long dy, dz;
-      offsets(coarse, run, dy, dz);
-      for (int o = 0; o < run.len; ++o) {
-        const int i = run.i0 + o;
-        const double rv = r[run.idx + o] * 0.125;
-        const long long p = coarse.b.at(i >> 1, run.j >> 1, run.k >> 1);
-        const long long dx = x_offset(coarse, i);
-        const double a = 0.75 * rv, e = 0.25 * rv;  // x weights
-        b[p] += 0.5625 * a;
-        b[p + dx] += 0.5625 * e;
-        b[p + dy] += 0.1875 * a;
-        b[p + dx + dy] += 0.1875 * e;
-        b[p + dz] += 0.1875 * a;
-        b[p + dx + dz] += 0.1875 * e;
-        b[p + dy + dz] += 0.0625 * a;
-        b[p + dx + dy + dz] += 0.0625 * e;
+  with_stencil(fine, [&](const auto& st) {
+    auto residual = [&](const Run& run, int o) {
+      const long long n = run.idx + o;
+      const double s = run.edge ? st.edge(fine.x, run.i0 + o, run.j, run.k, n) : st.sum(x, n);
+      return fb[n] - (d[n] * x[n] - s);
+    };
+    for (const Run& run : fine.runs) {
+      if (run.regular) {
+        // The 8 corners at fixed offsets from the parent (offsets()).
+        long long dy, dz;
+        offsets(coarse, run, dy, dz);
+        for (int o = 0; o < run.len; ++o) {
+          const int i = run.i0 + o;
+          const double rv = residual(run, o) * 0.125;
+          const long long p = coarse.b.at(i >> 1, run.j >> 1, run.k >> 1);
+          const long long dx = x_offset(coarse, i);
+          const double a = 0.75 * rv, e = 0.25 * rv;  // x weights
+          b[p] += 0.5625 * a;
+          b[p + dx] += 0.5625 * e;
+          b[p + dy] += 0.1875 * a;
+          b[p + dx + dy] += 0.1875 * e;
+          b[p + dz] += 0.1875 * a;
+          b[p + dx + dz] += 0.1875 * e;
+          b[p + dy + dz] += 0.0625 * a;
+          b[p + dx + dy + dz] += 0.0625 * e;
+        }
+        continue;
       }
-      continue;
+      for (int o = 0; o < run.len; ++o) {
+        const double rv = residual(run, o) * 0.125;
+        corners(coarse, level, run.i0 + o, run.j, run.k, idx, w);
+        const int m = 8;
+        for (int c = 0; c < m; ++c) b[idx[c]] += w[c] * rv;
+      }
     }
-    for (int o = 0; o < run.len; ++o) {
-      const double rv = r[run.idx + o] * 0.125;
-      corners(coarse, level, run.i0 + o, run.j, run.k, idx, w);
-      const int m = 8;
-      for (int c = 0; c < m; ++c) b[idx[c]] += w[c] * rv;
-    }
-  }
+  });
   coarse.dec->sum_halo(coarse.b, 1);
 }
 
@@ -391,7 +403,7 @@ void Multigrid::build_replica(const Decomposition& grid) {
       const int i = run.i0 + o;
       put(static_cast<double>(i + static_cast<long long>(n[0]) * (run.j + static_cast<long long>(n[1]) * run.k)));
       put(l.d.data()[m]);
-      for (int a = 0; a < 3; ++a) put(l.c[a].data()[m]);
+      for (int a = 0; a < 3; ++a) put(l.float_c ? l.cf[a].data()[m] : l.c[a].data()[m]);
     }
   const std::vector<char> all = l.dec->allgather(mine);
   replica_ = std::make_unique<Level>();
@@ -475,7 +487,6 @@ void Multigrid::vcycle(int level) {
     sweep(l, 0, s == 0);
     sweep(l, 1);
   }
-  residual(l);
   Level& c = levels_[static_cast<size_t>(level + 1)];
   restrict_to(l, c, level + 1);
   vcycle(level + 1);
@@ -492,15 +503,14 @@ void Multigrid::apply(const double* x, double* y) {
   for (const Run& run : l.runs) std::copy(x + run.row, x + run.row + run.len, xx + run.idx);
   l.dec->fill_halo(l.x, 1);
   const double* d = l.d.data();
-  const double *c0 = l.c[0].data(), *c1 = l.c[1].data(), *c2 = l.c[2].data();
-  const long long sy = l.x.stride(1), sz = l.x.stride(2);
-  for (const Run& run : l.runs)
-    for (int o = 0; o < run.len; ++o) {
-      const long long n = run.idx + o;
-      const double s =
-          run.edge ? edge_sum(l.c, l.x, run.i0 + o, run.j, run.k, n) : neighbour_sum(xx, c0, c1, c2, n, sy, sz);
-      y[run.row + o] = d[n] * xx[n] - s;
-    }
+  with_stencil(l, [&](const auto& st) {
+    for (const Run& run : l.runs)
+      for (int o = 0; o < run.len; ++o) {
+        const long long n = run.idx + o;
+        const double s = run.edge ? st.edge(l.x, run.i0 + o, run.j, run.k, n) : st.sum(xx, n);
+        y[run.row + o] = d[n] * xx[n] - s;
+      }
+  });
 }
 
 void Multigrid::precondition(const double* r, double* z) {

@@ -36,6 +36,10 @@ struct MultigridOptions {
 struct FineOperator {
   Field diag;                     ///< A_ii on unknown cells (ghost-fluid free surface included), 0 elsewhere
   std::array<Field, 3> coupling;  ///< [a](i,j,k): -A between (i,j,k)-e_a and (i,j,k), both unknown; 0 otherwise
+  /// The same in float, used instead where set: exact when the couplings
+  /// are the face weights themselves (floats), i.e. without a density, and
+  /// 12 bytes per box cell fewer.
+  std::array<grid::BasicField<float>, 3> coupling_f;
   /// open(a, i, j, k): the coefficient of the low face of cell (i,j,k) along
   /// axis a, w / (rho/rho0), whatever its sides are (for the coarse levels;
   /// read on owned faces only while the levels are built).
@@ -106,9 +110,11 @@ class Multigrid {
   struct Level {
     const Decomposition* dec = nullptr;
     Field d;
-    std::array<Field, 3> c, open;  ///< open: coarse levels only
-    Field role;                    ///< CellRole as a double (halo exchanged); coarse levels only
-    Field x, b, r;
+    std::array<Field, 3> c, open;               ///< open: coarse levels only
+    std::array<grid::BasicField<float>, 3> cf;  ///< the couplings, where float_c
+    bool float_c = false;
+    Field role;  ///< CellRole as a double (halo exchanged); coarse levels only
+    Field x, b;
     std::vector<Run> runs;   ///< owned unknown cells
     long long cells = 0;     ///< owned unknown cells
     long long unknowns = 0;  ///< global unknown cells
@@ -123,7 +129,6 @@ class Multigrid {
   /// k) % 2 == colour; from_zero: the first of a V-cycle, x = 0 everywhere
   /// before it (the neighbours are not read).
   void sweep(Level& l, int colour, bool from_zero = false);
-  void residual(Level& l);
   /// The coarse cells (linear indices in `coarse`, level `level`) whose
   /// values prolong to fine cell (i,j,k), and their 8 weights; false where
   /// a solid corner fell back to the parent.

@@ -423,7 +423,12 @@ void PressureSolver::build_matrix_free(System& sys, const Field& phi, const Face
   };
   FineOperator f;
   f.diag = dec_.make_field(Stagger::Cell, 0.0);
-  for (Field& c : f.coupling) c = dec_.make_field(Stagger::Cell, 0.0);
+  // Without a density the couplings are the face weights, floats: stored
+  // as such (exactly), 12 bytes per cell fewer.
+  if (density)
+    for (Field& c : f.coupling) c = dec_.make_field(Stagger::Cell, 0.0);
+  else
+    for (auto& c : f.coupling_f) c = dec_.make_field<float>(Stagger::Cell, 0.0f);
   f.role = dec_.make_field<char>(Stagger::Cell, 0);
   for_each(gh, [&](int i, int j, int k) {
     if (!sys.unknown(i, j, k)) return;
@@ -432,7 +437,11 @@ void PressureSolver::build_matrix_free(System& sys, const Field& phi, const Face
       lo[a] -= 1;
       if (lo[a] < gh.lo[a] || !sys.unknown(lo[0], lo[1], lo[2])) continue;
       const double c = coef(a, i, j, k);
-      if (c > 0) f.coupling[a](i, j, k) = c;
+      if (!(c > 0)) continue;
+      if (density)
+        f.coupling[a](i, j, k) = c;
+      else
+        f.coupling_f[a](i, j, k) = w(a, i, j, k);
     }
   });
   const MPI_Comm comm = decomposition::comm(dec_);
