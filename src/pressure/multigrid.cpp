@@ -50,7 +50,7 @@ Multigrid::Multigrid(const Decomposition& dec, FineOperator fine, CoarseGrids& c
   // does not halve far, keeps the distributed sweeps.)
   const Index3& nc = levels_.back().dec->geometry().cells;
   if (levels_.back().dec->size() > 1 && static_cast<double>(nc[0]) * nc[1] * nc[2] <= kMaxReplicaCells) {
-    if (!coarse.replica)
+    if (!coarse.replica || coarse.replica->geometry().cells != nc)
       coarse.replica = std::make_unique<Decomposition>(levels_.back().dec->geometry(), 1, Decomposition::Scope::Self);
     build_replica(*coarse.replica);
   }

@@ -81,6 +81,7 @@ case("unknown_ksp_type", base, [], ["-pressure_ksp_type nosuch", "rejected"], ["
 case("preonly_without_factor", base, [], ["preonly", "lu or cholesky"],
      ["-pressure_ksp_type", "preonly", "-pressure_pc_type", "none"])
 case("negative_rtol", base, [], ["option -pressure_ksp_rtol", "(0, 1)"], ["-pressure_ksp_rtol", "-5"])
+case("mfmg_no_sweeps", base, [], ["option -pressure_mfmg_sweeps", "at least 1"], ["-pressure_mfmg_sweeps", "0"])
 with open(base) as f:
     typo = scene_file("profile_typo", f.read() + "\n[profiles.typo.domain]\ncels = [8, 8, 8]\n")
 case("typo_in_unselected_profile", typo, [], ["profile 'typo'", "unknown key 'domain.cels'"])
