@@ -1,5 +1,6 @@
 // Particle migration: decide destinations, pack, exchange counts, exchange
-// payloads, unpack. Assumption: between two migrations a particle moves less
+// payloads, unpack; and the exchange of a cell field's first ghost layers,
+// which uses the same neighbour messages. Assumption: between two migrations a particle moves less
 // than one subdomain, so its new owner is this rank or a neighbour (the CFL
 // limit, CFL <= halo width, guarantees it as long as every rank owns at least
 // `halo` cells per axis, which the constructor checks).

@@ -33,6 +33,47 @@ TEST(Decomposition, FillHaloGivesOwnersValues) {
   }
 }
 
+TEST(Decomposition, LayerExchangeFillsAndSumsTheInnerGhostLayersOnly) {
+  // fill_halo(f, 1): the ghosts within one cell of the owned box (faces,
+  // edges and corners of it) take the owners' values, the outer ghost
+  // layers keep theirs; sum_halo(f, 1): each owned cell gains the ones its
+  // neighbours deposited in their first ghost layer, and nothing else.
+  Decomposition dec(geometry(), 3);
+  const Box3i own = dec.owned(Stagger::Cell);
+  auto inner = [&](int i, int j, int k) {
+    const int c[3] = {i, j, k};
+    for (int a = 0; a < 3; ++a)
+      if (c[a] < own.lo[a] - 1 || c[a] > own.hi[a]) return false;
+    return true;
+  };
+  Field f = dec.make_field(Stagger::Cell, -1.0);
+  for_each(own, [&](int i, int j, int k) { f(i, j, k) = value_of(Stagger::Cell, i, j, k); });
+  dec.fill_halo(f, 1);
+  long long bad = 0;
+  for_each(dec.ghosted(Stagger::Cell), [&](int i, int j, int k) {
+    const bool in = own.contains(i, j, k) || (inner(i, j, k) && dec.size() > 1);
+    bad += f(i, j, k) != (in ? value_of(Stagger::Cell, i, j, k) : -1.0);
+  });
+  EXPECT_EQ(dec.sum(bad), 0);
+  // A unit in every inner ghost cell: the owned total gains one per inner
+  // ghost cell of every rank; the ghost values stay.
+  Field g = dec.make_field(Stagger::Cell, 0.0);
+  long long deposits = 0;
+  for_each(dec.ghosted(Stagger::Cell), [&](int i, int j, int k) {
+    if (!own.contains(i, j, k) && inner(i, j, k)) {
+      g(i, j, k) = 1;
+      ++deposits;
+    }
+  });
+  dec.sum_halo(g, 1);
+  double owned_sum = 0, ghost_sum = 0;
+  for_each(dec.ghosted(Stagger::Cell), [&](int i, int j, int k) {
+    (own.contains(i, j, k) ? owned_sum : ghost_sum) += g(i, j, k);
+  });
+  EXPECT_EQ(dec.sum(owned_sum), dec.size() > 1 ? static_cast<double>(dec.sum(deposits)) : 0.0);
+  EXPECT_EQ(dec.sum(ghost_sum), static_cast<double>(dec.sum(deposits)));
+}
+
 TEST(Decomposition, OwnedBoxesTileTheGrid) {
   Decomposition dec(geometry(), 3);
   const Index3 n = geometry().cells;
