@@ -67,9 +67,8 @@ TEST(Decomposition, LayerExchangeFillsAndSumsTheInnerGhostLayersOnly) {
   });
   dec.sum_halo(g, 1);
   double owned_sum = 0, ghost_sum = 0;
-  for_each(dec.ghosted(Stagger::Cell), [&](int i, int j, int k) {
-    (own.contains(i, j, k) ? owned_sum : ghost_sum) += g(i, j, k);
-  });
+  for_each(dec.ghosted(Stagger::Cell),
+           [&](int i, int j, int k) { (own.contains(i, j, k) ? owned_sum : ghost_sum) += g(i, j, k); });
   EXPECT_EQ(dec.sum(owned_sum), dec.size() > 1 ? static_cast<double>(dec.sum(deposits)) : 0.0);
   EXPECT_EQ(dec.sum(ghost_sum), static_cast<double>(dec.sum(deposits)));
 }
