@@ -274,6 +274,21 @@ long long x_offset(const L& coarse, int i) {
   const int ni = (i >> 1) + ((i & 1) ? 1 : -1);
   return ni < cg.lo[0] || ni >= cg.hi[0] ? 0 : ni - (i >> 1);
 }
+
+/// Calls f(o, p, dx, dy, dz) for each cell o of a regular run (no solid
+/// among its transfer corners): p the parent's linear index in the coarse
+/// fields, dx, dy, dz the offsets to the parent's neighbours on the cell's
+/// side (0 past a wall). The restriction and the prolongation, which are
+/// each other's transpose, both walk the corners this way.
+template <class L, class R, class F>
+void for_each_child(const L& coarse, const R& run, F&& f) {
+  long long dy, dz;
+  offsets(coarse, run, dy, dz);
+  for (int o = 0; o < run.len; ++o) {
+    const int i = run.i0 + o;
+    f(o, coarse.x.at(i >> 1, run.j >> 1, run.k >> 1), x_offset(coarse, i), dy, dz);
+  }
+}
 }  // namespace
 
 void Multigrid::mark_regular(int level) {
@@ -323,14 +338,8 @@ void Multigrid::restrict_to(const Level& fine, Level& coarse, int level) const {
     };
     for (const Run& run : fine.runs) {
       if (run.regular) {
-        // The 8 corners at fixed offsets from the parent (offsets()).
-        long long dy, dz;
-        offsets(coarse, run, dy, dz);
-        for (int o = 0; o < run.len; ++o) {
-          const int i = run.i0 + o;
+        for_each_child(coarse, run, [&](int o, long long p, long long dx, long long dy, long long dz) {
           const double rv = residual(run, o) * 0.125;
-          const long long p = coarse.b.at(i >> 1, run.j >> 1, run.k >> 1);
-          const long long dx = x_offset(coarse, i);
           const double a = 0.75 * rv, e = 0.25 * rv;  // x weights
           b[p] += 0.5625 * a;
           b[p + dx] += 0.5625 * e;
@@ -340,14 +349,13 @@ void Multigrid::restrict_to(const Level& fine, Level& coarse, int level) const {
           b[p + dx + dz] += 0.1875 * e;
           b[p + dy + dz] += 0.0625 * a;
           b[p + dx + dy + dz] += 0.0625 * e;
-        }
+        });
         continue;
       }
       for (int o = 0; o < run.len; ++o) {
         const double rv = residual(run, o) * 0.125;
         corners(coarse, level, run.i0 + o, run.j, run.k, idx, w);
-        const int m = 8;
-        for (int c = 0; c < m; ++c) b[idx[c]] += w[c] * rv;
+        for (int c = 0; c < 8; ++c) b[idx[c]] += w[c] * rv;
       }
     }
   });
@@ -362,23 +370,17 @@ void Multigrid::prolong_from(const Level& coarse, Level& fine, int level) const 
   double* xf = fine.x.data();
   for (const Run& run : fine.runs) {
     if (run.regular) {
-      long long dy, dz;
-      offsets(coarse, run, dy, dz);
-      for (int o = 0; o < run.len; ++o) {
-        const int i = run.i0 + o;
-        const long long p = coarse.x.at(i >> 1, run.j >> 1, run.k >> 1);
-        const long long dx = x_offset(coarse, i);
+      for_each_child(coarse, run, [&](int o, long long p, long long dx, long long dy, long long dz) {
         // y-z weights 9/16, 3/16, 3/16, 1/16 of (3/4 x_p + 1/4 x_p+dx).
         auto line = [&](long long q) { return 0.75 * x[q] + 0.25 * x[q + dx]; };
         xf[run.idx + o] += 0.5625 * line(p) + 0.1875 * (line(p + dy) + line(p + dz)) + 0.0625 * line(p + dy + dz);
-      }
+      });
       continue;
     }
     for (int o = 0; o < run.len; ++o) {
       corners(coarse, level, run.i0 + o, run.j, run.k, idx, w);
-      const int m = 8;
       double s = 0;
-      for (int c = 0; c < m; ++c) s += w[c] * x[idx[c]];
+      for (int c = 0; c < 8; ++c) s += w[c] * x[idx[c]];
       xf[run.idx + o] += s;
     }
   }

@@ -81,42 +81,34 @@ void for_faces(int i, int j, int k, F&& f) {
   }
 }
 
-/// The matrix-free operator and preconditioner as PETSc callbacks (no C++
-/// exception may cross PETSc's C frames).
-PetscErrorCode shell_mult(Mat A, Vec x, Vec y) {
-  Multigrid* mg = nullptr;
-  PetscCall(MatShellGetContext(A, &mg));
-  const PetscScalar* xx;
-  PetscScalar* yy;
-  PetscCall(VecGetArrayRead(x, &xx));
-  PetscCall(VecGetArray(y, &yy));
+/// The matrix-free operator and preconditioner as PETSc callbacks: out =
+/// op(in) on the arrays (no C++ exception may cross PETSc's C frames).
+PetscErrorCode call_multigrid(Multigrid* mg, void (Multigrid::*op)(const double*, double*), Vec in, Vec out) {
+  const PetscScalar* ii;
+  PetscScalar* oo;
+  PetscCall(VecGetArrayRead(in, &ii));
+  PetscCall(VecGetArray(out, &oo));
   PetscErrorCode err = 0;
   try {
-    mg->apply(xx, yy);
+    (mg->*op)(ii, oo);
   } catch (const std::exception&) {
     err = PETSC_ERR_LIB;
   }
-  PetscCall(VecRestoreArrayRead(x, &xx));
-  PetscCall(VecRestoreArray(y, &yy));
+  PetscCall(VecRestoreArrayRead(in, &ii));
+  PetscCall(VecRestoreArray(out, &oo));
   return err;
+}
+
+PetscErrorCode shell_mult(Mat A, Vec x, Vec y) {
+  Multigrid* mg = nullptr;
+  PetscCall(MatShellGetContext(A, &mg));
+  return call_multigrid(mg, &Multigrid::apply, x, y);
 }
 
 PetscErrorCode shell_vcycle(PC pc, Vec r, Vec z) {
   Multigrid* mg = nullptr;
   PetscCall(PCShellGetContext(pc, &mg));
-  const PetscScalar* rr;
-  PetscScalar* zz;
-  PetscCall(VecGetArrayRead(r, &rr));
-  PetscCall(VecGetArray(z, &zz));
-  PetscErrorCode err = 0;
-  try {
-    mg->precondition(rr, zz);
-  } catch (const std::exception&) {
-    err = PETSC_ERR_LIB;
-  }
-  PetscCall(VecRestoreArrayRead(r, &rr));
-  PetscCall(VecRestoreArray(z, &zz));
-  return err;
+  return call_multigrid(mg, &Multigrid::precondition, r, z);
 }
 
 void create_ksp(core::OwnedKSP& ksp, MPI_Comm comm, DM mg_dm, const std::string& prefix, double rtol,
