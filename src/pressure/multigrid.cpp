@@ -45,7 +45,6 @@ Multigrid::Multigrid(const Decomposition& dec, FineOperator fine, CoarseGrids& c
     build_coarse(levels() - 1);
     mark_regular(levels() - 1);
   }
-  for (Level& l : levels_) l.unknowns = l.dec->sum(l.cells);
   // (A coarsest grid too large to hold whole on every rank, where the grid
   // does not halve far, keeps the distributed sweeps.)
   const Index3& nc = levels_.back().dec->geometry().cells;
@@ -63,24 +62,16 @@ Multigrid::Multigrid(const Decomposition& dec, FineOperator fine, CoarseGrids& c
 
 Multigrid::~Multigrid() = default;
 
-long long Multigrid::unknowns(int level) const {
-  return levels_[static_cast<size_t>(level)].unknowns;
-}
-
 CellRole Multigrid::role(const Level& l, int level, int i, int j, int k) const {
   if (level == 0) return static_cast<CellRole>(fine_role_(i, j, k));
   return static_cast<CellRole>(static_cast<int>(l.role(i, j, k)));
 }
 
-void Multigrid::list_cells(Level& l, int level) {
+template <class P>
+void Multigrid::scan_runs(Level& l, P&& unknown) {
   const Box3i own = l.dec->owned(Stagger::Cell);
   const Box3i gh = l.dec->ghosted(Stagger::Cell);
   long long row = 0;
-  // A coarse cell sealed from its neighbours (d = 0) has no equation; every
-  // fine unknown has an open face and so a diagonal.
-  auto unknown = [&](int i, int j, int k) {
-    return role(l, level, i, j, k) == CellRole::Unknown && (level == 0 || l.d(i, j, k) > 0);
-  };
   for (int k = own.lo[2]; k < own.hi[2]; ++k)
     for (int j = own.lo[1]; j < own.hi[1]; ++j)
       for (int i = own.lo[0]; i < own.hi[0];) {
@@ -96,6 +87,14 @@ void Multigrid::list_cells(Level& l, int level) {
         row += i - i0;
       }
   l.cells = row;
+}
+
+void Multigrid::list_cells(Level& l, int level) {
+  // A coarse cell sealed from its neighbours (d = 0) has no equation; every
+  // fine unknown has an open face and so a diagonal.
+  scan_runs(l, [&](int i, int j, int k) {
+    return role(l, level, i, j, k) == CellRole::Unknown && (level == 0 || l.d(i, j, k) > 0);
+  });
 }
 
 void Multigrid::build_coarse(int level) {
@@ -428,22 +427,8 @@ void Multigrid::build_replica(const Decomposition& grid) {
     r.d.data()[m] = v[1];
     for (int a = 0; a < 3; ++a) r.c[a].data()[m] = v[2 + a];
   }
-  // Runs of the replica: its unknowns are the cells with a diagonal.
-  const Box3i all_cells = grid.owned(Stagger::Cell);
-  for (int k = 0; k < n[2]; ++k)
-    for (int j = 0; j < n[1]; ++j)
-      for (int i = 0; i < n[0];) {
-        if (!(r.d(i, j, k) > 0)) {
-          ++i;
-          continue;
-        }
-        const int i0 = i;
-        while (i < n[0] && r.d(i, j, k) > 0) ++i;
-        r.runs.push_back(Run{static_cast<int>(r.d.at(i0, j, k)), 0, static_cast<short>(i0), static_cast<short>(j),
-                             static_cast<short>(k), static_cast<short>(i - i0),
-                             k - 1 < all_cells.lo[2] || k + 1 >= all_cells.hi[2]});
-        r.cells += i - i0;
-      }
+  // Runs of the replica (the whole grid): its unknowns are the cells with a diagonal.
+  scan_runs(r, [&](int i, int j, int k) { return r.d(i, j, k) > 0; });
 }
 
 void Multigrid::sweep_coarsest(Level& l) {

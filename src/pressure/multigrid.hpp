@@ -77,8 +77,6 @@ class Multigrid {
   Multigrid& operator=(const Multigrid&) = delete;
 
   int levels() const { return static_cast<int>(levels_.size()); }
-  /// Global unknowns of a level.
-  long long unknowns(int level) const;
   /// Owned unknown cells of the fine level in the for_each order of the
   /// owned box: the rows of this rank, numbered 0..rows()-1.
   long long rows() const { return rows_; }
@@ -115,9 +113,8 @@ class Multigrid {
     bool float_c = false;
     Field role;  ///< CellRole as a double (halo exchanged); coarse levels only
     Field x, b;
-    std::vector<Run> runs;   ///< owned unknown cells
-    long long cells = 0;     ///< owned unknown cells
-    long long unknowns = 0;  ///< global unknown cells
+    std::vector<Run> runs;  ///< owned unknown cells
+    long long cells = 0;    ///< owned unknown cells
   };
   /// The role of cell (i,j,k) of level l (owned or ghost).
   CellRole role(const Level& l, int level, int i, int j, int k) const;
@@ -125,6 +122,9 @@ class Multigrid {
   /// Splits the runs of level - 1 where Run::regular changes.
   void mark_regular(int level);
   void list_cells(Level& l, int level);
+  /// Appends the runs of the owned cells where unknown(i, j, k) holds.
+  template <class P>
+  void scan_runs(Level& l, P&& unknown);
   /// One half-sweep of red-black Gauss-Seidel over the cells with (i + j +
   /// k) % 2 == colour; from_zero: the first of a V-cycle, x = 0 everywhere
   /// before it (the neighbours are not read).

@@ -111,6 +111,33 @@ PetscErrorCode shell_vcycle(PC pc, Vec r, Vec z) {
   return call_multigrid(mg, &Multigrid::precondition, r, z);
 }
 
+/// One row of A for an unknown cell (i,j,k): calls neighbour(nb, c_f) for
+/// each open face to another unknown (A_ij = -c_f) and returns A_ii = sum_f
+/// c_f (+ c_f / theta to air), c_f = w_f (/ rho_f with a density); faces to
+/// air are counted in *surface_faces where given. The one definition of
+/// the operator, for the assembled matrix and the matrix-free stencil.
+template <class F>
+double stencil_row(const grid::BasicField<char>& unknown, const Field& phi, const FaceWeights& w,
+                   const MacField* density, const grid::GridGeometry& g, double theta_min, int i, int j, int k,
+                   long long* surface_faces, F&& neighbour) {
+  double diag = 0;
+  for_faces(i, j, k, [&](int a, const Index3& f, const Index3& nb, double) {
+    double wf = w(a, f[0], f[1], f[2]);
+    if (wf <= 0) return;
+    for (int b = 0; b < 3; ++b)
+      if (nb[b] < 0 || nb[b] >= g.cells[b]) return;  // the domain's wall
+    if (density) wf /= (*density)[a](f[0], f[1], f[2]);
+    if (unknown(nb[0], nb[1], nb[2])) {
+      diag += wf;
+      neighbour(nb, wf);
+    } else {
+      diag += wf / theta(phi(nb[0], nb[1], nb[2]), g.dx, theta_min);
+      if (surface_faces) ++*surface_faces;
+    }
+  });
+  return diag;
+}
+
 void create_ksp(core::OwnedKSP& ksp, MPI_Comm comm, DM mg_dm, const std::string& prefix, double rtol,
                 bool matrix_free) {
   GF_PETSC(KSPCreate(comm, ksp.out()));
@@ -330,7 +357,6 @@ void PressureSolver::assemble(System& sys, const Field& phi, const FaceWeights& 
   // w_f (rho0 / rho_f with a density); b from rhs.
   const Box3i own = dec_.owned(Stagger::Cell);
   const Index3& n = dec_.geometry().cells;
-  const double dx = dec_.geometry().dx;
   auto is_unknown = [&](const Index3& c) { return sys.unknown(c[0], c[1], c[2]) != 0; };
   auto in_domain = [&](const Index3& c) {
     return c[0] >= 0 && c[0] < n[0] && c[1] >= 0 && c[1] < n[1] && c[2] >= 0 && c[2] < n[2];
@@ -368,18 +394,11 @@ void PressureSolver::assemble(System& sys, const Field& phi, const FaceWeights& 
     int nc = 1;
     double diag = 0;
     if (is_unknown({i, j, k})) {
-      for_faces(i, j, k, [&](int a, const Index3& f, const Index3& nb, double) {
-        double wf = w(a, f[0], f[1], f[2]);
-        if (wf <= 0 || !in_domain(nb)) return;
-        if (density) wf /= (*density)[a](f[0], f[1], f[2]);
-        if (is_unknown(nb)) {
-          diag += wf;
-          cols[nc] = static_cast<PetscInt>(sys.index(nb[0], nb[1], nb[2]));
-          vals[nc++] = -wf;
-        } else {
-          diag += wf / theta(phi(nb[0], nb[1], nb[2]), dx, theta_min_);
-        }
-      });
+      diag = stencil_row(sys.unknown, phi, w, density, dec_.geometry(), theta_min_, i, j, k, nullptr,
+                         [&](const Index3& nb, double c) {
+                           cols[nc] = static_cast<PetscInt>(sys.index(nb[0], nb[1], nb[2]));
+                           vals[nc++] = -c;
+                         });
       bb[r] = rhs(i, j, k);
       xx[r] = q(i, j, k);  // warm start from the last solve
     } else {               // identity row (geometric multigrid layout)
@@ -404,14 +423,9 @@ void PressureSolver::build_matrix_free(System& sys, const Field& phi, const Face
   // the face between the two cells.
   const Box3i own = dec_.owned(Stagger::Cell);
   const Box3i gh = dec_.ghosted(Stagger::Cell);
-  const Index3& n = dec_.geometry().cells;
-  const double dx = dec_.geometry().dx;
   auto coef = [&w, density](int a, int i, int j, int k) {
     const double wf = w(a, i, j, k);
     return density && wf > 0 ? wf / (*density)[a](i, j, k) : wf;
-  };
-  auto in_domain = [&](const Index3& c) {
-    return c[0] >= 0 && c[0] < n[0] && c[1] >= 0 && c[1] < n[1] && c[2] >= 0 && c[2] < n[2];
   };
   FineOperator f;
   f.diag = dec_.make_field(Stagger::Cell, 0.0);
@@ -452,18 +466,8 @@ void PressureSolver::build_matrix_free(System& sys, const Field& phi, const Face
       return;
     }
     f.role(i, j, k) = static_cast<char>(CellRole::Unknown);
-    double diag = 0;
-    for_faces(i, j, k, [&](int a, const Index3& fc, const Index3& nb, double) {
-      if (w(a, fc[0], fc[1], fc[2]) <= 0 || !in_domain(nb)) return;
-      const double c = coef(a, fc[0], fc[1], fc[2]);
-      if (sys.unknown(nb[0], nb[1], nb[2])) {
-        diag += c;
-      } else {
-        diag += c / theta(phi(nb[0], nb[1], nb[2]), dx, theta_min_);
-        ++sys.surface_faces;
-      }
-    });
-    f.diag(i, j, k) = diag;
+    f.diag(i, j, k) = stencil_row(sys.unknown, phi, w, density, dec_.geometry(), theta_min_, i, j, k,
+                                  &sys.surface_faces, [](const Index3&, double) {});
     bb[r] = rhs(i, j, k);
     xx[r++] = q(i, j, k);  // warm start from the last solve
   });
