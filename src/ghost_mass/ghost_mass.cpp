@@ -2,7 +2,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
+#include <cstring>
 
 #include "src/core/compensated_sum.hpp"
 #include "src/core/simd.hpp"
@@ -24,20 +26,46 @@ GhostMassParams parse_ghost_mass(const config::Table* t) {
 
 namespace {
 
-/// Eq. 15 at one particle (xa, ya, za) over the n points X, Y, Z (itself
-/// among them): W_smooth in fixed point (multiples of 2^-50), 0 at and
-/// beyond the radius (the term then rounds to 0), so the loop has no branch
-/// and vectorises; the integer sum does not depend on the order.
-GF_CLONES long long ghost_sum(const double* X, const double* Y, const double* Z, size_t n, double xa, double ya,
-                              double za, double inv_r2) {
-  long long total = 0;
-#pragma omp simd reduction(+ : total)
-  for (size_t k = 0; k < n; ++k) {
-    const double dx = xa - X[k], dy = ya - Y[k], dz = za - Z[k];
-    const double w = std::max(0.0, 1 - (dx * dx + dy * dy + dz * dz) * inv_r2);
-    total += static_cast<long long>(w * 0x1p50 + 0.5);  // NOLINT(bugprone-incorrect-roundings): w >= 0
+/// Eq. 15 at every owned point of the grid (index below `own`), into rho
+/// (by index); returns the largest. The grid's buckets are two radii wide,
+/// so the cube around a particle meets 2 buckets per axis: each particle
+/// sums in place over the 4 runs of 2 buckets (rows along x) that hold its
+/// reach, about 64 points at the seeded spacing (one gathered neighbourhood
+/// of 27 buckets per bucket took 216 per particle and 4x the time; buckets
+/// of one radius, 27 points in 9 runs, took as long as these and 8x the
+/// buckets' memory). Each term is
+/// W_smooth in fixed point (multiples of 2^-50), 0 at and beyond the
+/// radius; the integer sum does not depend on the order. With w = 1 -
+/// r^2/h^2, the term max(0, w) 2^50 = (w + |w|) 2^49 (exact: doubling and
+/// halving are), in [0, 2^50], is rounded to an integer by adding 2^52,
+/// where the doubles are the integers, and read off the bits: no conversion
+/// instruction and no branch (written with max or min, the compiler
+/// branched on w > 0, which most points fail at random, and the
+/// mispredictions cost more than the sums).
+GF_CLONES double ghost_densities(const NeighbourGrid& grid, size_t own, double radius, std::vector<double>& rho) {
+  const double inv_r2 = 1 / (radius * radius);
+  constexpr std::int64_t two52 = 0x4330000000000000;  // the bits of 2^52
+  const double *X = grid.coordinate(0), *Y = grid.coordinate(1), *Z = grid.coordinate(2);
+  double rho_max = 0;
+  for (unsigned s = 0; s < grid.size(); ++s) {
+    const unsigned i = grid.index(s);
+    if (i >= own) continue;  // halo copies: their own ranks sum them
+    const double xa = X[s], ya = Y[s], za = Z[s];
+    std::int64_t total = 0;
+    grid.runs_near(grid.sorted(s), radius, [&](unsigned s0, unsigned s1) {
+      for (unsigned k = s0; k < s1; ++k) {
+        const double dx = xa - X[k], dy = ya - Y[k], dz = za - Z[k];
+        const double w = 1 - (dx * dx + dy * dy + dz * dz) * inv_r2;
+        const double v = (w + std::abs(w)) * 0x1p49 + 0x1p52;  // max(0, w) 2^50, exactly
+        std::int64_t bits;
+        std::memcpy(&bits, &v, sizeof bits);
+        total += bits - two52;
+      }
+    });
+    rho[i] = static_cast<double>(total) * 0x1p-50;
+    rho_max = std::max(rho_max, rho[i]);
   }
-  return total;
+  return rho_max;
 }
 
 }  // namespace
@@ -61,37 +89,9 @@ double GhostMass::pass(Particles& p) {
   pos.reserve(p.size() + halo.size());
   for (const Vec3& x : p.position) pos.push_back(&x);
   for (const Vec3& x : halo.position) pos.push_back(&x);
-  // Buckets of two radii; the points near a bucket are gathered once into
-  // contiguous arrays and serve each of its particles in one vectorised loop.
   const NeighbourGrid grid(pos, 2 * radius_);
-  const size_t own = p.size();
-  rho_.resize(own);
-  const double inv_r2 = 1 / (radius_ * radius_);
-  const double *X = grid.coordinate(0), *Y = grid.coordinate(1), *Z = grid.coordinate(2);
-  const NeighbourGrid::Stencil near = grid.stencil(radius_);
-  std::vector<double> gx, gy, gz;
-  double rho_max = 0;
-  for (size_t c = 0; c < grid.buckets(); ++c) {
-    const unsigned b0 = grid.begin(c), b1 = grid.end(c);
-    bool any = false;
-    for (unsigned s = b0; s < b1 && !any; ++s) any = grid.index(s) < own;
-    if (!any) continue;  // halo copies only: their own ranks sum them
-    gx.clear();
-    gy.clear();
-    gz.clear();
-    grid.near_bucket(c, near, [&](unsigned s0, unsigned s1) {
-      gx.insert(gx.end(), X + s0, X + s1);
-      gy.insert(gy.end(), Y + s0, Y + s1);
-      gz.insert(gz.end(), Z + s0, Z + s1);
-    });
-    for (unsigned s = b0; s < b1; ++s) {
-      const unsigned i = grid.index(s);
-      if (i >= own) continue;
-      rho_[i] = static_cast<double>(ghost_sum(gx.data(), gy.data(), gz.data(), gx.size(), X[s], Y[s], Z[s], inv_r2)) *
-                0x1p-50;
-      rho_max = std::max(rho_max, rho_[i]);
-    }
-  }
+  rho_.resize(p.size());
+  double rho_max = ghost_densities(grid, p.size(), radius_, rho_);
   // Eq. 17: scale by the global maximum.
   rho_max = dec_.max(rho_max);
   // Eq. 18: the sum of the scaled values, in fixed point as well: each value

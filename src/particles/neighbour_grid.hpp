@@ -57,28 +57,39 @@ class NeighbourGrid {
 
   template <class F>
   void query(const Vec3& x, double r, F&& f) const {
+    const double r2 = r * r;
+    runs_near(x, r, [&](unsigned s0, unsigned s1) {
+      for (unsigned s = s0; s < s1; ++s) {
+        const double dx = sorted_[0][s] - x.x, dy = sorted_[1][s] - x.y, dz = sorted_[2][s] - x.z;
+        const double d2 = dx * dx + dy * dy + dz * dz;
+        if (d2 <= r2) f(order_[s], d2);
+      }
+    });
+  }
+  /// Calls f(s0, s1) for the runs of slots (one per row of buckets along x)
+  /// whose buckets meet the cube of half-width r around x: every point
+  /// within r of x is in one of them.
+  template <class F>
+  void runs_near(const Vec3& x, double r, F&& f) const {
     if (order_.empty()) return;
     int lo[3], hi[3];
     for (int a = 0; a < 3; ++a) {
       lo[a] = std::max(0, floor_int((x[a] - r) / h_) - lo_[a]);
       hi[a] = std::min(n_[a] - 1, floor_int((x[a] + r) / h_) - lo_[a]);
     }
-    const double r2 = r * r;
     for (int k = lo[2]; k <= hi[2]; ++k)
       for (int j = lo[1]; j <= hi[1]; ++j) {
         const size_t row = static_cast<size_t>(n_[0]) * (j + static_cast<size_t>(n_[1]) * k);
         const unsigned s0 = start_[row + lo[0]], s1 = start_[row + hi[0] + 1];  // a run of buckets along x
-        for (unsigned s = s0; s < s1; ++s) {
-          const double dx = sorted_[0][s] - x.x, dy = sorted_[1][s] - x.y, dz = sorted_[2][s] - x.z;
-          const double d2 = dx * dx + dy * dy + dz * dz;
-          if (d2 <= r2) f(order_[s], d2);
-        }
+        if (s0 < s1) f(s0, s1);
       }
   }
 
   // Bucket-level access, for kernels that serve all points of a bucket from
   // one gathered neighbourhood (contiguous, branch-free inner loops).
   size_t buckets() const { return start_.empty() ? 0 : start_.size() - 1; }
+  /// Number of points (slots).
+  size_t size() const { return order_.size(); }
   /// Slots [begin(c), end(c)) of bucket c; slot s holds point index(s) at sorted(s).
   unsigned begin(size_t c) const { return start_[c]; }
   unsigned end(size_t c) const { return start_[c + 1]; }

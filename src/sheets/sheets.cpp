@@ -263,17 +263,38 @@ std::vector<unsigned char> SheetStage::interior_cells(const Neighbours& nb, Box3
   std::vector<unsigned char> interior(static_cast<size_t>(box.volume()), 0);
   for (const Vec3* x : nb.pts.pos)
     if (const long long c = box_cell(*x, box, dx_); c >= 0) interior[c] = 1;
-  std::vector<unsigned char> tmp(interior.size());
+  if (solids_) {
+    // The walls and solids stand for liquid at rest (the support of
+    // anisotropy()), so a cell beyond a wall or whose centre is inside a
+    // solid is as full as one that holds a particle. (Near the walls this
+    // settles about half the particles that the sums took at 64^3 in the
+    // dam break.)
+    const grid::Index3& n = dec_.geometry().cells;
+    for (long long k = 0; k < ext[2]; ++k)
+      for (long long j = 0; j < ext[1]; ++j)
+        for (long long i = 0; i < ext[0]; ++i) {
+          unsigned char& full = interior[i + ext[0] * (j + ext[1] * k)];
+          const long long g[3] = {box.lo[0] + i, box.lo[1] + j, box.lo[2] + k};
+          for (int a = 0; a < 3; ++a) full = full || g[a] < 0 || g[a] >= n[a];
+          if (!full && solids_->has_solids())
+            full = solids_->solid_distance({(g[0] + 0.5) * dx_, (g[1] + 0.5) * dx_, (g[2] + 0.5) * dx_}) < 0;
+        }
+  }
+  // Along each line, the run of full cells ending at t + R decides cell t
+  // (kept when it is at least 2R + 1 long): one pass per line.
+  std::vector<unsigned char> tmp(interior.size(), 0);
   for (int a = 0; a < 3; ++a) {
     const int b = (a + 1) % 3, e = (a + 2) % 3;
     for (long long q = 0; q < ext[e]; ++q)
       for (long long r = 0; r < ext[b]; ++r) {
         const long long base = q * stride[e] + r * stride[b];
+        long long run = 0;
         for (long long t = 0; t < ext[a]; ++t) {
-          unsigned char v = t >= R && t + R < ext[a];
-          for (int d = -R; d <= R && v; ++d) v = interior[base + (t + d) * stride[a]];
-          tmp[base + t * stride[a]] = v;
+          run = interior[base + t * stride[a]] ? run + 1 : 0;
+          if (t >= 2 * R) tmp[base + (t - R) * stride[a]] = run >= 2 * R + 1;
         }
+        for (long long t = 0; t < std::min<long long>(R, ext[a]); ++t) tmp[base + t * stride[a]] = 0;
+        for (long long t = std::max<long long>(0, ext[a] - R); t < ext[a]; ++t) tmp[base + t * stride[a]] = 0;
       }
     interior.swap(tmp);
   }
@@ -385,7 +406,7 @@ void SheetStage::anisotropy(Particles& p, const Neighbours& nb, bool exact_ratio
   auto& thin = p[thin_];
   auto& ratio = p[ratio_];
   const auto& inserted = p[inserted_];
-  const std::vector<char> need = settle_interior(p, nb);
+  const std::vector<char> need = interior_shortcut_ ? settle_interior(p, nb) : std::vector<char>(p.size(), 1);
   // The others, bucket by bucket, in single precision where that cannot
   // change the answer (see above).
   const double inv_h2 = 1.0 / (h * h);

@@ -96,6 +96,9 @@ class SheetStage : public stage::Stage {
   /// rest, so a film lying on a wall is not a sheet), and no particle is
   /// inserted into them. Null (tests of free sheets): no walls at all.
   void set_solids(const solids::SolidGeometry* s) { solids_ = s; }
+  /// The bulk shortcut of the covariance (settle_interior): on by default;
+  /// off, every particle takes the sums (tests compare the two).
+  void set_interior_shortcut(bool on) { interior_shortcut_ = on; }
 
   /// Rest density rho0 (Eq. 11 in the seeded lattice).
   double rho0() const { return rho0_; }
@@ -112,7 +115,8 @@ class SheetStage : public stage::Stage {
   /// cells (ratio 1, not thin, density rho0); returns which still need the sums.
   std::vector<char> settle_interior(Particles& p, const Neighbours& nb);
   /// Cells of a box around the owned region whose 2R+1 cube of cells all hold
-  /// a particle (the bulk interior), for the shortcut of anisotropy().
+  /// a particle or lie in a wall or solid (the bulk interior), for the
+  /// shortcut of anisotropy().
   std::vector<unsigned char> interior_cells(const Neighbours& nb, core::Box3i& box) const;
   /// Decides the removals (Eq. 13-14), returns their mass to the sources and
   /// marks the removed particles in `dead` (indexed like nb); they stay in
@@ -134,6 +138,7 @@ class SheetStage : public stage::Stage {
   std::vector<double> density_;
   std::vector<Insertion> last_;
   const solids::SolidGeometry* solids_ = nullptr;
+  bool interior_shortcut_ = true;
   long long frame_inserted_ = 0, frame_removed_ = 0;  // since the last values()
   bool frame_budget_ = false, last_budget_ = false;
   core::Event covariance_event_{"gfSheetCovariance"}, removal_event_{"gfSheetRemoval"},

@@ -477,7 +477,9 @@ TEST(Sheets, WallSupportGivesTheBulkDensityAtAWall) {
   // ball) adds its own error, which converges with the grid: 3.2%, 1.2%,
   // 0.76%, 0.72% with 8, 12, 16, 24 cubes per axis, so 0.7% is the lattice's.
   // 1% allowed (the 16-grid's measured 0.76% plus margin). Without the walls
-  // a wall particle's density is about half the bulk's.
+  // a wall particle's density is about half the bulk's. The bulk shortcut is
+  // off: it would settle these particles with rho0 (the next test checks it
+  // against the sums).
   const Scene s = sheet_scene();
   Decomposition dec(s.grid, 3);
   const double d0 = s.constants.d0, m0 = s.constants.m0();
@@ -486,6 +488,7 @@ TEST(Sheets, WallSupportGivesTheBulkDensityAtAWall) {
   add_lattice(p, dec, {0.5 * d0, 0.5 * d0, 0.5 * d0}, {16, 16, 16}, {d0, d0, d0}, m0, 0);
   SheetStage st = test::sheet_stage(s, dec, p);
   st.set_solids(&walls);
+  st.set_interior_shortcut(false);
   st.pass(p);
   double worst = 0;
   long long checked = 0, thin = 0;
@@ -503,6 +506,70 @@ TEST(Sheets, WallSupportGivesTheBulkDensityAtAWall) {
   EXPECT_EQ(dec.sum(thin), 0);
   EXPECT_LT(worst, 0.01);
   if (dec.rank() == 0) std::printf("figure: density at the walls within %.2e of rho0\n", worst);
+}
+
+TEST(Sheets, WallShortcutAgreesWithTheSums) {
+  // The bulk shortcut counts the cells beyond a wall as full (the walls
+  // support the liquid): a jittered block in a corner of the box (floor and
+  // two walls), a film on the floor beside it and a one-layer sheet in
+  // mid-air, with the shortcut and with the sums for every particle. The
+  // thin flags must be the same, a particle the shortcut settles must be
+  // far from thin by the sums (ratio above 2 alpha2), and the shortcut must
+  // settle particles at the walls (else the test shows nothing).
+  const Scene s = sheet_scene();
+  Decomposition dec(s.grid, 3);
+  const double d0 = s.constants.d0, m0 = s.constants.m0(), h = test::sheet_params(s).alpha1 * d0;
+  const double alpha2 = test::sheet_params(s).alpha2;
+  const SolidGeometry walls(s.solids, s.grid, false);
+  std::uint64_t state = 777;
+  auto uniform = [&] {  // a fixed sequence on every rank
+    state = state * 6364136223846793005ULL + 1442695040888963407ULL;
+    return static_cast<double>(state >> 11) * 0x1p-53;
+  };
+  Particles p;
+  std::int64_t id = 0;
+  auto add = [&](const Vec3& x) {
+    if (dec.owner_of_cell(dec.cell_of(x)) == dec.rank()) p.push_back(x, {}, m0, id);
+    ++id;
+  };
+  for (int k = 0; k < 20; ++k)
+    for (int j = 0; j < 12; ++j)
+      for (int i = 0; i < 20; ++i)
+        add({(i + 0.35 + 0.3 * uniform()) * d0, (j + 0.35 + 0.3 * uniform()) * d0, (k + 0.35 + 0.3 * uniform()) * d0});
+  for (int k = 0; k < 16; ++k)
+    for (int i = 0; i < 16; ++i) add({(28 + i + 0.2 * uniform()) * d0, 0.5 * d0, (4 + k + 0.2 * uniform()) * d0});
+  for (int k = 0; k < 16; ++k)
+    for (int i = 0; i < 16; ++i) add({(30 + i + 0.2 * uniform()) * d0, 0.5, (30 + k + 0.2 * uniform()) * d0});
+  Particles q = p;
+  SheetStage fast = test::sheet_stage(s, dec, p), sums = test::sheet_stage(s, dec, q);
+  fast.set_solids(&walls);
+  sums.set_solids(&walls);
+  sums.set_interior_shortcut(false);
+  fast.pass(p);
+  sums.pass(q);
+  ASSERT_EQ(p.size(), q.size());
+  long long mismatched = 0, settled_at_walls = 0, thin = 0;
+  double lowest_settled = 1e300;
+  for (size_t i = 0; i < p.size(); ++i) {
+    ASSERT_EQ(p.id[i], q.id[i]);
+    const bool t = attr(q, "thin", i) != 0;
+    thin += t;
+    mismatched += t != (attr(p, "thin", i) != 0);
+    if (attr(p, "sigma_ratio", i) == 1.0 && attr(q, "sigma_ratio", i) != 1.0) {  // settled by the shortcut
+      lowest_settled = std::min(lowest_settled, attr(q, "sigma_ratio", i));
+      const Vec3& x = p.position[i];
+      settled_at_walls += std::min({x.x, x.y, x.z}) < h;
+    }
+  }
+  settled_at_walls = dec.sum(settled_at_walls);
+  lowest_settled = dec.min(lowest_settled);
+  EXPECT_EQ(dec.sum(mismatched), 0);
+  EXPECT_GE(dec.sum(thin), 16 * 16) << "the sheet in mid-air";
+  EXPECT_GT(settled_at_walls, 500);
+  EXPECT_GT(lowest_settled, 2 * alpha2);
+  if (dec.rank() == 0)
+    std::printf("figure: %lld particles at the walls settled by the shortcut, lowest ratio by the sums %.3f\n",
+                settled_at_walls, lowest_settled);
 }
 
 TEST(Sheets, SupportMomentsMatchQuadrature) {
