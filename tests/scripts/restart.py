@@ -108,10 +108,17 @@ def signalled(name, sig, mpirun_opts=()):
     out = gftest.fresh_dir(os.path.join(work, name))
     cmd = [args.mpiexec, "-n", "2", "--oversubscribe"] + list(mpirun_opts) + [args.ghostflip, sphere] + small + [f"output.folder={out}"]
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    seen = {}
     for line in p.stdout:
-        if line.startswith("frame    3/"):
+        for k in (2, 3):
+            if line.startswith(f"frame    {k}/"):
+                seen[k] = time.monotonic()
+        if 3 in seen:
             break
-    time.sleep(0.3)  # into frame 4: a mid-frame stop
+    # Into frame 4, half a frame in: a mid-frame stop. Half of the last
+    # frame's duration, not a fixed delay: on a fast machine a fixed 0.3 s
+    # outlasted a whole frame and the stop fell on the frame's end.
+    time.sleep(0.5 * (seen[3] - seen.get(2, seen[3] - 0.3)))
     p.send_signal(sig)
     stdout, stderr = p.communicate(timeout=300)
     return p.returncode, stderr, out
