@@ -434,8 +434,13 @@ void Multigrid::build_replica(const Decomposition& grid) {
 void Multigrid::sweep_coarsest(Level& l) {
   int sweeps = opt_.coarse_sweeps;
   if (sweeps <= 0) {
+    // Twice the largest extent, at most 16: where the levels stop early
+    // (odd extents per rank, e.g. 180^3 on 2 ranks stops at 90^3), the
+    // coarsest level is large, and the paper's stirring box took 8-10
+    // iterations with 180 sweeps or 32 and 10-11 with 16, in a quarter of
+    // the time of 180 (13-14 with 8).
     const Index3& n = l.dec->geometry().cells;
-    sweeps = 2 * std::max({n[0], n[1], n[2]});
+    sweeps = std::min(16, 2 * std::max({n[0], n[1], n[2]}));
   }
   for (int s = 0; s < sweeps; ++s) {
     sweep(l, 0, s == 0);

@@ -26,7 +26,7 @@ enum class CellRole : char {
 
 struct MultigridOptions {
   int sweeps = 2;         ///< red-black Gauss-Seidel sweeps before and after each coarse correction
-  int coarse_sweeps = 0;  ///< sweeps on the coarsest level each way (0: twice its largest extent)
+  int coarse_sweeps = 0;  ///< sweeps on the coarsest level each way (0: twice its largest extent, at most 16)
   int max_levels = 12;
   int min_cells = 4;  ///< stop coarsening before an axis would have fewer global cells than this
 };

@@ -221,7 +221,7 @@ PressureSolver::PressureSolver(const Decomposition& dec, const std::string& pref
     if (set && v < 0)
       throw core::InputError("option -" + prefix_ +
                              "mfmg_coarse_sweeps: expected at least 0 (0: twice the coarsest "
-                             "level's largest extent), got " +
+                             "level's largest extent, at most 16), got " +
                              std::to_string(v));
     mg_options_.coarse_sweeps = static_cast<int>(v);
   }
