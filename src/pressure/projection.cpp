@@ -45,7 +45,24 @@ void ProjectionStage::run(stage::FluidState& s) {
       lo[a] -= 1;
       const bool l = s.phi.ghosted().contains(lo[0], lo[1], lo[2]) && s.phi(lo[0], lo[1], lo[2]) < 0;
       const bool h = s.phi.ghosted().contains(i, j, k) && s.phi(i, j, k) < 0;
-      if (!l && !h) ua(i, j, k) = nan;
+      if (!l && !h) {
+        ua(i, j, k) = nan;
+        return;
+      }
+      // A cell whose centre is inside a solid is liquid for the pressure
+      // alone (LiquidStage::extend_into_solids) and holds no particle. Its
+      // partly open face to air has no liquid on it (the open part lies
+      // outside the solid, in air); the solve's value there is the cell's
+      // pressure over a quarter cell (theta against air), q / (theta dx),
+      // whatever the face's open fraction: beside a moving solid 2-6 m/s
+      // where the solid moved at 0.01-1.9 m/s (the stirring box), and the
+      // particles beside it sampled that. It is extrapolated from the
+      // liquid like any air face; the solve's fluxes are unchanged.
+      const float w = s.weights(a, i, j, k);
+      if (l == h || w <= 0 || w >= 1) return;
+      const core::Index3 c = l ? lo : core::Index3{i, j, k};
+      const double dx = s.constants.grid.dx;
+      if (s.solids.solid_distance({(c[0] + 0.5) * dx, (c[1] + 0.5) * dx, (c[2] + 0.5) * dx}) < 0) ua(i, j, k) = nan;
     });
   }
   transfer::extrapolate(s.u, layers_, s.dec);

@@ -9,6 +9,28 @@ using grid::face_stagger;
 using grid::for_each;
 using grid::Stagger;
 
+namespace {
+// An impulsive start (full speed at t = 0) is an infinite acceleration: the
+// pressure that sets the liquid moving grows as 1 / dt and with it the jets
+// at the free surface beside the solid (the paper-size stirring box threw
+// particles at 18 m/s from a 1.9 m/s paddle within 4 ms).
+constexpr const char* kRampHelp =
+    "time over which velocity and angular_velocity grow smoothly from 0 (smoothstep, s; 0: at full speed from t = 0)";
+}  // namespace
+
+double ramp_factor(double t, double T) {
+  if (T <= 0 || t >= T) return 1;
+  const double x = std::max(t, 0.0) / T;
+  return x * x * (3 - 2 * x);
+}
+
+double ramp_distance(double t, double T) {
+  if (T <= 0) return t;
+  if (t >= T) return t - 0.5 * T;
+  const double x = std::max(t, 0.0) / T;
+  return T * x * x * x * (1 - 0.5 * x);
+}
+
 SolidParams parse_solids(const config::Table& root) {
   SolidParams out;
   const auto solid = root.table("solid", "solids in the domain (the container walls are always there)");
@@ -23,6 +45,7 @@ SolidParams parse_solids(const config::Table& root) {
     sb.velocity = b.vec3("velocity", zero, "translation velocity (m/s)", speed);
     sb.angular_velocity = b.vec3("angular_velocity", zero, "rotation rate about the pivot (rad/s)", spin);
     sb.pivot = b.vec3("pivot", 0.5 * (sb.lo + sb.hi), "centre of rotation (default the box's centre, m)", place);
+    sb.ramp = b.number("ramp", 0.0, {0, 1e6}, kRampHelp);
     // The box's corners turn about the pivot: their speed is what the time
     // step must resolve (a pivot at 1e300 m hung the run).
     double reach = 0;
@@ -52,6 +75,7 @@ SolidParams parse_solids(const config::Table& root) {
     }
     const bool driven = norm(sb.velocity) > 0 || norm(sb.angular_velocity) > 0;
     b.require(sb.keyframes.empty() || !driven, "keyframes", "either keyframes or velocity/angular_velocity, not both");
+    b.require(sb.keyframes.empty() || sb.ramp == 0, "ramp", "0 with keyframes (they give the speeds themselves)");
     if (driven || sb.keyframes.size() > 1) out.moving.push_back(b.name());
     out.boxes.push_back(sb);
   }
@@ -60,6 +84,7 @@ SolidParams parse_solids(const config::Table& root) {
     ss.center = b.vec3("center", std::nullopt, "centre at t = 0 (m)", place);
     ss.radius = b.number("radius", std::nullopt, config::positive(1e6), "radius (m)");
     ss.velocity = b.vec3("velocity", zero, "translation velocity (m/s)", speed);
+    ss.ramp = b.number("ramp", 0.0, {0, 1e6}, kRampHelp);
     if (norm(ss.velocity) > 0) out.moving.push_back(b.name());
     out.spheres.push_back(ss);
   }
@@ -162,10 +187,11 @@ SolidGeometry::Motion SolidGeometry::placement(const SolidBox& b, double t) {
   }
   const double w = norm(b.angular_velocity);
   m.axis = w > 0 ? (1.0 / w) * b.angular_velocity : Vec3{0, 1, 0};
-  m.angle = w * t;
-  m.translation = t * b.velocity;
-  m.velocity = b.velocity;
-  m.angular_velocity = b.angular_velocity;
+  const double moved = ramp_distance(t, b.ramp), rate = ramp_factor(t, b.ramp);
+  m.angle = w * moved;
+  m.translation = moved * b.velocity;
+  m.velocity = rate * b.velocity;
+  m.angular_velocity = rate * b.angular_velocity;
   return m;
 }
 
@@ -285,7 +311,7 @@ Vec3 SolidGeometry::velocity(const Vec3& x) const {
     const double d = norm(x - centre(s, t_)) - s.radius;
     if (d < best) {
       best = d;
-      v = s.velocity;
+      v = ramp_factor(t_, s.ramp) * s.velocity;
     }
   }
   return v;
@@ -295,12 +321,19 @@ double SolidGeometry::max_speed() const {
   if (!moving_) return 0;
   double vmax = 0;
   for (const auto& b : boxes_) {
-    double r = 0;  // farthest corner from the pivot
+    // A rigid motion's speed is convex in the position, so a corner is the
+    // fastest point. Turning at a constant angular_velocity, a corner keeps
+    // its distance from the axis: |omega x r| is its speed at every t, and
+    // the translation adds at most |velocity| (the full distance to the
+    // pivot instead made the paper's paddle, 0.3 m from its axis but 0.43 m
+    // from its pivot, take 1.4x the substeps it needs).
+    double r = 0, spin = 0;  // farthest corner from the pivot; the fastest corner's turning speed
     for (int c = 0; c < 8; ++c) {
       const Vec3 corner{(c & 1) ? b.hi.x : b.lo.x, (c & 2) ? b.hi.y : b.lo.y, (c & 4) ? b.hi.z : b.lo.z};
       r = std::max(r, norm(corner - b.pivot));
+      spin = std::max(spin, norm(cross(b.angular_velocity, corner - b.pivot)));
     }
-    vmax = std::max(vmax, norm(b.velocity) + norm(b.angular_velocity) * r);
+    vmax = std::max(vmax, norm(b.velocity) + spin);
     for (size_t i = 1; i < b.keyframes.size(); ++i) {  // the fastest keyframe segment
       const auto &f0 = b.keyframes[i - 1], &f1 = b.keyframes[i];
       const double span = f1.time - f0.time;

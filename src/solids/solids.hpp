@@ -37,6 +37,7 @@ struct SolidKeyframe {
 struct SolidBox {
   Vec3 lo, hi;
   Vec3 velocity, angular_velocity, pivot;
+  double ramp = 0;  ///< s: velocity and angular_velocity reached smoothly over this time (0: at t = 0)
   std::vector<SolidKeyframe> keyframes;
   Vec3 axis{0, 1, 0};
 };
@@ -45,7 +46,17 @@ struct SolidSphere {
   Vec3 center;
   double radius = 0;
   Vec3 velocity;
+  double ramp = 0;  ///< as SolidBox::ramp
 };
+
+/// The fraction of its velocity a solid with ramp time T has at t: the
+/// smoothstep 3 x^2 - 2 x^3 of x = t / T (1 from T on, and for T = 0), so
+/// that its acceleration stays finite and starts from 0.
+double ramp_factor(double t, double T);
+/// The time integral of ramp_factor from 0 to t: a solid at constant
+/// velocity v has moved v ramp_distance(t, T) (T (x^3 - x^4 / 2) while
+/// ramping, t - T / 2 after).
+double ramp_distance(double t, double T);
 
 /// The scene's solids ([[solid.box]], [[solid.sphere]]).
 struct SolidParams {
@@ -148,7 +159,7 @@ class SolidGeometry {
   static double box_body_distance(const SolidBox& b, const Vec3& xb);
   /// Distance to box i where it is at time().
   double box_distance(size_t i, const Vec3& x) const;
-  static Vec3 centre(const SolidSphere& s, double t) { return s.center + t * s.velocity; }
+  static Vec3 centre(const SolidSphere& s, double t) { return s.center + ramp_distance(t, s.ramp) * s.velocity; }
   Vec3 size_;
   double dx_;
   std::vector<SolidBox> boxes_;

@@ -369,6 +369,48 @@ TEST(Solids, KeyframesOfDifferentAxesTurnTheShortestWay) {
   EXPECT_GT(g.solid_distance(c + Vec3{0, 0, 0.09}), 0);
 }
 
+TEST(Solids, RampStartsTheMotionSmoothly) {
+  // ramp = T: the velocity is the smoothstep s(x) = 3 x^2 - 2 x^3 of
+  // x = t / T times the full one (zero acceleration at 0 and T), and the
+  // solid has moved the integral of it: T (x^3 - x^4 / 2), then t - T / 2.
+  // A sphere at 1 m/s along x and a box turning at 2 rad/s, T = 0.2 s.
+  const Scene s = test::scene_from_text(test::box_scene_text(
+      "ramp", 16, "[1.0, 0.25, 1.0]", "effects = [\"moving_solids\"]",
+      "[[solid.sphere]]\ncenter = [0.2, 0.6, 0.5]\nradius = 0.1\nvelocity = [1.0, 0.0, 0.0]\nramp = 0.2\n"
+      "[[solid.box]]\nmin = [0.6, 0.45, 0.45]\nmax = [0.8, 0.55, 0.55]\nangular_velocity = [0.0, 2.0, 0.0]\n"
+      "pivot = [0.7, 0.5, 0.5]\nramp = 0.2\n"));
+  SolidGeometry g(s.solids, s.grid, s.has("moving_solids"));
+  const double T = 0.2;
+  const Vec3 pivot{0.7, 0.5, 0.5};
+  for (const double t : {0.0, 0.05, 0.1, 0.15, 0.2, 0.3}) {
+    g.set_time(t);
+    const double x = std::min(t / T, 1.0), s_x = x * x * (3 - 2 * x);
+    const double moved = t < T ? T * x * x * x * (1 - 0.5 * x) : t - 0.5 * T;
+    EXPECT_NEAR(solids::ramp_factor(t, T), s_x, 1e-15) << "t " << t;
+    EXPECT_NEAR(solids::ramp_distance(t, T), moved, 1e-15) << "t " << t;
+    // The sphere: its centre where the integral says, moving at s(x) m/s.
+    const Vec3 c{0.2 + moved, 0.6, 0.5};
+    EXPECT_NEAR(g.solid_distance(c), -0.1, 1e-14) << "t " << t;
+    EXPECT_NEAR(g.velocity(c + Vec3{0, 0.05, 0}).x, s_x, 1e-14) << "t " << t;
+    // The box: turned by 2 moved rad, its surface point at the probe's
+    // radius moving at 2 s(x) 0.05 m/s (omega x r, r along the turned x).
+    const double a = 2 * moved;
+    const Vec3 r{0.05 * std::cos(a), 0, -0.05 * std::sin(a)};
+    const Vec3 v = g.velocity(pivot + r);
+    EXPECT_NEAR(v.x, 2 * s_x * r.z, 1e-14) << "t " << t;
+    EXPECT_NEAR(v.z, -2 * s_x * r.x, 1e-14) << "t " << t;
+    // The box's long axis has turned by a: 0.09 m along it is inside.
+    EXPECT_LT(g.solid_distance(pivot + 1.8 * r), 0) << "t " << t;
+  }
+  // The velocity is the derivative of the placement (central differences, O(h^2)).
+  for (const double t : {0.03, 0.1, 0.17, 0.25}) {
+    const double h = 1e-6;
+    EXPECT_NEAR((solids::ramp_distance(t + h, T) - solids::ramp_distance(t - h, T)) / (2 * h),
+                solids::ramp_factor(t, T), 1e-8)
+        << "t " << t;
+  }
+}
+
 TEST(Solids, KeyframedBoxFollowsItsPath) {
   // A 0.2 m cube keyframed from rest to 0.2 m along x and 90 degrees about y
   // in 1 s: halfway it is 0.1 m on and turned 45 degrees, moving at 0.2 m/s

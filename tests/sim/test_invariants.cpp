@@ -99,6 +99,11 @@ TEST(MovingSolids, ThinFastPaddleLeaksNothing) {
   Decomposition dec(s.grid, Registry::standard().halo(s));
   Simulation sim(s, dec);
   SolidGeometry paddle(s.solids, s.grid, s.has("moving_solids"));
+  // Its fastest points are the tip's edges, 0.3 m out and dx off the axis
+  // (w and dx as the scene's text writes them: 6 decimals); the corners
+  // 0.3 m above and below the pivot move no faster.
+  auto written = [](double v) { return std::stod(std::to_string(v)); };
+  EXPECT_NEAR(paddle.max_speed(), written(w) * std::hypot(0.3, 0.5 - written(0.5 - dx)), 1e-12);
   auto side = [&](const Vec3& x, double t) {  // -1/+1 beside the blade, 0 elsewhere
     const Vec3 b = body_frame(x, pivot, omega, t);
     const bool blade = std::abs(b.x - 0.5) < 0.3 - 2 * dx && b.y < 0.55 && std::abs(b.z - 0.5) < 3 * dx;
@@ -130,6 +135,49 @@ TEST(MovingSolids, ThinFastPaddleLeaksNothing) {
   EXPECT_EQ(dec.sum(crossed), 0);
   EXPECT_GT(dec.sum(checked), 10000);  // many particles beside the blade, every substep
   EXPECT_LE(worst_move, 1 + 1e-12);    // cells per substep, to round-off of dt = dx / speed
+}
+
+TEST(MovingSolids, PaddleStartingFromRestThrowsNoJets) {
+  // The paper-size stirring box's geometry at 45^3: a pool 3 cells deep, a
+  // paddle whose tip faces (x = 0.2, 0.8) lie on grid planes, spun up from
+  // rest over 0.25 s (ramp). The liquid moves at about the paddle's speed
+  // where the paddle pushes it and a little faster round its edges: the
+  // fastest particle at 1.4-2.1x the blade's fastest point over the first
+  // 0.03 s (45^3 and 60^3). Three times that speed is the bound. Where a
+  // cell inside the blade was liquid for the pressure (the extension into
+  // solids) its faces to air, partly open where the tilting tip uncovers a
+  // sliver, carried q / (theta dx) into the particles beside them: 10-40x
+  // the blade's speed (0.35-0.75 m/s against 0.01-0.08 m/s), 18 m/s at the
+  // paper's 180^3 without the ramp.
+  const Scene s =
+      test::scene_from_text(test::box_scene_text("paddle", 45, "[1.0, 0.067, 1.0]", "effects = [\"moving_solids\"]", R"(
+[time]
+max_dt = 0.006
+[flip]
+flip_ratio = 0.95
+particles_per_cell = 2
+jitter = 0.1
+[[solid.box]]
+min = [0.2, 0.0, 0.475]
+max = [0.8, 0.6, 0.525]
+angular_velocity = [0.0, 6.283185307179586, 0.0]
+pivot = [0.5, 0.3, 0.5]
+ramp = 0.25
+)"));
+  Decomposition dec(s.grid, Registry::standard().halo(s));
+  Simulation sim(s, dec);
+  const double tip = 2 * M_PI * 0.3;  // m/s at full speed: the blade's corners 0.3 m from the axis
+  double worst = 0;
+  int checked = 0;
+  while (sim.time() < 0.03) {
+    sim.step(sim.stable_dt());
+    if (sim.time() < 0.005) continue;  // below 0.5 mm/s everything is round-off
+    const double blade = tip * solids::ramp_factor(sim.time(), 0.25);
+    worst = std::max(worst, sim.stats().max_speed / blade);
+    ++checked;
+  }
+  EXPECT_GE(checked, 4);
+  EXPECT_LT(worst, 3.0) << "fastest particle / fastest point of the blade";
 }
 
 TEST(StaticSolids, FilmOnAVerticalFaceFallsFreely) {
