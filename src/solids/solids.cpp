@@ -345,6 +345,27 @@ double SolidGeometry::max_speed() const {
   return vmax;
 }
 
+void SolidGeometry::bounds(Vec3& lo, Vec3& hi) const {
+  lo = Vec3{1e300, 1e300, 1e300};
+  hi = Vec3{-1e300, -1e300, -1e300};
+  auto grow = [&](const Vec3& x) {
+    for (int a = 0; a < 3; ++a) {
+      lo[a] = std::min(lo[a], x[a]);
+      hi[a] = std::max(hi[a], x[a]);
+    }
+  };
+  for (size_t i = 0; i < boxes_.size(); ++i) {
+    const SolidBox& b = boxes_[i];
+    for (int c = 0; c < 8; ++c)
+      grow(from_body(b, now_[i], {(c & 1) ? b.hi.x : b.lo.x, (c & 2) ? b.hi.y : b.lo.y, (c & 4) ? b.hi.z : b.lo.z}));
+  }
+  for (const auto& s : spheres_) {
+    const Vec3 c = centre(s, t_), r{s.radius, s.radius, s.radius};
+    grow(c - r);
+    grow(c + r);
+  }
+}
+
 double SolidGeometry::distance(const Vec3& x) const {
   double d = solid_distance(x);
   for (int a = 0; a < 3; ++a) d = std::min({d, x[a], size_[a] - x[a]});
@@ -437,7 +458,24 @@ FaceWeights compute_face_weights(const SolidGeometry& solids, const Decompositio
     }
   }
   grid::BasicField<double> dist(Stagger::Cell, nodes, nodes);  // indexed by node (the Stagger is unused)
-  for_each(nodes, [&](int i, int j, int k) { dist(i, j, k) = solids.solid_distance({i * dx, j * dx, k * dx}); });
+  // Only nodes near the solids' bounding box need the distance: a face with
+  // a corner in a solid (distance <= 0: inside the box's node range) has its
+  // other corners at most one node further along each axis; beyond that the
+  // distance is positive, and a face whose corners are all positive is open
+  // (fraction 0) whatever their values. The weights are those of the full pass, bit
+  // for bit; a pool 12 cells deep under a 180^3 box with a paddle in it
+  // evaluated the paddle's distance at every node of the box each substep.
+  Vec3 blo, bhi;
+  solids.bounds(blo, bhi);
+  Index3 nlo, nhi;
+  for (int a = 0; a < 3; ++a) {
+    nlo[a] = static_cast<int>(std::max(std::floor(blo[a] / dx), -1e9)) - 1;
+    nhi[a] = static_cast<int>(std::min(std::ceil(bhi[a] / dx), 1e9)) + 1;
+  }
+  for_each(nodes, [&](int i, int j, int k) {
+    const bool near = i >= nlo[0] && i <= nhi[0] && j >= nlo[1] && j <= nhi[1] && k >= nlo[2] && k <= nhi[2];
+    dist(i, j, k) = near ? solids.solid_distance({i * dx, j * dx, k * dx}) : dx;
+  });
   std::array<grid::BasicField<float>, 3> w;
   for (int a = 0; a < 3; ++a) {
     const Stagger s = face_stagger(a);

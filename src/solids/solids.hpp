@@ -126,6 +126,8 @@ class SolidGeometry {
   Vec3 velocity(const Vec3& x) const;
   /// Largest speed of any point of any solid (for the time step).
   double max_speed() const;
+  /// A box holding every solid where it is at time() (lo > hi without solids).
+  void bounds(Vec3& lo, Vec3& hi) const;
 
  private:
   /// Gradients of distance and solid_distance.

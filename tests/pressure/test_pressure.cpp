@@ -369,6 +369,46 @@ TEST(Solids, KeyframesOfDifferentAxesTurnTheShortestWay) {
   EXPECT_GT(g.solid_distance(c + Vec3{0, 0, 0.09}), 0);
 }
 
+TEST(Solids, FaceWeightsNearTheSolidsOnlyAreThoseOfTheFullPass) {
+  // compute_face_weights evaluates the solids' distance only at the nodes
+  // of their bounding box and one node beyond. Against every face's fraction
+  // from the distance at all four corners: equal bit for bit, for a turning
+  // paddle (at four angles, a tip face on a grid plane at t = 0) and a
+  // sphere, on every rank's ghosted faces. Leaving out the outermost nodes of
+  // the box's own node range fails it (1304 faces differ).
+  const Scene s = test::scene_from_text(
+      test::box_scene_text("weights", 24, "[1.0, 0.25, 1.0]", "effects = [\"moving_solids\"]",
+                           "[[solid.box]]\nmin = [0.2, 0.0, 0.475]\nmax = [0.8, 0.6, 0.525]\n"
+                           "angular_velocity = [0.0, 6.283185307179586, 0.0]\npivot = [0.5, 0.3, 0.5]\n"
+                           "[[solid.sphere]]\ncenter = [0.8, 0.7, 0.3]\nradius = 0.13\n"));
+  Decomposition dec(s.grid, 2);
+  SolidGeometry g(s.solids, s.grid, s.has("moving_solids"));
+  const double dx = s.grid.dx;
+  long long differ = 0, partial = 0;
+  for (const double t : {0.0, 0.01, 0.13, 0.3}) {
+    g.set_time(t);
+    const FaceWeights w = compute_face_weights(g, dec);
+    for (int a = 0; a < 3; ++a) {
+      const int b = (a + 1) % 3, c = (a + 2) % 3;
+      for_each(dec.ghosted(face_stagger(a)), [&](int i, int j, int k) {
+        const Index3 f{i, j, k};
+        if (f[a] == 0 || f[a] == s.grid.cells[a]) return;  // the container walls
+        auto d = [&](int db, int dc) {
+          Index3 n = f;
+          n[b] += db;
+          n[c] += dc;
+          return g.solid_distance({n[0] * dx, n[1] * dx, n[2] * dx});
+        };
+        const double open = std::clamp(1.0 - fraction_inside(d(0, 0), d(1, 0), d(1, 1), d(0, 1)), 0.0, 1.0);
+        differ += w(a, i, j, k) != static_cast<float>(open);
+        partial += open > 0 && open < 1;
+      });
+    }
+  }
+  EXPECT_EQ(dec.sum(differ), 0);
+  EXPECT_GT(dec.sum(partial), 1000);  // the cut faces are there to compare
+}
+
 TEST(Solids, RampStartsTheMotionSmoothly) {
   // ramp = T: the velocity is the smoothstep s(x) = 3 x^2 - 2 x^3 of
   // x = t / T times the full one (zero acceleration at 0 and T), and the
