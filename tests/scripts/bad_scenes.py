@@ -51,6 +51,12 @@ case("moving_effect_nothing_moves", base, ['effects=["moving_solids"]'], ["key '
 case("keyframes_out_of_order", base, ['effects=["moving_solids"]',
      'solid.box=[{min=[0.5,0.0,0.4],max=[0.6,0.3,0.6],keyframes=[{time=1.0},{time=0.5,angle=10.0}]}]'],
      ["key 'solid.box[0].keyframes[1].time'", "later than the keyframe before"])
+case("ramp_with_keyframes", base, ['effects=["moving_solids"]',
+     'solid.box=[{min=[0.5,0.0,0.4],max=[0.6,0.3,0.6],ramp=0.2,keyframes=[{time=0.0},{time=0.5,angle=10.0}]}]'],
+     ["key 'solid.box[0].ramp'", "0 with keyframes"])
+case("negative_ramp", base, ['effects=["moving_solids"]',
+     'solid.sphere=[{center=[0.5,0.5,0.5],radius=0.1,velocity=[1.0,0.0,0.0],ramp=-1.0}]'],
+     ["key 'solid.sphere[0].ramp'"])
 case("unknown_profile", base, ["profile=huge"], ["key 'profile'", "[profiles.huge]"])
 case("volume_shift_range", base, ["volume.max_shift=0"], ["key 'volume.max_shift'", "(0, 1]"])
 case("volume_every_type", base, ["volume.every=1.5"], ["key 'volume.every'", "an integer"])

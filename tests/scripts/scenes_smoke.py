@@ -25,6 +25,17 @@ def time_of(path):
         return float(h.attrs["time"])
 
 
+def ramp_distance(t, ramp):
+    """How far (in seconds at full speed) a solid with `ramp` has moved by t:
+    the integral of the smoothstep start (src/solids/solids.hpp)."""
+    if ramp <= 0:
+        return t
+    if t >= ramp:
+        return t - 0.5 * ramp
+    x = t / ramp
+    return ramp * x**3 * (1 - 0.5 * x)
+
+
 def body_frame(x, pivot, w, t):
     """Positions at time t in the frame of a solid turning at w about pivot."""
     wn = np.linalg.norm(w)
@@ -87,10 +98,12 @@ for scene in sorted(glob.glob(os.path.join(args.scenes, "*.toml"))):
                 v = np.array(b.get("velocity", [0.0, 0.0, 0.0]))
                 w = np.array(b.get("angular_velocity", [0.0, 0.0, 0.0]))
                 piv = np.array(b.get("pivot", list(0.5 * (lo + hi))))
-                xb = body_frame(x - v * t, piv, w, t)
+                moved = ramp_distance(t, b.get("ramp", 0.0))
+                xb = body_frame(x - v * moved, piv, w, moved)
             inside |= np.all((xb > lo) & (xb < hi), axis=1)
         for s in sc.get("solid", {}).get("sphere", []):
-            cen = np.array(s["center"]) + (np.array(s.get("velocity", [0.0, 0.0, 0.0])) * t if moving else 0.0)
+            moved = ramp_distance(t, s.get("ramp", 0.0))
+            cen = np.array(s["center"]) + (np.array(s.get("velocity", [0.0, 0.0, 0.0])) * moved if moving else 0.0)
             inside |= np.linalg.norm(x - cen, axis=1) < s["radius"]
         c.check(not inside.any(), f"{name} {f}: no particle inside a solid ({int(inside.sum())})")
 c.finish()
