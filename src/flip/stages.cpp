@@ -40,7 +40,18 @@ void LiquidStage::extend_into_solids(FluidState& s) {
   // sees the solid through the face weights only.
   const double dx = s.constants.grid.dx;
   std::vector<core::Index3> become;
-  for_each(s.dec.owned(Stagger::Cell), [&](int i, int j, int k) {
+  // Only cells whose centre lies in the solids' bounding box can have it in
+  // a solid: the rest of the box (most of it: the paper's stirring box is a
+  // pool 12 cells deep under 180^3 cells) is not visited.
+  Vec3 blo, bhi;
+  s.solids.bounds(blo, bhi);
+  Box3i cells = s.dec.owned(Stagger::Cell);
+  for (int a = 0; a < 3; ++a) {
+    cells.lo[a] = std::max(cells.lo[a], static_cast<int>(std::max(std::floor(blo[a] / dx - 0.5), -1e9)));
+    cells.hi[a] = std::min(cells.hi[a], static_cast<int>(std::min(std::ceil(bhi[a] / dx - 0.5), 1e9)) + 1);
+    if (cells.hi[a] <= cells.lo[a]) cells.hi[a] = cells.lo[a];  // nothing here (fill_halo below is collective)
+  }
+  for_each(cells, [&](int i, int j, int k) {
     if (s.phi(i, j, k) < 0) return;
     // Cheap tests first (this visits every air cell): a face the solid cuts
     // and a liquid cell across an open face; the distance only then.
