@@ -37,33 +37,58 @@ void ProjectionStage::run(stage::FluidState& s) {
   // the particles it sweeps (MovingSolidsStage::max_dt, no tunnelling).
   const double nan = std::numeric_limits<double>::quiet_NaN();
   const MacField* u_solid = solid_velocity(s);
+  const double dx = s.constants.grid.dx;
+  // The liquid cells as bytes (one pass), then per face its two cells by
+  // index, and the weights only where the answer depends on them: this pass
+  // visits every ghosted face of the box, most of it air (the paper's
+  // stirring box: a pool 12 cells deep under 180^3).
+  const core::Box3i& cb = s.phi.ghosted();
+  std::vector<unsigned char> liquid(s.phi.size());
+  for (size_t n = 0; n < liquid.size(); ++n) liquid[n] = s.phi.data()[n] < 0;
   for (int a = 0; a < 3; ++a) {
     Field& ua = s.u[a];
-    for_each(ua.ghosted(), [&](int i, int j, int k) {
-      if (s.weights(a, i, j, k) <= 0 && u_solid && (*u_solid)[a](i, j, k) != 0) return;
-      core::Index3 lo{i, j, k};
-      lo[a] -= 1;
-      const bool l = s.phi.ghosted().contains(lo[0], lo[1], lo[2]) && s.phi(lo[0], lo[1], lo[2]) < 0;
-      const bool h = s.phi.ghosted().contains(i, j, k) && s.phi(i, j, k) < 0;
-      if (!l && !h) {
-        ua(i, j, k) = nan;
-        return;
+    const core::Box3i& fb = ua.ghosted();
+    const long long step = s.phi.stride(a);
+    for (int k = fb.lo[2]; k < fb.hi[2]; ++k)
+      for (int j = fb.lo[1]; j < fb.hi[1]; ++j) {
+        // The row's cells on either side exist when j, k (and j - 1 or
+        // k - 1 along a) lie in the cells' box; along x, per face.
+        const bool row_h = j >= cb.lo[1] && j < cb.hi[1] && k >= cb.lo[2] && k < cb.hi[2];
+        const bool row_l = a == 0 ? row_h
+                                  : (a == 1 ? j - 1 >= cb.lo[1] && j - 1 < cb.hi[1] && k >= cb.lo[2] && k < cb.hi[2]
+                                            : j >= cb.lo[1] && j < cb.hi[1] && k - 1 >= cb.lo[2] && k - 1 < cb.hi[2]);
+        double* u = &ua(fb.lo[0], j, k);
+        for (int i = fb.lo[0]; i < fb.hi[0]; ++i, ++u) {
+          const bool in_h = row_h && i >= cb.lo[0] && i < cb.hi[0];
+          const bool in_l = row_l && (a == 0 ? i - 1 >= cb.lo[0] && i - 1 < cb.hi[0] : i >= cb.lo[0] && i < cb.hi[0]);
+          const long long nh = (in_h || in_l) ? s.phi.at(i, j, k) : 0;
+          const bool h = in_h && liquid[static_cast<size_t>(nh)];
+          const bool l = in_l && liquid[static_cast<size_t>(nh - step)];
+          if (!l && !h) {
+            // A moving solid's closed faces keep its velocity (u_solid is
+            // non-zero only on faces its closed part covers).
+            if (u_solid && (*u_solid)[a](i, j, k) != 0 && s.weights(a, i, j, k) <= 0) continue;
+            *u = nan;
+            continue;
+          }
+          if (l == h) continue;
+          // A cell whose centre is inside a solid is liquid for the pressure
+          // alone (LiquidStage::extend_into_solids) and holds no particle.
+          // Its partly open face to air has no liquid on it (the open part
+          // lies outside the solid, in air); the solve's value there is the
+          // cell's pressure over a quarter cell (theta against air),
+          // q / (theta dx), whatever the face's open fraction: beside a
+          // moving solid 2-6 m/s where the solid moved at 0.01-1.9 m/s (the
+          // stirring box), and the particles beside it sampled that. It is
+          // extrapolated from the liquid like any air face; the solve's
+          // fluxes are unchanged.
+          const float w = s.weights(a, i, j, k);
+          if (w <= 0 || w >= 1) continue;
+          core::Index3 c{i, j, k};
+          if (l) c[a] -= 1;
+          if (s.solids.solid_distance({(c[0] + 0.5) * dx, (c[1] + 0.5) * dx, (c[2] + 0.5) * dx}) < 0) *u = nan;
+        }
       }
-      // A cell whose centre is inside a solid is liquid for the pressure
-      // alone (LiquidStage::extend_into_solids) and holds no particle. Its
-      // partly open face to air has no liquid on it (the open part lies
-      // outside the solid, in air); the solve's value there is the cell's
-      // pressure over a quarter cell (theta against air), q / (theta dx),
-      // whatever the face's open fraction: beside a moving solid 2-6 m/s
-      // where the solid moved at 0.01-1.9 m/s (the stirring box), and the
-      // particles beside it sampled that. It is extrapolated from the
-      // liquid like any air face; the solve's fluxes are unchanged.
-      const float w = s.weights(a, i, j, k);
-      if (l == h || w <= 0 || w >= 1) return;
-      const core::Index3 c = l ? lo : core::Index3{i, j, k};
-      const double dx = s.constants.grid.dx;
-      if (s.solids.solid_distance({(c[0] + 0.5) * dx, (c[1] + 0.5) * dx, (c[2] + 0.5) * dx}) < 0) ua(i, j, k) = nan;
-    });
   }
   transfer::extrapolate(s.u, layers_, s.dec);
 }
