@@ -274,9 +274,20 @@ void MovingSolidsStage::run(FluidState& s) {
   s.weights = solids::compute_face_weights(s.solids, s.dec);
   const double dx = s.constants.grid.dx;
   const Index3& n = s.constants.grid.cells;
+  // Faces away from the solids are open (weight 1) and keep 0: only those
+  // within the solids' bounding box, grown by two faces, are visited.
+  Vec3 blo, bhi;
+  s.solids.bounds(blo, bhi);
   for (int a = 0; a < 3; ++a) {
     Field& us = s.u_solid[a];
-    for_each(us.ghosted(), [&](int i, int j, int k) {
+    us.fill(0.0);
+    Box3i faces = us.ghosted();
+    for (int d = 0; d < 3; ++d) {
+      faces.lo[d] = std::max(faces.lo[d], static_cast<int>(std::max(std::floor(blo[d] / dx), -1e9)) - 2);
+      faces.hi[d] = std::min(faces.hi[d], static_cast<int>(std::min(std::ceil(bhi[d] / dx), 1e9)) + 2);
+      faces.hi[d] = std::max(faces.hi[d], faces.lo[d]);
+    }
+    for_each(faces, [&](int i, int j, int k) {
       const Index3 idx{i, j, k};
       // Only the closed part of a face carries the solid's velocity (the
       // projection weighs it by 1 - w): open faces and the walls keep 0.

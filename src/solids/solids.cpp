@@ -457,37 +457,46 @@ FaceWeights compute_face_weights(const SolidGeometry& solids, const Decompositio
       nodes.hi[d] = std::max(nodes.hi[d], g.hi[d] + 1);
     }
   }
-  grid::BasicField<double> dist(Stagger::Cell, nodes, nodes);  // indexed by node (the Stagger is unused)
   // Only nodes near the solids' bounding box need the distance: a face with
   // a corner in a solid (distance <= 0: inside the box's node range) has its
-  // other corners at most one node further along each axis; beyond that the
-  // distance is positive, and a face whose corners are all positive is open
-  // (fraction 0) whatever their values. The weights are those of the full pass, bit
-  // for bit; a pool 12 cells deep under a 180^3 box with a paddle in it
-  // evaluated the paddle's distance at every node of the box each substep.
+  // other corners at most one node further along each axis. Every other face
+  // has no corner in a solid, so it is open (fraction 0) and keeps the
+  // weight 1 it is made with; only the faces whose four corners lie in that
+  // range are computed. The weights are those of the full pass, bit for bit
+  // (test FaceWeightsNearTheSolidsOnlyAreThoseOfTheFullPass); a pool 12
+  // cells deep under a 180^3 box with a paddle in it evaluated the paddle's
+  // distance at every node of the box each substep.
   Vec3 blo, bhi;
   solids.bounds(blo, bhi);
-  Index3 nlo, nhi;
+  Box3i near = nodes;
   for (int a = 0; a < 3; ++a) {
-    nlo[a] = static_cast<int>(std::max(std::floor(blo[a] / dx), -1e9)) - 1;
-    nhi[a] = static_cast<int>(std::min(std::ceil(bhi[a] / dx), 1e9)) + 1;
+    near.lo[a] = std::max(near.lo[a], static_cast<int>(std::max(std::floor(blo[a] / dx), -1e9)) - 1);
+    near.hi[a] = std::min(near.hi[a], static_cast<int>(std::min(std::ceil(bhi[a] / dx), 1e9)) + 2);
+    near.hi[a] = std::max(near.hi[a], near.lo[a]);
   }
-  for_each(nodes, [&](int i, int j, int k) {
-    const bool near = i >= nlo[0] && i <= nhi[0] && j >= nlo[1] && j <= nhi[1] && k >= nlo[2] && k <= nhi[2];
-    dist(i, j, k) = near ? solids.solid_distance({i * dx, j * dx, k * dx}) : dx;
-  });
+  grid::BasicField<double> dist(Stagger::Cell, near, near);  // indexed by node (the Stagger is unused)
+  for_each(near, [&](int i, int j, int k) { dist(i, j, k) = solids.solid_distance({i * dx, j * dx, k * dx}); });
   std::array<grid::BasicField<float>, 3> w;
   for (int a = 0; a < 3; ++a) {
     const Stagger s = face_stagger(a);
     w[a] = dec.make_field<float>(s, 1.0f);
+    const Box3i& fb = w[a].ghosted();
+    for (const int wall : {0, n[a]}) {  // the container walls: closed
+      Box3i plane = fb;
+      plane.lo[a] = std::max(fb.lo[a], wall);
+      plane.hi[a] = std::min(fb.hi[a], wall + 1);
+      for_each(plane, [&](int i, int j, int k) { w[a](i, j, k) = 0.0f; });
+    }
     const int b = (a + 1) % 3, c = (a + 2) % 3;
+    Box3i faces = fb;  // faces with all four corners in `near`
+    for (int d = 0; d < 3; ++d) {
+      faces.lo[d] = std::max(faces.lo[d], near.lo[d]);
+      faces.hi[d] = std::min(faces.hi[d], d == a ? near.hi[d] : near.hi[d] - 1);
+    }
+    faces.lo[a] = std::max(faces.lo[a], 1);  // not the walls
+    faces.hi[a] = std::min(faces.hi[a], n[a]);
     const long long db = dist.stride(b), dc = dist.stride(c);
-    for_each(w[a].ghosted(), [&](int i, int j, int k) {
-      const Index3 idx{i, j, k};
-      if (idx[a] == 0 || idx[a] == n[a]) {  // container walls
-        w[a](i, j, k) = 0.0f;
-        return;
-      }
+    for_each(faces, [&](int i, int j, int k) {
       // Corners of the face, counter-clockwise in the (b, c) plane.
       const double* d = dist.data() + dist.at(i, j, k);
       const double solid = fraction_inside(d[0], d[db], d[db + dc], d[dc]);

@@ -374,8 +374,8 @@ TEST(Solids, FaceWeightsNearTheSolidsOnlyAreThoseOfTheFullPass) {
   // of their bounding box and one node beyond. Against every face's fraction
   // from the distance at all four corners: equal bit for bit, for a turning
   // paddle (at four angles, a tip face on a grid plane at t = 0) and a
-  // sphere, on every rank's ghosted faces. Leaving out the outermost nodes of
-  // the box's own node range fails it (1304 faces differ).
+  // sphere, on every rank's ghosted faces. Leaving out the two lowest nodes of
+  // that range on each axis fails it (556 faces differ).
   const Scene s = test::scene_from_text(
       test::box_scene_text("weights", 24, "[1.0, 0.25, 1.0]", "effects = [\"moving_solids\"]",
                            "[[solid.box]]\nmin = [0.2, 0.0, 0.475]\nmax = [0.8, 0.6, 0.525]\n"
