@@ -43,15 +43,7 @@ void LiquidStage::extend_into_solids(FluidState& s) {
   // Only cells whose centre lies in the solids' bounding box can have it in
   // a solid: the rest of the box (most of it: the paper's stirring box is a
   // pool 12 cells deep under 180^3 cells) is not visited.
-  Vec3 blo, bhi;
-  s.solids.bounds(blo, bhi);
-  Box3i cells = s.dec.owned(Stagger::Cell);
-  for (int a = 0; a < 3; ++a) {
-    cells.lo[a] = std::max(cells.lo[a], static_cast<int>(std::max(std::floor(blo[a] / dx - 0.5), -1e9)));
-    cells.hi[a] = std::min(cells.hi[a], static_cast<int>(std::min(std::ceil(bhi[a] / dx - 0.5), 1e9)) + 1);
-    if (cells.hi[a] <= cells.lo[a]) cells.hi[a] = cells.lo[a];  // nothing here (fill_halo below is collective)
-  }
-  for_each(cells, [&](int i, int j, int k) {
+  for_each(s.solids.node_range(dx, 0, s.dec.owned(Stagger::Cell)), [&](int i, int j, int k) {
     if (s.phi(i, j, k) < 0) return;
     // Cheap tests first (this visits every air cell): a face the solid cuts
     // and a liquid cell across an open face; the distance only then.
@@ -275,19 +267,11 @@ void MovingSolidsStage::run(FluidState& s) {
   const double dx = s.constants.grid.dx;
   const Index3& n = s.constants.grid.cells;
   // Faces away from the solids are open (weight 1) and keep 0: only those
-  // within the solids' bounding box, grown by two faces, are visited.
-  Vec3 blo, bhi;
-  s.solids.bounds(blo, bhi);
+  // near the solids (the faces whose corners node_range holds) are visited.
   for (int a = 0; a < 3; ++a) {
     Field& us = s.u_solid[a];
     us.fill(0.0);
-    Box3i faces = us.ghosted();
-    for (int d = 0; d < 3; ++d) {
-      faces.lo[d] = std::max(faces.lo[d], static_cast<int>(std::max(std::floor(blo[d] / dx), -1e9)) - 2);
-      faces.hi[d] = std::min(faces.hi[d], static_cast<int>(std::min(std::ceil(bhi[d] / dx), 1e9)) + 2);
-      faces.hi[d] = std::max(faces.hi[d], faces.lo[d]);
-    }
-    for_each(faces, [&](int i, int j, int k) {
+    for_each(s.solids.node_range(dx, 1, us.ghosted()), [&](int i, int j, int k) {
       const Index3 idx{i, j, k};
       // Only the closed part of a face carries the solid's velocity (the
       // projection weighs it by 1 - w): open faces and the walls keep 0.

@@ -273,22 +273,15 @@ std::vector<unsigned char> SheetStage::interior_cells(const Neighbours& nb, Box3
     // A centre inside a solid lies in the solids' bounding box: the distance
     // only there (the paper's stirring box evaluated it at every empty cell
     // of the box, 3 million per rank per substep).
-    Vec3 blo, bhi;
-    solids_->bounds(blo, bhi);
-    long long clo[3], chi[3];
-    for (int a = 0; a < 3; ++a) {
-      clo[a] = static_cast<long long>(std::max(std::floor(blo[a] / dx_ - 0.5), -1e9));
-      chi[a] = static_cast<long long>(std::min(std::ceil(bhi[a] / dx_ - 0.5), 1e9));
-    }
+    const Box3i near = solids_->node_range(dx_, 0, box);
     for (long long k = 0; k < ext[2]; ++k)
       for (long long j = 0; j < ext[1]; ++j)
         for (long long i = 0; i < ext[0]; ++i) {
           unsigned char& full = interior[i + ext[0] * (j + ext[1] * k)];
           const long long g[3] = {box.lo[0] + i, box.lo[1] + j, box.lo[2] + k};
           for (int a = 0; a < 3; ++a) full = full || g[a] < 0 || g[a] >= n[a];
-          const bool near =
-              g[0] >= clo[0] && g[0] <= chi[0] && g[1] >= clo[1] && g[1] <= chi[1] && g[2] >= clo[2] && g[2] <= chi[2];
-          if (!full && near && solids_->has_solids())
+          if (!full && near.contains(static_cast<int>(g[0]), static_cast<int>(g[1]), static_cast<int>(g[2])) &&
+              solids_->has_solids())
             full = solids_->solid_distance({(g[0] + 0.5) * dx_, (g[1] + 0.5) * dx_, (g[2] + 0.5) * dx_}) < 0;
         }
   }

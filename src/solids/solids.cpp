@@ -366,6 +366,18 @@ void SolidGeometry::bounds(Vec3& lo, Vec3& hi) const {
   }
 }
 
+Box3i SolidGeometry::node_range(double dx, int grow, const Box3i& clip) const {
+  Vec3 lo, hi;
+  bounds(lo, hi);
+  Box3i r = clip;
+  for (int a = 0; a < 3; ++a) {
+    r.lo[a] = std::max(r.lo[a], static_cast<int>(std::max(std::floor(lo[a] / dx), -1e9)) - grow);
+    r.hi[a] = std::min(r.hi[a], static_cast<int>(std::min(std::ceil(hi[a] / dx), 1e9)) + grow + 1);
+    r.hi[a] = std::max(r.hi[a], r.lo[a]);
+  }
+  return r;
+}
+
 double SolidGeometry::distance(const Vec3& x) const {
   double d = solid_distance(x);
   for (int a = 0; a < 3; ++a) d = std::min({d, x[a], size_[a] - x[a]});
@@ -466,14 +478,7 @@ FaceWeights compute_face_weights(const SolidGeometry& solids, const Decompositio
   // (test FaceWeightsNearTheSolidsOnlyAreThoseOfTheFullPass); a pool 12
   // cells deep under a 180^3 box with a paddle in it evaluated the paddle's
   // distance at every node of the box each substep.
-  Vec3 blo, bhi;
-  solids.bounds(blo, bhi);
-  Box3i near = nodes;
-  for (int a = 0; a < 3; ++a) {
-    near.lo[a] = std::max(near.lo[a], static_cast<int>(std::max(std::floor(blo[a] / dx), -1e9)) - 1);
-    near.hi[a] = std::min(near.hi[a], static_cast<int>(std::min(std::ceil(bhi[a] / dx), 1e9)) + 2);
-    near.hi[a] = std::max(near.hi[a], near.lo[a]);
-  }
+  const Box3i near = solids.node_range(dx, 1, nodes);
   grid::BasicField<double> dist(Stagger::Cell, near, near);  // indexed by node (the Stagger is unused)
   for_each(near, [&](int i, int j, int k) { dist(i, j, k) = solids.solid_distance({i * dx, j * dx, k * dx}); });
   std::array<grid::BasicField<float>, 3> w;

@@ -128,6 +128,12 @@ class SolidGeometry {
   double max_speed() const;
   /// A box holding every solid where it is at time() (lo > hi without solids).
   void bounds(Vec3& lo, Vec3& hi) const;
+  /// The grid nodes (index i at i dx) spanning bounds(), grown by `grow`
+  /// nodes on each side and cut to `clip` (empty where they do not meet).
+  /// Every cell whose centre lies in a solid is in it with grow 0, every
+  /// node and face corner of a face that a solid cuts with grow 1. The
+  /// passes that only matter near the solids visit this box, not the rank's.
+  Box3i node_range(double dx, int grow, const Box3i& clip) const;
 
  private:
   /// Gradients of distance and solid_distance.
