@@ -28,18 +28,19 @@ Decomposition::Decomposition(const GridGeometry& geometry, int halo, Scope scope
   const MPI_Comm comm = native_->comm = scope == Scope::World ? PETSC_COMM_WORLD : PETSC_COMM_SELF;
   MPI_Comm_rank(comm, &rank_);
   MPI_Comm_size(comm, &size_);
-  auto& dms = native_->dm;
   const Index3& n = geometry.cells;
   if (halo < 1) throw std::invalid_argument("halo width must be at least 1");
   check_indices(geometry);
 
-  DM cell = nullptr;
+  std::array<std::vector<int>, 3> cells;
   {
     // PETSc refuses a split whose pieces are thinner than the stencil, but
     // only on the ranks with such a piece, which then leave the others
     // waiting in DMSetUp. So its split is taken from a probe of width 1
     // (which fails, if at all, on every rank alike: more ranks than cells),
-    // checked here against the halo on every rank, and then built.
+    // checked here against the halo on every rank. The decomposition keeps
+    // no DMDA: its boxes follow from the split, and its halos are exchanged
+    // by messages to the neighbours (exchange_layers).
     DM probe = nullptr;
     GF_PETSC(PetscPushErrorHandler(PetscReturnErrorHandler, nullptr));
     PetscErrorCode ierr =
@@ -77,30 +78,18 @@ Decomposition::Decomposition(const GridGeometry& geometry, int halo, Scope scope
         }
     }
     GF_PETSC(DMDestroy(&probe));
-    GF_PETSC(DMDACreate3d(comm, DM_BOUNDARY_NONE, DM_BOUNDARY_NONE, DM_BOUNDARY_NONE, DMDA_STENCIL_BOX, n[0], n[1],
-                          n[2], pm, pn, pp, 1, halo, ranges[0].data(), ranges[1].data(), ranges[2].data(), &cell));
-    GF_PETSC(DMSetUp(cell));
+    for (int a = 0; a < 3; ++a) cells[a].assign(ranges[a].begin(), ranges[a].end());
   }
-  dms[0] = cell;
-  build_from_cell_dm();
+  build(cells);
 }
 
 Decomposition::Decomposition(Coarse, const Decomposition& parent, const GridGeometry& geometry, int halo,
                              const std::array<std::vector<int>, 3>& ranges)
     : native_(std::make_unique<Native>()), halo_(halo), geometry_(geometry) {
-  const MPI_Comm comm = native_->comm = parent.native_->comm;
-  MPI_Comm_rank(comm, &rank_);
-  MPI_Comm_size(comm, &size_);
-  const Index3& n = geometry.cells;
-  std::array<std::vector<PetscInt>, 3> r;
-  for (int a = 0; a < 3; ++a) r[a].assign(ranges[a].begin(), ranges[a].end());
-  DM cell = nullptr;
-  GF_PETSC(DMDACreate3d(comm, DM_BOUNDARY_NONE, DM_BOUNDARY_NONE, DM_BOUNDARY_NONE, DMDA_STENCIL_BOX, n[0], n[1], n[2],
-                        static_cast<PetscInt>(r[0].size()), static_cast<PetscInt>(r[1].size()),
-                        static_cast<PetscInt>(r[2].size()), 1, halo, r[0].data(), r[1].data(), r[2].data(), &cell));
-  GF_PETSC(DMSetUp(cell));
-  native_->dm[0] = cell;
-  build_from_cell_dm();
+  native_->comm = parent.native_->comm;
+  MPI_Comm_rank(native_->comm, &rank_);
+  MPI_Comm_size(native_->comm, &size_);
+  build(ranges);
 }
 
 std::unique_ptr<Decomposition> Decomposition::coarsened(int halo) const {
@@ -118,57 +107,34 @@ std::unique_ptr<Decomposition> Decomposition::coarsened(int halo) const {
   return std::unique_ptr<Decomposition>(new Decomposition(Coarse{}, *this, g, halo, ranges));
 }
 
-void Decomposition::build_from_cell_dm() {
-  auto& dms = native_->dm;
-  DM cell = dms[0];
+void Decomposition::build(const std::array<std::vector<int>, 3>& ranges) {
   const Index3& n = geometry_.cells;
-  const int halo = halo_;
-  const MPI_Comm comm = native_->comm;
-  PetscInt m, nn, p;
-  GF_PETSC(DMDAGetInfo(cell, nullptr, nullptr, nullptr, nullptr, &m, &nn, &p, nullptr, nullptr, nullptr, nullptr,
-                       nullptr, nullptr));
-  procs_ = {static_cast<int>(m), static_cast<int>(nn), static_cast<int>(p)};
-  const PetscInt* ranges[3];
-  GF_PETSC(DMDAGetOwnershipRanges(cell, &ranges[0], &ranges[1], &ranges[2]));
-  std::array<std::vector<PetscInt>, 3> lr;
   for (int a = 0; a < 3; ++a) {
+    procs_[a] = static_cast<int>(ranges[a].size());
     cell_starts_[a].assign(procs_[a] + 1, 0);
-    lr[a].assign(ranges[a], ranges[a] + procs_[a]);
-    for (int r = 0; r < procs_[a]; ++r) {
-      // (The probe above refused pieces thinner than the halo.)
-      cell_starts_[a][r + 1] = cell_starts_[a][r] + static_cast<int>(lr[a][r]);
-    }
+    for (int r = 0; r < procs_[a]; ++r) cell_starts_[a][r + 1] = cell_starts_[a][r] + ranges[a][r];
+    if (cell_starts_[a].back() != n[a]) throw std::logic_error("decomposition: ownership ranges do not cover the grid");
   }
-  // On one rank there is no halo to exchange (the ghosted box is the owned
-  // box), and a DMDA's index maps and scatters cost about 15 bytes per grid
-  // point each: keep only the cell DM there and compute the boxes directly.
-  for (int a = 0; a < 3; ++a) {
-    if (size_ == 1) continue;
-    std::array<std::vector<PetscInt>, 3> fr = lr;
-    fr[a].back() += 1;  // the last rank along a owns the closing face
-    PetscInt M[3] = {n[0], n[1], n[2]};
-    M[a] += 1;
-    DM face = nullptr;
-    GF_PETSC(DMDACreate3d(comm, DM_BOUNDARY_NONE, DM_BOUNDARY_NONE, DM_BOUNDARY_NONE, DMDA_STENCIL_BOX, M[0], M[1],
-                          M[2], m, nn, p, 1, halo, fr[0].data(), fr[1].data(), fr[2].data(), &face));
-    GF_PETSC(DMSetUp(face));
-    dms[a + 1] = face;
-  }
-  for (int s = 0; s < 4; ++s) {
-    if (!dms[s]) {  // one rank: owned = ghosted = the whole face grid
-      Index3 hi = n;
-      hi[s - 1] += 1;
-      owned_[s] = ghosted_[s] = Box3i{{0, 0, 0}, hi};
-      continue;
-    }
-    PetscInt xs, ys, zs, xm, ym, zm;
-    GF_PETSC(DMDAGetCorners(dms[s], &xs, &ys, &zs, &xm, &ym, &zm));
-    owned_[s] = Box3i{{int(xs), int(ys), int(zs)}, {int(xs + xm), int(ys + ym), int(zs + zm)}};
-    GF_PETSC(DMDAGetGhostCorners(dms[s], &xs, &ys, &zs, &xm, &ym, &zm));
-    ghosted_[s] = Box3i{{int(xs), int(ys), int(zs)}, {int(xs + xm), int(ys + ym), int(zs + zm)}};
-  }
-  // DMDA numbers ranks with x fastest.
+  if (procs_[0] * procs_[1] * procs_[2] != size_)
+    throw std::logic_error("decomposition: the process grid does not match the ranks");
+  // Ranks are numbered with x fastest, as a DMDA numbers them (the pressure
+  // solver's PCMG mode builds one with these ranges).
   my_coord_ = {rank_ % procs_[0], (rank_ / procs_[0]) % procs_[1], rank_ / (procs_[0] * procs_[1])};
+  // Cells: this rank's slab per axis. Faces of axis a: those on the low side
+  // of the owned cells, the last rank along a also owning the closing face.
+  // Ghosts: `halo` layers around, clipped to the domain (no periodicity).
+  for (int s = 0; s < 4; ++s) {
+    Box3i own, ghost;
+    for (int a = 0; a < 3; ++a) {
+      const int points = n[a] + (s == a + 1 ? 1 : 0);
+      own.lo[a] = cell_starts_[a][my_coord_[a]];
+      own.hi[a] = cell_starts_[a][my_coord_[a] + 1] + (s == a + 1 && my_coord_[a] == procs_[a] - 1 ? 1 : 0);
+      ghost.lo[a] = std::max(0, own.lo[a] - halo_);
+      ghost.hi[a] = std::min(points, own.hi[a] + halo_);
+    }
+    owned_[s] = own;
+    ghosted_[s] = ghost;
+  }
   for (int dk = -1; dk <= 1; ++dk)
     for (int dj = -1; dj <= 1; ++dj)
       for (int di = -1; di <= 1; ++di) {
@@ -182,10 +148,7 @@ void Decomposition::build_from_cell_dm() {
       }
 }
 
-Decomposition::~Decomposition() {
-  for (DM& d : native_->dm)
-    if (d) DMDestroy(&d);
-}
+Decomposition::~Decomposition() = default;
 
 int Decomposition::owner_of_cell(const Index3& c) const {
   Index3 pc;
@@ -207,41 +170,18 @@ std::pair<Vec3, Vec3> Decomposition::owned_region(int r) const {
   return {lo, hi};
 }
 
-namespace {
-struct PlacedLocal {
-  DM dm;
-  Vec local = nullptr, global = nullptr;
-  PlacedLocal(DM d, double* data) : dm(d) {
-    GF_PETSC(DMGetLocalVector(dm, &local));
-    GF_PETSC(DMGetGlobalVector(dm, &global));
-    GF_PETSC(VecPlaceArray(local, data));
-  }
-  ~PlacedLocal() {
-    VecResetArray(local);
-    DMRestoreLocalVector(dm, &local);
-    DMRestoreGlobalVector(dm, &global);
-  }
-};
-}  // namespace
-
-void fill_halo(DM d, double* local) {
-  PlacedLocal v(d, local);
-  GF_PETSC(DMLocalToGlobal(d, v.local, INSERT_VALUES, v.global));
-  GF_PETSC(DMGlobalToLocal(d, v.global, INSERT_VALUES, v.local));
-}
-
+// The whole halo by messages to the neighbours (owned layers to their
+// ghosts, or ghosts added into their owners), rather than the DMDA's
+// scatters: those copy the whole array twice per exchange and hold index
+// maps, scatters and a local and a global vector per stagger, about 60 bytes
+// per box cell on each rank.
 void Decomposition::fill_halo(Field& f) const {
-  if (size_ == 1) return;  // one rank: the ghosted box is the owned box (no periodicity)
-  decomposition::fill_halo(dm(*this, f.stagger()), f.data());
+  exchange_layers(f, halo_, false);
 }
 
 void Decomposition::sum_halo(Field& f) const {
-  if (size_ == 1) return;
-  DM d = dm(*this, f.stagger());
-  PlacedLocal v(d, f.data());
-  GF_PETSC(VecZeroEntries(v.global));
-  GF_PETSC(DMLocalToGlobal(d, v.local, ADD_VALUES, v.global));
-  GF_PETSC(DMGlobalToLocal(d, v.global, INSERT_VALUES, v.local));
+  exchange_layers(f, halo_, true);
+  exchange_layers(f, halo_, false);
 }
 
 }  // namespace ghostflip::decomposition

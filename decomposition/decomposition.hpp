@@ -1,10 +1,10 @@
 #pragma once
-// Everything that knows about ranks: the grid layout over processes (a PETSc
-// DMDA per MAC stagger), halo exchange of grid fields, particle migration,
-// halo particles and global reductions. Physics modules in src/ call these and
-// never MPI directly. This header holds no MPI or PETSc type: the
-// communicator and the DMs are reached through decomposition/native.hpp by
-// the few modules that pass them to PETSc or HDF5 (pressure/, io/).
+// Everything that knows about ranks: the grid layout over processes, halo
+// exchange of grid fields, particle migration, halo particles and global
+// reductions. Physics modules in src/ call these and never MPI directly. This
+// header holds no MPI or PETSc type: the communicator is reached through
+// decomposition/native.hpp by the few modules that pass it to PETSc or HDF5
+// (pressure/, io/).
 #include <algorithm>
 #include <array>
 #include <memory>
@@ -30,12 +30,13 @@ using particles::Particles;
 
 /// Decomposition of a MAC grid over the ranks of a communicator.
 ///
-/// The cells are split by a PETSc DMDA (box stencil, ghost width halo()); the
-/// face grids of each axis use DMDAs with the same process grid and the same
-/// ownership ranges, the last rank along an axis also owning the closing face.
-/// So a rank owns exactly the faces on the low side of its owned cells (plus
-/// the domain's last face), and cell ownership decides particle ownership.
-/// Construction is collective.
+/// The cells are split into a tensor-product process grid of slabs (PETSc's
+/// DMDA split, taken once from a probe); every field carries halo() ghost
+/// layers, clipped at the walls. The face grids of each axis share the cells'
+/// ownership ranges, the last rank along an axis also owning the closing
+/// face. So a rank owns exactly the faces on the low side of its owned cells
+/// (plus the domain's last face), and cell ownership decides particle
+/// ownership. Construction is collective.
 class Decomposition {
  public:
   /// Which processes share the grid: all of them, or this one alone (a
@@ -54,7 +55,7 @@ class Decomposition {
   /// ghost layers: a level of the pressure solver's multigrid. Null when a
   /// rank's extent along some axis is odd, or when a coarse piece along an
   /// axis several ranks share would be thinner than `halo` (the same answer
-  /// on every rank). Collective.
+  /// on every rank). Not collective.
   std::unique_ptr<Decomposition> coarsened(int halo) const;
   ~Decomposition();
   Decomposition(const Decomposition&) = delete;
@@ -109,10 +110,10 @@ class Decomposition {
   /// Ghost to owner (add): each owned value gains the deposits other ranks made
   /// into their ghost copy of it, then ghosts are refreshed. Collective.
   void sum_halo(Field& f) const;
-  /// The same for the first `width` ghost layers of a cell field only
-  /// (width <= halo()), by messages to the neighbours of the layers alone:
-  /// for kernels with a narrow stencil that exchange often (the pressure
-  /// multigrid's sweeps), where the DMDA's scatters copy the whole array.
+  /// The same for the first `width` ghost layers only (width <= halo(), or
+  /// of a field laid over the ranks like this decomposition's cells, such as
+  /// NodeGrid's, whose ghost layers it must hold), for kernels with a narrow
+  /// stencil that exchange often (the pressure multigrid's sweeps).
   /// sum_halo(f, width) adds the ghost layers into their owners and leaves
   /// the ghosts as they were. Collective.
   void fill_halo(Field& f, int width) const;
@@ -161,12 +162,12 @@ class Decomposition {
  private:
   struct Coarse {};  // tag of the coarsened() constructor
   /// A grid split with the given cells per rank along each axis (ranges),
-  /// over the communicator of `parent`. Collective.
+  /// over the communicator of `parent`. Not collective.
   Decomposition(Coarse, const Decomposition& parent, const GridGeometry& geometry, int halo,
                 const std::array<std::vector<int>, 3>& ranges);
-  /// Everything derived from the cell DMDA (native_->dm[0], already set up):
-  /// the face DMDAs, boxes, process grid and neighbours. Collective.
-  void build_from_cell_dm();
+  /// Everything derived from the cells per rank along each axis: process
+  /// grid, boxes and neighbours. Not collective.
+  void build(const std::array<std::vector<int>, 3>& ranges);
   /// Sends, for each neighbour slot, a byte buffer and receives theirs.
   void exchange(const std::vector<std::vector<char>>& send, std::vector<std::vector<char>>& recv) const;
 

@@ -50,12 +50,12 @@ void Decomposition::sum_halo(Field& f, int width) const {
 
 void Decomposition::exchange_layers(Field& f, int width, bool add) const {
   if (size_ == 1) return;
-  if (f.stagger() != Stagger::Cell || width < 1 || width > halo_)
-    throw std::invalid_argument("halo layers: a cell field and 1 <= width <= halo expected");
   const Box3i own = f.owned();
-  // The owned layers next to neighbour d, or the ghost layers toward it; the
-  // neighbour's own box has the same extent along the axes where d is 0
-  // (a tensor-product process grid), so both ends agree on every size.
+  // Any stagger: a face grid's owned box is its cells' along the other axes
+  // and starts where they start along its own, so neighbours meet on the same
+  // planes. The owned layers next to neighbour d, or the ghost layers toward
+  // it; the neighbour's own box has the same extent along the axes where d is
+  // 0 (a tensor-product process grid), so both ends agree on every size.
   auto region = [&](const Index3& d, bool ghost) {
     Box3i b = own;
     for (int a = 0; a < 3; ++a) {
@@ -70,6 +70,14 @@ void Decomposition::exchange_layers(Field& f, int width, bool add) const {
     return b;
   };
   const int n = static_cast<int>(neighbours_.size());
+  // The ghost layers toward every neighbour must lie in the field's box.
+  const Box3i& held = f.ghosted();
+  bool fits = width >= 1;
+  for (int s = 0; s < n && fits; ++s) {
+    const Box3i g = region(neighbour_dirs_[s], true);
+    for (int a = 0; a < 3; ++a) fits = fits && g.lo[a] >= held.lo[a] && g.hi[a] <= held.hi[a];
+  }
+  if (!fits) throw std::invalid_argument("halo layers: 1 <= width <= the field's ghost layers expected");
   std::vector<std::vector<double>> send(n), recv(n);
   std::vector<MPI_Request> req(2 * static_cast<size_t>(n));
   for (int s = 0; s < n; ++s) {

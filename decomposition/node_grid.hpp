@@ -36,12 +36,11 @@ class NodeGrid {
   void fill_halo(Field& f) const;
 
  private:
+  const Decomposition* dec_;  ///< whose neighbours exchange the ghost layer
   int factor_ = 1;
   double h_ = 0;
   Index3 cells_{0, 0, 0};
   Box3i owned_{}, ghosted_{};
-  struct Native;  // the node DMDA (null on one rank)
-  std::unique_ptr<Native> native_;
 };
 
 }  // namespace ghostflip::decomposition

@@ -291,12 +291,15 @@ void PressureSolver::setup_geometric_mg() {
   // solver's ownership ranges provides DMCoarsen and the interpolation.
   // Cell-centred grids coarsen by 2 with piecewise-constant (Q0) transfer.
   full_box_ = true;
-  DM cell = decomposition::dm(dec_, Stagger::Cell);
-  PetscInt m, nn, p;
-  GF_PETSC(DMDAGetInfo(cell, nullptr, nullptr, nullptr, nullptr, &m, &nn, &p, nullptr, nullptr, nullptr, nullptr,
-                       nullptr, nullptr));
+  const Index3& P = dec_.process_grid();
+  const PetscInt m = P[0], nn = P[1], p = P[2];
+  std::array<std::vector<PetscInt>, 3> widths;
   const PetscInt* r[3];
-  GF_PETSC(DMDAGetOwnershipRanges(cell, &r[0], &r[1], &r[2]));
+  for (int a = 0; a < 3; ++a) {
+    const auto& st = dec_.cell_starts(a);
+    for (int q = 0; q < P[a]; ++q) widths[a].push_back(st[q + 1] - st[q]);
+    r[a] = widths[a].data();
+  }
   const Index3& n = dec_.geometry().cells;
   GF_PETSC(DMDACreate3d(decomposition::comm(dec_), DM_BOUNDARY_NONE, DM_BOUNDARY_NONE, DM_BOUNDARY_NONE,
                         DMDA_STENCIL_STAR, n[0], n[1], n[2], m, nn, p, 1, 1, r[0], r[1], r[2], native_->mg_dm.out()));

@@ -79,11 +79,20 @@ TEST(Decomposition, OwnedBoxesTileTheGrid) {
   const long long faces[4] = {1LL * n[0] * n[1] * n[2], 1LL * (n[0] + 1) * n[1] * n[2], 1LL * n[0] * (n[1] + 1) * n[2],
                               1LL * n[0] * n[1] * (n[2] + 1)};
   for (int s = 0; s < 4; ++s) EXPECT_EQ(dec.sum(dec.owned(Stagger(s)).volume()), faces[s]);
+  // Every field holds the full halo (3 layers) toward each neighbour and
+  // nothing past the walls.
+  for (int s = 0; s < 4; ++s)
+    for (int a = 0; a < 3; ++a) {
+      const Box3i own = dec.owned(Stagger(s)), held = dec.ghosted(Stagger(s));
+      const int points = n[a] + (s == a + 1 ? 1 : 0);
+      EXPECT_EQ(held.lo[a], std::max(0, own.lo[a] - 3)) << "stagger " << s << " axis " << a;
+      EXPECT_EQ(held.hi[a], std::min(points, own.hi[a] + 3)) << "stagger " << s << " axis " << a;
+    }
 }
 
 TEST(Decomposition, SumHaloAddsEachDepositOnce) {
   Decomposition dec(geometry(), 2);
-  for (Stagger s : {Stagger::Cell, Stagger::FaceY}) {
+  for (Stagger s : {Stagger::Cell, Stagger::FaceX, Stagger::FaceY, Stagger::FaceZ}) {
     Field f = dec.make_field(s, 1.0);  // one unit deposited at every index a rank holds
     dec.sum_halo(f);
     double owned_sum = 0;
