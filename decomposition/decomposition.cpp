@@ -83,6 +83,34 @@ Decomposition::Decomposition(const GridGeometry& geometry, int halo, Scope scope
   build(cells);
 }
 
+Decomposition::Decomposition(const GridGeometry& geometry, int halo, const std::array<std::vector<int>, 3>& ranges)
+    : native_(std::make_unique<Native>()), halo_(halo), geometry_(geometry) {
+  native_->comm = PETSC_COMM_WORLD;
+  MPI_Comm_rank(native_->comm, &rank_);
+  MPI_Comm_size(native_->comm, &size_);
+  if (halo < 1) throw std::invalid_argument("halo width must be at least 1");
+  check_indices(geometry);
+  // Every rank checks the same split, so all throw alike.
+  long long procs = 1;
+  for (int a = 0; a < 3; ++a) {
+    procs *= static_cast<long long>(ranges[a].size());
+    long long total = 0;
+    for (const int w : ranges[a]) {
+      total += w;
+      if (w < 1 || (ranges[a].size() > 1 && w < halo))
+        throw core::InputError("decomposition: a slab of " + std::to_string(w) + " cells along axis " +
+                               std::to_string(a) + ", fewer than the halo width " + std::to_string(halo));
+    }
+    if (total != geometry.cells[a])
+      throw core::InputError("decomposition: the slabs along axis " + std::to_string(a) + " hold " +
+                             std::to_string(total) + " cells, the grid " + std::to_string(geometry.cells[a]));
+  }
+  if (procs != size_)
+    throw core::InputError("decomposition: a process grid of " + std::to_string(procs) + " ranks for " +
+                           std::to_string(size_));
+  build(ranges);
+}
+
 Decomposition::Decomposition(Coarse, const Decomposition& parent, const GridGeometry& geometry, int halo,
                              const std::array<std::vector<int>, 3>& ranges)
     : native_(std::make_unique<Native>()), halo_(halo), geometry_(geometry) {
@@ -124,11 +152,10 @@ void Decomposition::build(const std::array<std::vector<int>, 3>& ranges) {
   // of the owned cells, the last rank along a also owning the closing face.
   // Ghosts: `halo` layers around, clipped to the domain (no periodicity).
   for (int s = 0; s < 4; ++s) {
-    Box3i own, ghost;
+    const Box3i own = owned_by(rank_, Stagger(s));
+    Box3i ghost;
     for (int a = 0; a < 3; ++a) {
       const int points = n[a] + (s == a + 1 ? 1 : 0);
-      own.lo[a] = cell_starts_[a][my_coord_[a]];
-      own.hi[a] = cell_starts_[a][my_coord_[a] + 1] + (s == a + 1 && my_coord_[a] == procs_[a] - 1 ? 1 : 0);
       ghost.lo[a] = std::max(0, own.lo[a] - halo_);
       ghost.hi[a] = std::min(points, own.hi[a] + halo_);
     }
@@ -158,6 +185,17 @@ int Decomposition::owner_of_cell(const Index3& c) const {
     pc[a] = static_cast<int>(std::upper_bound(st.begin() + 1, st.end() - 1, c[a]) - (st.begin() + 1));
   }
   return pc[0] + procs_[0] * (pc[1] + procs_[1] * pc[2]);
+}
+
+Box3i Decomposition::owned_by(int r, Stagger s) const {
+  const Index3 pc{r % procs_[0], (r / procs_[0]) % procs_[1], r / (procs_[0] * procs_[1])};
+  const int face = static_cast<int>(s) - 1;  // the axis of a face stagger, else -1
+  Box3i b;
+  for (int a = 0; a < 3; ++a) {
+    b.lo[a] = cell_starts_[a][pc[a]];
+    b.hi[a] = cell_starts_[a][pc[a] + 1] + (face == a && pc[a] == procs_[a] - 1 ? 1 : 0);
+  }
+  return b;
 }
 
 std::pair<Vec3, Vec3> Decomposition::owned_region(int r) const {

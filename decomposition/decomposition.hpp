@@ -28,6 +28,18 @@ using grid::MacField;
 using grid::Stagger;
 using particles::Particles;
 
+/// What this process sent through its decompositions since it started: the
+/// messages to neighbours and their bytes (field halos, particle migration,
+/// halo particles), the all-to-all bytes (rebalancing, a restart on another
+/// rank count: counted as one message per rank with data), and the
+/// reductions. The KSP's own reductions (PETSc's, in the pressure solve's
+/// dot products) are not counted.
+struct Traffic {
+  long long messages = 0, bytes = 0, reductions = 0;
+};
+/// Not collective.
+Traffic traffic();
+
 /// Decomposition of a MAC grid over the ranks of a communicator.
 ///
 /// The cells are split into a tensor-product process grid of slabs (PETSc's
@@ -47,6 +59,13 @@ class Decomposition {
   /// one CFL step of advection). Throws core::InputError when a rank would
   /// own fewer than `halo` cells along an axis that several ranks share.
   Decomposition(const GridGeometry& geometry, int halo, Scope scope = Scope::World);
+  /// The same with a given split (load balancing, decomposition/balance.hpp):
+  /// ranges[a][r] cells for the r-th slab along axis a; their counts give
+  /// the process grid, whose product must be the ranks. Throws
+  /// core::InputError for a split that does not cover the grid or has a
+  /// slab thinner than `halo` along an axis several ranks share. Collective
+  /// over all processes (every rank must pass the same split).
+  Decomposition(const GridGeometry& geometry, int halo, const std::array<std::vector<int>, 3>& ranges);
   /// Throws core::InputError when the grid needs more indices than this
   /// PETSc's PetscInt holds (32-bit: (n + 1)^3 > 2^31 - 1). Not collective.
   static void check_indices(const GridGeometry& geometry);
@@ -97,6 +116,8 @@ class Decomposition {
     const Index3 c = cell_of(x);
     return owned_[static_cast<int>(Stagger::Cell)].contains(c[0], c[1], c[2]);
   }
+  /// Indices another rank owns.
+  Box3i owned_by(int rank, Stagger s) const;
   /// Physical box [lo, hi) of a rank's owned cells.
   std::pair<Vec3, Vec3> owned_region(int rank) const;
   /// Start of each rank's slab of cells along an axis, then the cell count
@@ -131,6 +152,18 @@ class Decomposition {
   /// particles a rank receives from each source, sources in rank order.
   /// Collective.
   void redistribute(Particles& p) const;
+
+  /// The same as redistribute for particles that mostly stay: only those
+  /// that change owner are packed and sent (all to all), those that stay
+  /// keep their order and come first, the arrivals follow in source order.
+  /// For a new split of the same grid (load balancing). Collective.
+  void migrate_far(Particles& p) const;
+
+  /// Values of a field laid over `from` (another split of the same grid, on
+  /// the same processes) into `to`, laid over this one: each owned value
+  /// goes to its new owner (all to all), then the halo is filled.
+  /// Collective.
+  void remap(const Decomposition& from, const Field& f, Field& to) const;
 
   /// Copies (position, velocity, mass, id and every attribute) of the
   /// particles of other ranks within `radius` of this rank's owned region.

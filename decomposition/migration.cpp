@@ -14,6 +14,26 @@
 
 namespace ghostflip::decomposition {
 
+namespace {
+Traffic g_traffic;
+/// An all-to-all's share: the bytes and messages to other ranks.
+void count_alltoall(const std::vector<int>& counts, int self, size_t unit) {
+  for (size_t r = 0; r < counts.size(); ++r)
+    if (static_cast<int>(r) != self && counts[r] > 0) {
+      ++g_traffic.messages;
+      g_traffic.bytes += static_cast<long long>(counts[r]) * static_cast<long long>(unit);
+    }
+}
+}  // namespace
+
+Traffic traffic() {
+  return g_traffic;
+}
+
+void count_reduction() {
+  ++g_traffic.reductions;
+}
+
 void Decomposition::exchange(const std::vector<std::vector<char>>& send, std::vector<std::vector<char>>& recv) const {
   const int n = static_cast<int>(neighbours_.size());
   recv.assign(n, {});
@@ -23,6 +43,8 @@ void Decomposition::exchange(const std::vector<std::vector<char>>& send, std::ve
   for (int s = 0; s < n; ++s) {
     scount[s] = static_cast<long long>(send[s].size());
     MPI_Irecv(&rcount[s], 1, MPI_LONG_LONG, neighbours_[s], 101, native_->comm, &req[s]);
+    g_traffic.messages += 1 + (scount[s] > 0);
+    g_traffic.bytes += static_cast<long long>(sizeof(long long)) + scount[s];
   }
   for (int s = 0; s < n; ++s) MPI_Isend(&scount[s], 1, MPI_LONG_LONG, neighbours_[s], 101, native_->comm, &req[n + s]);
   MPI_Waitall(2 * n, req.data(), MPI_STATUSES_IGNORE);
@@ -92,6 +114,8 @@ void Decomposition::exchange_layers(Field& f, int width, bool add) const {
     auto& buf = send[s];
     buf.reserve(static_cast<size_t>(sb.volume()));
     grid::for_each(sb, [&](int i, int j, int k) { buf.push_back(f(i, j, k)); });
+    ++g_traffic.messages;
+    g_traffic.bytes += static_cast<long long>(buf.size() * sizeof(double));
     MPI_Isend(buf.data(), static_cast<int>(buf.size()), MPI_DOUBLE, neighbours_[s], 103, native_->comm, &req[n + s]);
   }
   MPI_Waitall(2 * n, req.data(), MPI_STATUSES_IGNORE);
@@ -150,6 +174,7 @@ void Decomposition::redistribute(Particles& p) const {
   std::vector<int> dest(p.size()), scount(size_, 0), rcount(size_, 0), sdispl(size_ + 1, 0), rdispl(size_ + 1, 0);
   for (size_t i = 0; i < p.size(); ++i) ++scount[dest[i] = owner_of_cell(cell_of(p.position[i]))];
   MPI_Alltoall(scount.data(), 1, MPI_INT, rcount.data(), 1, MPI_INT, native_->comm);
+  count_alltoall(scount, rank_, rec);
   for (int r = 0; r < size_; ++r) {
     sdispl[r + 1] = sdispl[r] + scount[r];
     rdispl[r + 1] = rdispl[r] + rcount[r];
@@ -164,6 +189,73 @@ void Decomposition::redistribute(Particles& p) const {
   p.resize(0);
   p.reserve(static_cast<size_t>(rdispl[size_]));
   for (size_t off = 0; off < recv.size(); off += rec) p.unpack_append(recv.data() + off);
+}
+
+void Decomposition::migrate_far(Particles& p) const {
+  const size_t rec = p.packed_bytes();
+  std::vector<int> dest(p.size()), scount(size_, 0), rcount(size_, 0), sdispl(size_ + 1, 0), rdispl(size_ + 1, 0);
+  std::vector<char> keep(p.size(), 1);
+  for (size_t i = 0; i < p.size(); ++i) {
+    dest[i] = owner_of_cell(cell_of(p.position[i]));
+    if (dest[i] != rank_) {
+      ++scount[dest[i]];
+      keep[i] = 0;
+    }
+  }
+  MPI_Alltoall(scount.data(), 1, MPI_INT, rcount.data(), 1, MPI_INT, native_->comm);
+  count_alltoall(scount, rank_, rec);
+  for (int r = 0; r < size_; ++r) {
+    sdispl[r + 1] = sdispl[r] + scount[r];
+    rdispl[r + 1] = rdispl[r] + rcount[r];
+  }
+  // Counts in whole records, as in redistribute. Only the movers are packed:
+  // a new split moves a fraction of the particles, and a copy of all of them
+  // would raise the job's memory peak at every rebalance.
+  MPI_Datatype record;
+  MPI_Type_contiguous(static_cast<int>(rec), MPI_BYTE, &record);
+  MPI_Type_commit(&record);
+  std::vector<char> send(rec * static_cast<size_t>(sdispl[size_])), recv(rec * static_cast<size_t>(rdispl[size_]));
+  std::vector<int> fill(sdispl.begin(), sdispl.end() - 1);
+  for (size_t i = 0; i < p.size(); ++i)
+    if (!keep[i]) p.pack(i, send.data() + rec * static_cast<size_t>(fill[dest[i]]++));
+  MPI_Alltoallv(send.data(), scount.data(), sdispl.data(), record, recv.data(), rcount.data(), rdispl.data(), record,
+                native_->comm);
+  MPI_Type_free(&record);
+  std::vector<char>().swap(send);
+  p.compact(keep);
+  p.reserve(p.size() + static_cast<size_t>(rdispl[size_]));
+  for (size_t off = 0; off < recv.size(); off += rec) p.unpack_append(recv.data() + off);
+}
+
+void Decomposition::remap(const Decomposition& from, const Field& f, Field& to) const {
+  const Stagger s = f.stagger();
+  auto meet = [](Box3i a, const Box3i& b) {
+    for (int k = 0; k < 3; ++k) {
+      a.lo[k] = std::max(a.lo[k], b.lo[k]);
+      a.hi[k] = std::max(a.lo[k], std::min(a.hi[k], b.hi[k]));
+    }
+    return a;
+  };
+  std::vector<int> scount(size_), rcount(size_), sdispl(size_ + 1, 0), rdispl(size_ + 1, 0);
+  for (int r = 0; r < size_; ++r) {
+    scount[r] = static_cast<int>(meet(f.owned(), owned_by(r, s)).volume());
+    rcount[r] = static_cast<int>(meet(from.owned_by(r, s), to.owned()).volume());
+    sdispl[r + 1] = sdispl[r] + scount[r];
+    rdispl[r + 1] = rdispl[r] + rcount[r];
+  }
+  count_alltoall(scount, rank_, sizeof(double));
+  std::vector<double> send(static_cast<size_t>(sdispl[size_])), recv(static_cast<size_t>(rdispl[size_]));
+  for (int r = 0; r < size_; ++r) {
+    size_t m = static_cast<size_t>(sdispl[r]);
+    grid::for_each(meet(f.owned(), owned_by(r, s)), [&](int i, int j, int k) { send[m++] = f(i, j, k); });
+  }
+  MPI_Alltoallv(send.data(), scount.data(), sdispl.data(), MPI_DOUBLE, recv.data(), rcount.data(), rdispl.data(),
+                MPI_DOUBLE, native_->comm);
+  for (int r = 0; r < size_; ++r) {
+    size_t m = static_cast<size_t>(rdispl[r]);
+    grid::for_each(meet(from.owned_by(r, s), to.owned()), [&](int i, int j, int k) { to(i, j, k) = recv[m++]; });
+  }
+  fill_halo(to);
 }
 
 }  // namespace ghostflip::decomposition

@@ -19,4 +19,7 @@ inline MPI_Comm comm(const Decomposition& d) {
   return native(d).comm;
 }
 
+/// Counts a reduction in traffic() (migration.cpp keeps the counters).
+void count_reduction();
+
 }  // namespace ghostflip::decomposition

@@ -6,39 +6,47 @@ namespace ghostflip::decomposition {
 
 double Decomposition::sum(double v) const {
   double r = 0;
+  count_reduction();
   MPI_Allreduce(&v, &r, 1, MPI_DOUBLE, MPI_SUM, native_->comm);
   return r;
 }
 void Decomposition::sum(double* v, int n) const {
+  count_reduction();
   MPI_Allreduce(MPI_IN_PLACE, v, n, MPI_DOUBLE, MPI_SUM, native_->comm);
 }
 double Decomposition::max(double v) const {
   double r = 0;
+  count_reduction();
   MPI_Allreduce(&v, &r, 1, MPI_DOUBLE, MPI_MAX, native_->comm);
   return r;
 }
 double Decomposition::min(double v) const {
   double r = 0;
+  count_reduction();
   MPI_Allreduce(&v, &r, 1, MPI_DOUBLE, MPI_MIN, native_->comm);
   return r;
 }
 long long Decomposition::sum(long long v) const {
   long long r = 0;
+  count_reduction();
   MPI_Allreduce(&v, &r, 1, MPI_LONG_LONG, MPI_SUM, native_->comm);
   return r;
 }
 long long Decomposition::max(long long v) const {
   long long r = 0;
+  count_reduction();
   MPI_Allreduce(&v, &r, 1, MPI_LONG_LONG, MPI_MAX, native_->comm);
   return r;
 }
 long long Decomposition::exscan(long long v) const {
   long long r = 0;
+  count_reduction();
   MPI_Exscan(&v, &r, 1, MPI_LONG_LONG, MPI_SUM, native_->comm);
   if (rank_ == 0) r = 0;  // MPI_Exscan leaves rank 0's result undefined
   return r;
 }
 void Decomposition::sum(long long* v, int n) const {
+  count_reduction();
   MPI_Allreduce(MPI_IN_PLACE, v, n, MPI_LONG_LONG, MPI_SUM, native_->comm);
 }
 std::vector<char> Decomposition::allgather(const std::vector<char>& mine) const {

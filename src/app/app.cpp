@@ -173,21 +173,34 @@ void run(const Args& args, const decomposition::Runtime& runtime) {
     if (least < mine) source = "the memory of another node";
     check_memory(scene, runtime.size(), least, source);
   }
-  const decomposition::Decomposition dec(scene.grid, registry.halo(scene));
-  sim::Simulation sim(scene, dec, registry, resume ? sim::Simulation::Start::Restore : sim::Simulation::Start::Seed);
-  if (resume) io::read_checkpoint(*resume, sim);
-  const sim::StepStats st = sim.stats();
+  const decomposition::BalanceOptions balance = decomposition::BalanceOptions::from_options();
+  // The split the run starts on: PETSc's even split of the box. The output
+  // keeps it for its communicator (its writers use nothing else), and a
+  // rebalance replaces `dec` and the simulation built on it.
+  const decomposition::Decomposition initial(scene.grid, registry.halo(scene));
+  std::unique_ptr<decomposition::Decomposition> balanced;
+  const decomposition::Decomposition* dec = &initial;
+  // A restart on the rank count that wrote the checkpoint goes on with its
+  // split (its particles are those ranks', and the bits depend on it).
+  if (resume && resume->ranks == runtime.size() && !resume->split[0].empty()) {
+    balanced = std::make_unique<decomposition::Decomposition>(scene.grid, registry.halo(scene), resume->split);
+    dec = balanced.get();
+  }
+  auto sim = std::make_unique<sim::Simulation>(scene, *dec, registry,
+                                               resume ? sim::Simulation::Start::Restore : sim::Simulation::Start::Seed);
+  if (resume) io::read_checkpoint(*resume, *sim);
+  const sim::StepStats st = sim->stats();
   if (st.particles == 0 && !resume)
     throw core::InputError(scene.file +
                            ": key 'fluid': the fluid regions contain no particle (zero liquid cells); "
                            "expected blocks or spheres larger than a cell and outside the solids");
   if (rank == 0) {
-    print_start(scene, dec, st, sim.pipeline());
+    print_start(scene, *dec, st, sim->pipeline());
     if (resume) {
       std::printf("  restart: from %s (frame %d + %lld substeps, t = %.6g s, %lld substeps, written by %d ranks)\n",
                   resume->path.c_str(), resume->frame, resume->frame_substeps, resume->time, resume->steps,
                   resume->ranks);
-      if (resume->pipeline != sim.pipeline())
+      if (resume->pipeline != sim->pipeline())
         std::printf("  warning: the checkpoint's pipeline was: %s\n", resume->pipeline.c_str());
       // PETSc options are the command line's, not the checkpoint's: other
       // solver settings give other bits (and may be meant to).
@@ -197,7 +210,7 @@ void run(const Args& args, const decomposition::Runtime& runtime) {
       std::fflush(stdout);
     }
   }
-  io::Output out(scene, dec, sim, resume.get());
+  io::Output out(scene, initial, *sim, resume.get());
   out.set_petsc_options(decomposition::Runtime::options());
   const scene::TimeParams& time = scene.time;
   const int frames =
@@ -215,45 +228,72 @@ void run(const Args& args, const decomposition::Runtime& runtime) {
   g_stop_signal = 0;
   for (int sig : {SIGTERM, SIGINT, SIGUSR1}) std::signal(sig, on_stop_signal);
   auto stop_if_asked = [&](int frame_done, long long substeps) {
-    const int sig = static_cast<int>(dec.max(static_cast<long long>(g_stop_signal)));
+    const int sig = static_cast<int>(dec->max(static_cast<long long>(g_stop_signal)));
     if (sig == 0) return;
-    const std::string path = out.checkpoint(sim, frame_done, substeps);
+    const std::string path = out.checkpoint(*sim, frame_done, substeps);
     char b[160];
     std::snprintf(b, sizeof b,
                   "stopped by %s at t = %.6g s (frame %d + %lld substeps); checkpoint written: ", signal_name(sig),
-                  sim.time(), frame_done, substeps);
+                  sim->time(), frame_done, substeps);
     std::string message = b;
     message.append(path).append("\n  go on with: mpirun -n N ghostflip --restart ").append(path);
     throw core::Interrupted(message);
   };
-  if (!resume) out.frame(sim, 0, frames, 0, 0.0, 0.0);
+  // A new split where the work is uneven over the ranks (max / mean past
+  // -balance_threshold) and the new one is clearly better: at start and
+  // after every frame.
+  auto rebalance = [&](const std::string& when) {
+    if (!balance.enabled || dec->size() == 1) return;
+    const decomposition::Imbalance now = sim->imbalance();
+    if (now.worst() <= balance.threshold) return;
+    const decomposition::Split split = decomposition::balanced_split(*dec, sim->particles(), sim->state().phi, balance);
+    if (split.predicted.worst() > 0.95 * now.worst()) return;
+    auto next = std::make_unique<decomposition::Decomposition>(scene.grid, registry.halo(scene), split.ranges);
+    const auto t0 = std::chrono::steady_clock::now();
+    sim = sim::Simulation::moved(std::move(sim), *next, registry);
+    balanced = std::move(next);  // the split before is no longer needed
+    dec = balanced.get();
+    const decomposition::Imbalance after = sim->imbalance();
+    if (rank == 0) {
+      std::printf(
+          "  rebalanced %s, t = %.4g s: %s; particles max/mean %.3f -> %.3f, liquid cells %.3f -> %.3f (%.2f s)\n",
+          when.c_str(), sim->time(), split.describe().c_str(), now.particles, after.particles, now.liquid_cells,
+          after.liquid_cells, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+      std::fflush(stdout);
+    }
+  };
+  // (Not on a restart from a checkpoint written mid-frame: the run that wrote
+  // it would have gone on to the frame's end first, with its split.)
+  if (!resume || resume->frame_substeps == 0) rebalance("at start");
+  if (!resume) out.frame(*sim, 0, frames, 0, 0.0, 0.0);
   for (int frame = first; frame <= frames; ++frame) {
     const auto f_start = std::chrono::steady_clock::now();
     const double t_end = std::min(time.end, frame / time.fps);
     // A checkpoint written mid-frame (by a signal) goes on with that frame.
     long long substeps = resume && frame == first ? resume->frame_substeps : 0;
-    while (sim.time() < t_end - 1e-12 * std::max(1.0, t_end)) {
-      if (time.max_steps > 0 && sim.steps() >= time.max_steps) break;
+    while (sim->time() < t_end - 1e-12 * std::max(1.0, t_end)) {
+      if (time.max_steps > 0 && sim->steps() >= time.max_steps) break;
       // Equal substeps up to the frame time, none much shorter than the others.
-      const double left = t_end - sim.time();
-      const double dt = sim.stable_dt();
+      const double left = t_end - sim->time();
+      const double dt = sim->stable_dt();
       // A speed the CFL bound cannot use (inf, NaN) gives no step at all.
       if (!(dt > 0) || !std::isfinite(dt))
-        throw core::Unstable("no usable time step at t = " + std::to_string(sim.time()) + " s (stable dt " +
+        throw core::Unstable("no usable time step at t = " + std::to_string(sim->time()) + " s (stable dt " +
                              std::to_string(dt) + " s): a speed is not finite");
       const double n = std::ceil(left / dt - 1e-9);
-      sim.step(left / n, scene.output.frames && n <= 1);  // the last substep of a written frame
+      sim->step(left / n, scene.output.frames && n <= 1);  // the last substep of a written frame
       ++substeps;
-      if (sim.time() < t_end - 1e-12 * std::max(1.0, t_end)) stop_if_asked(frame - 1, substeps);
+      if (sim->time() < t_end - 1e-12 * std::max(1.0, t_end)) stop_if_asked(frame - 1, substeps);
     }
-    out.frame(sim, frame, frames, substeps, seconds_since(f_start), seconds_since(t_start));
-    const bool last = frame == frames || (time.max_steps > 0 && sim.steps() >= time.max_steps);
+    out.frame(*sim, frame, frames, substeps, seconds_since(f_start), seconds_since(t_start));
+    const bool last = frame == frames || (time.max_steps > 0 && sim->steps() >= time.max_steps);
     if (scene.output.checkpoint_every > 0 && (frame % scene.output.checkpoint_every == 0 || last)) {
-      const std::string path = out.checkpoint(sim, frame, 0);
+      const std::string path = out.checkpoint(*sim, frame, 0);
       if (rank == 0) std::printf("  checkpoint %s\n", path.c_str());
     }
     if (!last) stop_if_asked(frame, 0);
-    if (time.max_steps > 0 && sim.steps() >= time.max_steps) break;
+    if (time.max_steps > 0 && sim->steps() >= time.max_steps) break;
+    if (!last) rebalance("after frame " + std::to_string(frame));
   }
   for (int sig : {SIGTERM, SIGINT, SIGUSR1}) std::signal(sig, SIG_DFL);
   // What the whole job held at its peak (each rank's peak, summed: they
@@ -262,6 +302,22 @@ void run(const Args& args, const decomposition::Runtime& runtime) {
   if (rank == 0)
     std::printf("  peak memory: %.1f MiB over %d ranks (largest rank %.1f MiB); wall %.2f s\n", all / (1 << 20),
                 runtime.size(), largest / (1 << 20), seconds_since(t_start));
+  // What the ranks sent each other per substep of this run (scaling studies
+  // read this line; docs/scaling.md).
+  const long long run_steps = sim->steps() - (resume ? resume->steps : 0);
+  if (runtime.size() > 1 && run_steps > 0) {
+    const decomposition::Traffic t = decomposition::traffic();
+    const double per = 1.0 / static_cast<double>(run_steps);
+    const double bytes = runtime.sum(static_cast<double>(t.bytes) * per) / runtime.size();
+    const double most = runtime.max(static_cast<double>(t.bytes) * per);
+    const double messages = runtime.sum(static_cast<double>(t.messages) * per) / runtime.size();
+    const double reductions = runtime.max(static_cast<double>(t.reductions) * per);
+    if (rank == 0)
+      std::printf(
+          "  traffic per rank and substep: %.4g MB in %.4g messages, %.4g reductions (mean over ranks; "
+          "largest rank %.4g MB)\n",
+          bytes / 1e6, messages, reductions, most / 1e6);
+  }
   // What PETSc users expect of -options_left: name the options nothing read.
   if (rank == 0) {
     std::string left;

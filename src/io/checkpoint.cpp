@@ -276,6 +276,17 @@ void write_checkpoint(const std::string& path, sim::Simulation& sim, const Check
   h5::write_attr_string(file, "pipeline", h.pipeline);
   h5::write_attr_string(file, "petsc_options", h.petsc_options);
   h5::write_attr_int64(file, "ranks", dec.size());
+  {
+    std::string split;  // "24,24;48;12,12,12,12"
+    for (int a = 0; a < 3; ++a) {
+      if (a) split += ";";
+      for (int r = 0; r < dec.process_grid()[a]; ++r) {
+        if (r) split += ",";
+        split += std::to_string(dec.cell_starts(a)[size_t(r) + 1] - dec.cell_starts(a)[size_t(r)]);
+      }
+    }
+    h5::write_attr_string(file, "split", split);
+  }
   h5::write_attr_int64(file, "frame", h.frame);
   h5::write_attr_int64(file, "frame_substeps", h.frame_substeps);
   h5::write_attr_double(file, "time", sim.time());
@@ -356,6 +367,24 @@ CheckpointHeader read_checkpoint_header(const std::string& file) {
     h.pipeline = h5::read_attr_string(f, "pipeline");
     if (h5::has_attr(f, "petsc_options")) h.petsc_options = h5::read_attr_string(f, "petsc_options");
     h.ranks = static_cast<int>(h5::read_attr_int64(f, "ranks"));
+    if (h5::has_attr(f, "split")) {
+      const std::string split = h5::read_attr_string(f, "split");
+      long long procs = 1;
+      size_t a = 0, at = 0;
+      while (a < 3 && at <= split.size()) {
+        const size_t end = std::min(split.find(';', at), split.size());
+        const std::string axis = split.substr(at, end - at);
+        for (size_t p = 0; p <= axis.size();) {
+          const size_t comma = std::min(axis.find(',', p), axis.size());
+          h.split[a].push_back(std::stoi(axis.substr(p, comma - p)));
+          p = comma + 1;
+        }
+        procs *= static_cast<long long>(h.split[a].size());
+        ++a;
+        at = end + 1;
+      }
+      if (a != 3 || procs != h.ranks) throw std::runtime_error("its split '" + split + "' is damaged");
+    }
     h.frame = static_cast<int>(h5::read_attr_int64(f, "frame"));
     h.frame_substeps = h5::read_attr_int64(f, "frame_substeps");
     h.time = h5::read_attr_double(f, "time");

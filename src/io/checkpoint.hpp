@@ -11,6 +11,7 @@
 // for bit; on another count the particles go to their new owners
 // (Decomposition::redistribute) and grid values are read over each rank's
 // new box. Nothing is random: the seed jitter is a hash of particle ids.
+#include <array>
 #include <string>
 #include <utility>
 #include <vector>
@@ -25,8 +26,12 @@ struct CheckpointHeader {
   std::string scene_file, scene_text;
   std::vector<std::string> overrides;
   std::string pipeline;
-  std::string petsc_options;     ///< the PETSc options of the run that wrote it (not applied on a restart)
-  int ranks = 0;                 ///< ranks that wrote it
+  std::string petsc_options;  ///< the PETSc options of the run that wrote it (not applied on a restart)
+  int ranks = 0;              ///< ranks that wrote it
+  /// Their split: cells per slab along each axis (empty in a checkpoint
+  /// written before load balancing). A restart on as many ranks goes on
+  /// with it, so that it continues bit for bit.
+  std::array<std::vector<int>, 3> split;
   int frame = 0;                 ///< the last frame written before it
   long long frame_substeps = 0;  ///< substeps since that frame (a signal stops mid-frame)
   double time = 0;

@@ -29,7 +29,10 @@ Output::Output(const scene::Scene& scene, const Decomposition& dec, const sim::S
       first_frame_(resume ? resume->frame : 0),
       stats_path_(scene.output.folder + "/stats.csv") {
   const std::string pipeline = sim.pipeline();
-  header_ = "frame,time,substeps,particles,total_mass,kinetic_energy,com_x,com_y,com_z,max_speed,wall_seconds";
+  // The imbalance columns are the split's, not the fluid's: max / mean over the ranks.
+  header_ =
+      "frame,time,substeps,particles,total_mass,kinetic_energy,com_x,com_y,com_z,max_speed,wall_seconds,"
+      "imbalance_particles,imbalance_cells";
   for (const auto& st : sim.stages())
     for (const stage::Column& c : st->columns()) header_ += "," + c.name;
   {
@@ -116,14 +119,16 @@ void Output::frame(sim::Simulation& sim, int frame, int frames, long long subste
   const sim::StepStats st = sim.stats();
   std::vector<std::vector<double>> values;
   for (const auto& s : sim.stages()) values.push_back(s->values(sim.state()));
+  const decomposition::Imbalance imbalance = sim.imbalance();
   if (dec_.rank() != 0) return;
   if (frames_) {
     manifest_->add(frames_->files(frame));
     for (const auto& m : meshes_) manifest_->add(m->files(frame));
   }
   char b[512];
-  std::snprintf(b, sizeof b, "%d,%.9g,%lld,%lld,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.4g", frame, sim.time(), substeps,
-                st.particles, st.total_mass, st.kinetic_energy, st.com.x, st.com.y, st.com.z, st.max_speed, wall);
+  std::snprintf(b, sizeof b, "%d,%.9g,%lld,%lld,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.4g,%.6g,%.6g", frame, sim.time(),
+                substeps, st.particles, st.total_mass, st.kinetic_energy, st.com.x, st.com.y, st.com.z, st.max_speed,
+                wall, imbalance.particles, imbalance.liquid_cells);
   std::string row = b;
   for (const auto& v : values)
     for (const double x : v) {
@@ -134,7 +139,7 @@ void Output::frame(sim::Simulation& sim, int frame, int frames, long long subste
   f << row << "\n";
   f.flush();
   if (!f) throw std::runtime_error("cannot write " + stats_path_);
-  if (frame > 0) progress(sim, st, values, frame, frames, substeps, wall, elapsed);
+  if (frame > 0) progress(sim, st, values, imbalance, frame, frames, substeps, wall, elapsed);
 }
 
 std::string Output::checkpoint(sim::Simulation& sim, int frame, long long substeps) {
@@ -175,8 +180,8 @@ std::string Output::checkpoint(sim::Simulation& sim, int frame, long long subste
 }
 
 void Output::progress(const sim::Simulation& sim, const sim::StepStats& st,
-                      const std::vector<std::vector<double>>& values, int frame, int frames, long long substeps,
-                      double wall, double elapsed) const {
+                      const std::vector<std::vector<double>>& values, const decomposition::Imbalance& imbalance,
+                      int frame, int frames, long long substeps, double wall, double elapsed) const {
   // The frame's line, with the stages' headline columns, then one line per
   // stage that labels other columns.
   char b[512];
@@ -200,6 +205,11 @@ void Output::progress(const sim::Simulation& sim, const sim::StepStats& st,
     const std::string note = s.note();
     if (!note.empty()) own += "  (" + note + ")";
     if (!own.empty()) stage_lines += "           " + s.name() + ":" + own + "\n";
+  }
+  if (dec_.size() > 1) {
+    // max / mean of the particles and of the liquid cells over the ranks
+    std::snprintf(b, sizeof b, "  imbalance=%.2f/%.2f", imbalance.particles, imbalance.liquid_cells);
+    line += b;
   }
   const double eta = elapsed / (frame - first_frame_) * (frames - frame);
   std::snprintf(b, sizeof b, "  wall=%.2fs  ETA %s\n", wall, format_seconds(eta).c_str());

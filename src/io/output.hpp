@@ -47,7 +47,8 @@ class Output {
 
  private:
   void progress(const sim::Simulation& sim, const sim::StepStats& st, const std::vector<std::vector<double>>& values,
-                int frame, int frames, long long substeps, double wall, double elapsed) const;
+                const decomposition::Imbalance& imbalance, int frame, int frames, long long substeps, double wall,
+                double elapsed) const;
   const scene::Scene& scene_;
   const Decomposition& dec_;
   int first_frame_ = 0;

@@ -188,6 +188,75 @@ void Simulation::restored() {
   if (auto* liquid = find<flip::LiquidStage>()) liquid->run(state_);
 }
 
+namespace {
+/// A Carry that keeps what it is given: numbers, and copies of the fields.
+class Keep : public stage::Carry {
+ public:
+  void number(const std::string& name, double& v) override { numbers_.emplace_back(name, v); }
+  void count(const std::string& name, long long& v) override { counts_.emplace_back(name, v); }
+  void field(const std::string& name, grid::Field& f) override { fields_.emplace_back(name, f); }
+  std::vector<std::pair<std::string, double>> numbers_;
+  std::vector<std::pair<std::string, long long>> counts_;
+  std::vector<std::pair<std::string, grid::Field>> fields_;
+};
+/// A Carry that gives back what a Keep kept, in the same order, the fields
+/// remapped from the old split to the new.
+class Give : public stage::Carry {
+ public:
+  Give(Keep& k, const Decomposition& from, const Decomposition& to) : k_(k), from_(from), to_(to) {}
+  void number(const std::string& name, double& v) override { v = next(k_.numbers_, n_, name); }
+  void count(const std::string& name, long long& v) override { v = next(k_.counts_, c_, name); }
+  void field(const std::string& name, grid::Field& f) override {
+    if (f_ >= k_.fields_.size() || k_.fields_[f_].first != name)
+      throw std::logic_error("rebalance: the stages carry other fields than before (" + name + ")");
+    to_.remap(from_, k_.fields_[f_].second, f);
+    k_.fields_[f_++].second = grid::Field();  // freed as soon as it is placed
+  }
+
+ private:
+  template <class T>
+  static T next(const std::vector<std::pair<std::string, T>>& v, size_t& at, const std::string& name) {
+    if (at >= v.size() || v[at].first != name)
+      throw std::logic_error("rebalance: the stages carry other values than before (" + name + ")");
+    return v[at++].second;
+  }
+  Keep& k_;
+  const Decomposition& from_;
+  const Decomposition& to_;
+  size_t n_ = 0, c_ = 0, f_ = 0;
+};
+}  // namespace
+
+std::unique_ptr<Simulation> Simulation::moved(std::unique_ptr<Simulation> from, const Decomposition& to,
+                                              const Registry& registry) {
+  const Decomposition& old = from->state_.dec;
+  const scene::Scene& scene = from->scene_;
+  Keep kept;
+  from->carry(kept);
+  particles::Particles p = std::move(from->state_.particles);
+  from.reset();
+  to.migrate_far(p);
+  auto sim = std::make_unique<Simulation>(scene, to, registry, Start::Restore);
+  particles::Particles& q = sim->state_.particles;
+  // The same stages add the same attributes; they are moved by name.
+  if (q.attribute_count() != p.attribute_count())
+    throw std::logic_error("rebalance: the stages add other particle attributes than before");
+  q.position = std::move(p.position);
+  q.velocity = std::move(p.velocity);
+  q.mass = std::move(p.mass);
+  q.id = std::move(p.id);
+  for (size_t k = 0; k < q.attribute_count(); ++k)
+    std::swap(q[q.find(q.attribute_name(k))], p[p.require(q.attribute_name(k))]);
+  Give give(kept, old, to);
+  sim->carry(give);
+  sim->restored();
+  return sim;
+}
+
+decomposition::Imbalance Simulation::imbalance() const {
+  return decomposition::imbalance(state_.dec, decomposition::load_of(state_.particles, state_.phi));
+}
+
 void Simulation::frame() {
   for (const auto& s : stages_)
     if (s->when() == stage::Stage::When::Frame) s->run(state_);

@@ -5,6 +5,7 @@
 #include <string>
 #include <vector>
 
+#include "decomposition/balance.hpp"
 #include "src/scene/scene.hpp"
 #include "src/sim/registry.hpp"
 #include "src/stage/stage.hpp"
@@ -44,6 +45,9 @@ class Simulation {
   void frame();
   /// Global figures. Collective.
   StepStats stats() const;
+  /// The imbalance of the particles and of the liquid cells over the ranks.
+  /// Collective.
+  decomposition::Imbalance imbalance() const;
   /// Names in c what a restart needs besides the particles: the time, the
   /// substeps, the last pressure (the next solve's initial guess) and every
   /// stage's Stage::carry, each stage's under its name. Not collective.
@@ -52,6 +56,14 @@ class Simulation {
   /// the restored time and the liquid cells, as the constructor computes
   /// them at t = 0. Collective.
   void restored();
+  /// The state of `from` moved onto another split of the same grid on the
+  /// same processes (load balancing): the particles go to their new owners,
+  /// the carry (time, last pressure, the stages' numbers and fields) is
+  /// remapped, the stages are built anew. `from` is destroyed on the way,
+  /// before the new grids are allocated, so the job never holds both; its
+  /// decomposition must outlive the call. Collective.
+  static std::unique_ptr<Simulation> moved(std::unique_ptr<Simulation> from, const Decomposition& to,
+                                           const Registry& registry = Registry::standard());
 
   const stage::FluidState& state() const { return state_; }
   stage::FluidState& state() { return state_; }

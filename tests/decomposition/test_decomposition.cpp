@@ -9,7 +9,9 @@
 #include <random>
 #include <set>
 
+#include "decomposition/balance.hpp"
 #include "decomposition/decomposition.hpp"
+#include "src/core/error.hpp"
 #include "tests/common/namespaces.hpp"
 
 namespace {
@@ -186,4 +188,96 @@ TEST(Decomposition, HaloParticlesAreTheNeighboursWithinRadius) {
   }
   for (const auto& x : halo.position) got.insert({x.x, x.y, x.z});
   EXPECT_EQ(got, expected);
+}
+
+namespace {
+/// Every rank's particles in a corner of the box (x < 0.3 L, y < 0.5 L,
+/// all of z), as the dam break starts: PETSc's even split leaves ranks dry.
+Particles corner_block(const Decomposition& dec, int per_rank) {
+  const Vec3 L = geometry().size();
+  Particles p;
+  std::mt19937_64 rng(11 + dec.rank());
+  std::uniform_real_distribution<double> u(0, 1);
+  for (int q = 0; q < per_rank; ++q)
+    p.push_back({0.3 * L.x * u(rng), 0.5 * L.y * u(rng), L.z * u(rng) * (1 - 1e-12)}, {}, 1.0,
+                dec.rank() * 1000000LL + q);
+  dec.redistribute(p);
+  return p;
+}
+}  // namespace
+
+TEST(Balance, TheSplitEvensTheParticlesAndTheLiquidCells) {
+  Decomposition dec(geometry(), 3);
+  Particles p = corner_block(dec, 4000);
+  Field phi = dec.make_field(Stagger::Cell, 1.0);  // liquid: cells holding a particle
+  for (const Vec3& x : p.position) {
+    const Index3 c = dec.cell_of(x);
+    phi(c[0], c[1], c[2]) = -1;
+  }
+  const Imbalance before = imbalance(dec, load_of(p, phi));
+  // Weights 0: the particles alone decide, so the prediction can be checked
+  // against the particles each rank then holds.
+  BalanceOptions o;
+  o.cell_weight = 0;
+  o.box_weight = 0;
+  const Split split = balanced_split(dec, p, phi, o);
+  Decomposition balanced(geometry(), 3, split.ranges);
+  balanced.migrate_far(p);
+  Field moved = balanced.make_field(Stagger::Cell, 1.0);
+  balanced.remap(dec, phi, moved);
+  const Imbalance after = imbalance(balanced, load_of(p, moved));
+  long long outside = 0;
+  for (const Vec3& x : p.position) outside += balanced.owner_of_cell(balanced.cell_of(x)) != balanced.rank();
+  EXPECT_EQ(balanced.sum(outside), 0);
+  EXPECT_EQ(balanced.sum(static_cast<long long>(p.size())), 4000LL * dec.size());
+  // The prediction comes from the same counts (blocks of one cell at this
+  // size: balance_block is 1 for 16x12x20), so it is exact.
+  EXPECT_EQ(balance_block(geometry()), 1);
+  EXPECT_DOUBLE_EQ(after.particles, split.predicted.particles);
+  if (dec.size() == 1) {
+    EXPECT_EQ(after.particles, 1.0);
+    return;
+  }
+  // PETSc's split: on 2 ranks along z, which the block spans (even); on 4
+  // also along y, and half the ranks are dry.
+  if (dec.size() == 4) {
+    EXPECT_GE(before.particles, 1.9) << "process grid " << dec.process_grid()[0] << "x" << dec.process_grid()[1] << "x"
+                                     << dec.process_grid()[2];
+  }
+  // A boundary moves by whole cells of about 4000 / 7 particles each (the
+  // block is 7 cells wide along x, 6 along y), so 4 ranks along the block
+  // get within a cell's worth of particles of their share: 1.15 is the
+  // issue's target and holds with room.
+  EXPECT_LE(after.particles, 1.15) << split.describe();
+  EXPECT_LE(after.liquid_cells, 1.15) << split.describe();
+}
+
+TEST(Decomposition, RemapGivesEveryIndexItsValueOnTheNewSplit) {
+  Decomposition dec(geometry(), 3);
+  // Another split of the same grid: all ranks along z, the first slab thick.
+  std::array<std::vector<int>, 3> ranges{{{16}, {12}, {}}};
+  int left = 20;
+  for (int r = 0; r < dec.size(); ++r) {
+    const int w = r + 1 == dec.size() ? left : 4;
+    ranges[2].push_back(w);
+    left -= w;
+  }
+  Decomposition other(geometry(), 3, ranges);
+  for (Stagger s : {Stagger::Cell, Stagger::FaceX, Stagger::FaceY, Stagger::FaceZ}) {
+    Field f = dec.make_field(s, -1.0);
+    for_each(dec.owned(s), [&](int i, int j, int k) { f(i, j, k) = value_of(s, i, j, k); });
+    Field g = other.make_field(s, -2.0);
+    other.remap(dec, f, g);
+    long long bad = 0;
+    for_each(other.ghosted(s), [&](int i, int j, int k) { bad += g(i, j, k) != value_of(s, i, j, k); });
+    EXPECT_EQ(other.sum(bad), 0) << "stagger " << int(s);
+  }
+}
+
+TEST(Decomposition, AGivenSplitThatDoesNotFitIsAnInputError) {
+  // Too few cells along z, and a slab thinner than the halo.
+  EXPECT_THROW(Decomposition(geometry(), 3, {{{16}, {12}, {19}}}), core::InputError);
+  if (Decomposition(geometry(), 3).size() == 2) {
+    EXPECT_THROW(Decomposition(geometry(), 3, {{{16}, {12}, {2, 18}}}), core::InputError);
+  }
 }
