@@ -40,6 +40,8 @@ add_test(NAME hard_cases COMMAND ${GF_PY}/hard_cases.py ${GF_RUN_ARGS})
 set_tests_properties(hard_cases PROPERTIES LABELS "regression" PROCESSORS 2 ENVIRONMENT "${GHOSTFLIP_TEST_ENV}" TIMEOUT 900)
 
 add_test(NAME restart COMMAND ${GF_PY}/restart.py ${GF_RUN_ARGS})
+add_test(NAME rebalance COMMAND ${GF_PY}/rebalance.py ${GF_RUN_ARGS})
+set_tests_properties(rebalance PROPERTIES LABELS "regression" PROCESSORS 2 ENVIRONMENT "${GHOSTFLIP_TEST_ENV}" TIMEOUT 600)
 add_test(NAME slurm_job COMMAND ${GF_PY}/slurm.py ${GF_RUN_ARGS})
 # 77: Slurm cannot start here (not root, packages missing); the test says why.
 set_tests_properties(slurm_job PROPERTIES LABELS "regression" PROCESSORS 2 SKIP_RETURN_CODE 77
