@@ -36,6 +36,11 @@ using particles::Particles;
 /// dot products) are not counted.
 struct Traffic {
   long long messages = 0, bytes = 0, reductions = 0;
+  /// Exchanges with every neighbour (a message to each: field halos, and
+  /// two for particles: count and payload), and with the face neighbours
+  /// only (fill_faces): what the communication model scales to other
+  /// process grids (docs/scaling.md).
+  long long rounds = 0, face_rounds = 0;
 };
 /// Not collective.
 Traffic traffic();
@@ -139,6 +144,11 @@ class Decomposition {
   /// the ghosts as they were. Collective.
   void fill_halo(Field& f, int width) const;
   void sum_halo(Field& f, int width) const;
+  /// fill_halo(f, width) across the faces of the owned box only, from the
+  /// up to 6 face neighbours: the ghosts at its edges and corners keep
+  /// their values. For 7-point stencils, which read no other ghost (the
+  /// multigrid's smoother). Collective.
+  void fill_faces(Field& f, int width) const;
 
   /// Moves every particle to the rank owning its cell. Assumes a particle moved
   /// at most one subdomain since the last migration (CFL <= halo keeps it in a
@@ -215,7 +225,7 @@ class Decomposition {
   std::array<Box3i, 4> owned_{}, ghosted_{};
   std::vector<int> neighbours_;
   std::vector<Index3> neighbour_dirs_;  ///< process-grid offset of each neighbour
-  void exchange_layers(Field& f, int width, bool add) const;
+  void exchange_layers(Field& f, int width, bool add, bool faces_only = false) const;
 };
 
 }  // namespace ghostflip::decomposition

@@ -43,6 +43,7 @@ void Decomposition::exchange(const std::vector<std::vector<char>>& send, std::ve
   for (int s = 0; s < n; ++s) {
     scount[s] = static_cast<long long>(send[s].size());
     MPI_Irecv(&rcount[s], 1, MPI_LONG_LONG, neighbours_[s], 101, native_->comm, &req[s]);
+    if (s == 0) g_traffic.rounds += 2;  // counts, then payloads
     g_traffic.messages += 1 + (scount[s] > 0);
     g_traffic.bytes += static_cast<long long>(sizeof(long long)) + scount[s];
   }
@@ -70,8 +71,13 @@ void Decomposition::sum_halo(Field& f, int width) const {
   exchange_layers(f, width, true);
 }
 
-void Decomposition::exchange_layers(Field& f, int width, bool add) const {
+void Decomposition::fill_faces(Field& f, int width) const {
+  exchange_layers(f, width, false, true);
+}
+
+void Decomposition::exchange_layers(Field& f, int width, bool add, bool faces_only) const {
   if (size_ == 1) return;
+  ++(faces_only ? g_traffic.face_rounds : g_traffic.rounds);
   const Box3i own = f.owned();
   // Any stagger: a face grid's owned box is its cells' along the other axes
   // and starts where they start along its own, so neighbours meet on the same
@@ -101,8 +107,15 @@ void Decomposition::exchange_layers(Field& f, int width, bool add) const {
   }
   if (!fits) throw std::invalid_argument("halo layers: 1 <= width <= the field's ghost layers expected");
   std::vector<std::vector<double>> send(n), recv(n);
-  std::vector<MPI_Request> req(2 * static_cast<size_t>(n));
+  std::vector<MPI_Request> req(2 * static_cast<size_t>(n), MPI_REQUEST_NULL);
+  // A face neighbour differs from this rank along one axis only (the
+  // relation is symmetric, so both ends skip the same pairs).
+  auto skipped = [&](int s) {
+    const Index3& d = neighbour_dirs_[s];
+    return faces_only && (d[0] != 0) + (d[1] != 0) + (d[2] != 0) > 1;
+  };
   for (int s = 0; s < n; ++s) {
+    if (skipped(s)) continue;
     // fill: my owned layers to the neighbour's ghosts; add: my ghosts to its owned layers.
     const Box3i rb = region(neighbour_dirs_[s], !add);
     recv[s].resize(static_cast<size_t>(rb.volume()));
@@ -110,6 +123,7 @@ void Decomposition::exchange_layers(Field& f, int width, bool add) const {
               &req[s]);
   }
   for (int s = 0; s < n; ++s) {
+    if (skipped(s)) continue;
     const Box3i sb = region(neighbour_dirs_[s], add);
     auto& buf = send[s];
     buf.reserve(static_cast<size_t>(sb.volume()));
@@ -120,6 +134,7 @@ void Decomposition::exchange_layers(Field& f, int width, bool add) const {
   }
   MPI_Waitall(2 * n, req.data(), MPI_STATUSES_IGNORE);
   for (int s = 0; s < n; ++s) {
+    if (skipped(s)) continue;
     const Box3i rb = region(neighbour_dirs_[s], !add);
     size_t m = 0;
     if (add)

@@ -316,11 +316,13 @@ void run(const Args& args, const decomposition::Runtime& runtime) {
     const double most = runtime.max(static_cast<double>(t.bytes) * per);
     const double messages = runtime.sum(static_cast<double>(t.messages) * per) / runtime.size();
     const double reductions = runtime.max(static_cast<double>(t.reductions) * per);
+    const double rounds = runtime.max(static_cast<double>(t.rounds) * per);
+    const double face_rounds = runtime.max(static_cast<double>(t.face_rounds) * per);
     if (rank == 0)
       std::printf(
           "  traffic per rank and substep: %.4g MB in %.4g messages, %.4g reductions (mean over ranks; "
-          "largest rank %.4g MB)\n",
-          bytes / 1e6, messages, reductions, most / 1e6);
+          "largest rank %.4g MB); %.4g rounds to all neighbours, %.4g to the face neighbours\n",
+          bytes / 1e6, messages, reductions, most / 1e6, rounds, face_rounds);
   }
   // What PETSc users expect of -options_left: name the options nothing read.
   if (rank == 0) {

@@ -204,7 +204,7 @@ void with_stencil(const L& l, F&& f) {
 }
 }  // namespace
 
-void Multigrid::sweep(Level& l, int colour, bool from_zero) {
+void Multigrid::sweep(Level& l, int colour, bool from_zero, bool whole_halo) {
   double* x = l.x.data();
   const double* b = l.b.data();
   const double* d = l.d.data();
@@ -224,7 +224,10 @@ void Multigrid::sweep(Level& l, int colour, bool from_zero) {
       }
     }
   });
-  l.dec->fill_halo(l.x, 1);
+  if (whole_halo)
+    l.dec->fill_halo(l.x, 1);
+  else
+    l.dec->fill_faces(l.x, 1);
 }
 
 bool Multigrid::corners(const Level& coarse, int level, int i, int j, int k, long long* idx, double* w) const {
@@ -383,7 +386,7 @@ void Multigrid::prolong_from(const Level& coarse, Level& fine, int level) const 
       xf[run.idx + o] += s;
     }
   }
-  fine.dec->fill_halo(fine.x, 1);
+  fine.dec->fill_faces(fine.x, 1);  // the post-sweeps read the faces only
 }
 
 void Multigrid::build_replica(const Decomposition& grid) {
@@ -448,7 +451,7 @@ void Multigrid::sweep_coarsest(Level& l) {
   }
   for (int s = 0; s < sweeps; ++s) {
     sweep(l, 1);
-    sweep(l, 0);
+    sweep(l, 0, false, s + 1 == sweeps);
   }
 }
 
@@ -485,7 +488,7 @@ void Multigrid::vcycle(int level) {
   prolong_from(c, l, level + 1);
   for (int s = 0; s < opt_.sweeps; ++s) {
     sweep(l, 1);
-    sweep(l, 0);
+    sweep(l, 0, false, level > 0 && s + 1 == opt_.sweeps);
   }
 }
 
@@ -493,7 +496,7 @@ void Multigrid::apply(const double* x, double* y) {
   Level& l = levels_[0];
   double* xx = l.x.data();
   for (const Run& run : l.runs) std::copy(x + run.row, x + run.row + run.len, xx + run.idx);
-  l.dec->fill_halo(l.x, 1);
+  l.dec->fill_faces(l.x, 1);  // the 7-point stencil
   const double* d = l.d.data();
   with_stencil(l, [&](const auto& st) {
     for (const Run& run : l.runs)

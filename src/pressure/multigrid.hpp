@@ -127,8 +127,12 @@ class Multigrid {
   void scan_runs(Level& l, P&& unknown);
   /// One half-sweep of red-black Gauss-Seidel over the cells with (i + j +
   /// k) % 2 == colour; from_zero: the first of a V-cycle, x = 0 everywhere
-  /// before it (the neighbours are not read).
-  void sweep(Level& l, int colour, bool from_zero = false);
+  /// before it (the neighbours are not read). Its ghost layer is refreshed
+  /// from the face neighbours only (the next sweep's 7-point stencil reads
+  /// no other), or from all of them where the transfers read x next
+  /// (whole_halo: the last sweep of a coarse level, read by the
+  /// prolongation's corners).
+  void sweep(Level& l, int colour, bool from_zero = false, bool whole_halo = false);
   /// The coarse cells (linear indices in `coarse`, level `level`) whose
   /// values prolong to fine cell (i,j,k), and their 8 weights; false where
   /// a solid corner fell back to the parent.
