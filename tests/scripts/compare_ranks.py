@@ -34,18 +34,5 @@ c.check(float(runs["4 even"][0]["imbalance_particles"]) >= 1.9,
 for r in runs[2]:
     c.check(float(r["imbalance_particles"]) <= 1.15, f"np 2 frame {r['frame']}: imbalance_particles {r['imbalance_particles']} <= 1.15")
 for n in (2, 4, "4 even"):
-    steps = 0
-    for a, b in zip(runs[1], runs[n]):
-        steps += int(a["substeps"])
-        f = a["frame"]
-        c.check(a["particles"] == b["particles"], f"np {n} frame {f}: particles {b['particles']} == {a['particles']}")
-        c.check(a["substeps"] == b["substeps"], f"np {n} frame {f}: substeps equal")
-        ke_a, ke_b = float(a["kinetic_energy"]), float(b["kinetic_energy"])
-        tol_ke = 2 * steps * rtol + 1e-14
-        if ke_a > 0:
-            c.check(abs(ke_a - ke_b) <= tol_ke * ke_a, f"np {n} frame {f}: KE rel diff {abs(ke_a - ke_b) / ke_a:.2e} <= {tol_ke:.1e}")
-        tol_x = steps * rtol * 1.0 + 1e-14
-        for k in ("com_x", "com_y", "com_z"):
-            da = abs(float(a[k]) - float(b[k]))
-            c.check(da <= tol_x, f"np {n} frame {f}: {k} diff {da:.2e} m <= {tol_x:.1e} m")
+    gftest.agree_within_solver_bound(c, runs[1], runs[n], f"np {n}", rtol)
 c.finish()

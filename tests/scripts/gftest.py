@@ -63,6 +63,28 @@ class Checks:
         sys.exit(1 if self.failed else 0)
 
 
+def agree_within_solver_bound(c, ref, other, what, rtol):
+    """Frame by frame, `other`'s stats.csv rows against `ref`'s: the same
+    particles and substeps, the kinetic energy within 2 s rtol relative and
+    the centre of mass within s rtol x 1 m after s substeps (solves to rtol;
+    compare_ranks.py derives the bound)."""
+    steps = 0
+    for a, b in zip(ref, other):
+        steps += int(a["substeps"])
+        f = a["frame"]
+        c.check(a["particles"] == b["particles"], f"{what} frame {f}: particles {b['particles']} == {a['particles']}")
+        c.check(a["substeps"] == b["substeps"], f"{what} frame {f}: substeps {b['substeps']} == {a['substeps']}")
+        ke_a, ke_b = float(a["kinetic_energy"]), float(b["kinetic_energy"])
+        tol_ke = 2 * steps * rtol + 1e-14
+        if ke_a > 0:
+            c.check(abs(ke_a - ke_b) <= tol_ke * ke_a,
+                    f"{what} frame {f}: KE rel diff {abs(ke_a - ke_b) / ke_a:.2e} <= {tol_ke:.1e}")
+        tol_x = steps * rtol * 1.0 + 1e-14
+        for k in ("com_x", "com_y", "com_z"):
+            d = abs(float(a[k]) - float(b[k]))
+            c.check(d <= tol_x, f"{what} frame {f}: {k} diff {d:.2e} m <= {tol_x:.1e} m")
+
+
 def pvbatch(args, name, probe, argv, timeout=300):
     """Runs the ParaView script `probe` under pvbatch with `argv`; returns its stdout.
 

@@ -24,21 +24,8 @@ for n in (1, 4):
     runs[n] = (gftest.read_stats(out), r.stdout)
 moves = re.findall(r"rebalanced after frame (\d+)", runs[4][1])
 c.check(len(moves) >= 1, f"4 ranks: the split moves during the run (after frames {moves})")
-rtol = 1e-10
-steps = 0
 for a, b in zip(runs[1][0], runs[4][0]):
-    f = a["frame"]
-    steps += int(a["substeps"])
-    c.check(a["particles"] == b["particles"], f"frame {f}: particles {b['particles']} == {a['particles']}")
-    c.check(a["substeps"] == b["substeps"], f"frame {f}: substeps {b['substeps']} == {a['substeps']}")
-    c.check(a["time"] == b["time"], f"frame {f}: time {b['time']} == {a['time']}")
-    ke_a, ke_b = float(a["kinetic_energy"]), float(b["kinetic_energy"])
-    tol_ke = 2 * steps * rtol + 1e-14
-    if ke_a > 0:
-        c.check(abs(ke_a - ke_b) <= tol_ke * ke_a, f"frame {f}: KE rel diff {abs(ke_a - ke_b) / ke_a:.2e} <= {tol_ke:.1e}")
-    tol_x = steps * rtol * 1.0 + 1e-14
-    for k in ("com_x", "com_y", "com_z"):
-        d = abs(float(a[k]) - float(b[k]))
-        c.check(d <= tol_x, f"frame {f}: {k} diff {d:.2e} m <= {tol_x:.1e} m")
+    c.check(a["time"] == b["time"], f"frame {a['frame']}: time {b['time']} == {a['time']}")
+gftest.agree_within_solver_bound(c, runs[1][0], runs[4][0], "np 4 rebalanced", 1e-10)
 c.check(len(runs[1][0]) == len(runs[4][0]) == 13, f"13 frames each ({len(runs[1][0])}, {len(runs[4][0])})")
 c.finish()
