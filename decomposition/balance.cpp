@@ -253,9 +253,7 @@ Split balanced_split(const Decomposition& dec, const Particles& p, const Field& 
   }
   Split out;
   if (!found) {  // no process grid allows slabs of `halo` cells: keep dec's split
-    for (int a = 0; a < 3; ++a)
-      for (int r = 0; r < dec.process_grid()[a]; ++r)
-        out.ranges[a].push_back(dec.cell_starts(a)[size_t(r) + 1] - dec.cell_starts(a)[size_t(r)]);
+    out.ranges = dec.ranges();
   } else {
     for (int a = 0; a < 3; ++a)
       for (size_t r = 0; r + 1 < best[a].size(); ++r) out.ranges[a].push_back(width(a, best[a], r));

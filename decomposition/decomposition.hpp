@@ -128,6 +128,14 @@ class Decomposition {
   /// Start of each rank's slab of cells along an axis, then the cell count
   /// (procs_[axis] + 1 entries).
   const std::vector<int>& cell_starts(int axis) const { return cell_starts_[axis]; }
+  /// The split: cells per slab along each axis (what the constructor with
+  /// ranges takes).
+  std::array<std::vector<int>, 3> ranges() const {
+    std::array<std::vector<int>, 3> r;
+    for (int a = 0; a < 3; ++a)
+      for (int q = 0; q < procs_[a]; ++q) r[a].push_back(cell_starts_[a][q + 1] - cell_starts_[a][q]);
+    return r;
+  }
   /// Ranks adjacent to this one in the process grid (up to 26; not self).
   const std::vector<int>& neighbours() const { return neighbours_; }
 
@@ -226,6 +234,9 @@ class Decomposition {
   std::vector<int> neighbours_;
   std::vector<Index3> neighbour_dirs_;  ///< process-grid offset of each neighbour
   void exchange_layers(Field& f, int width, bool add, bool faces_only = false) const;
+  /// redistribute (every particle sent, its own rank in rank order) and
+  /// migrate_far (movers_only: the others stay in place, first).
+  void send_to_owners(Particles& p, bool movers_only) const;
 };
 
 }  // namespace ghostflip::decomposition

@@ -180,42 +180,26 @@ void Decomposition::migrate(Particles& p) const {
 }
 
 void Decomposition::redistribute(Particles& p) const {
-  const size_t rec = p.packed_bytes();
-  // Counts in whole records (one MPI type of rec bytes): a byte count would
-  // overflow int at 2^31 bytes, some 20 M particles of one rank.
-  MPI_Datatype record;
-  MPI_Type_contiguous(static_cast<int>(rec), MPI_BYTE, &record);
-  MPI_Type_commit(&record);
-  std::vector<int> dest(p.size()), scount(size_, 0), rcount(size_, 0), sdispl(size_ + 1, 0), rdispl(size_ + 1, 0);
-  for (size_t i = 0; i < p.size(); ++i) ++scount[dest[i] = owner_of_cell(cell_of(p.position[i]))];
-  MPI_Alltoall(scount.data(), 1, MPI_INT, rcount.data(), 1, MPI_INT, native_->comm);
-  count_alltoall(scount, rank_, rec);
-  for (int r = 0; r < size_; ++r) {
-    sdispl[r + 1] = sdispl[r] + scount[r];
-    rdispl[r + 1] = rdispl[r] + rcount[r];
-  }
-  std::vector<char> send(rec * p.size()), recv(rec * static_cast<size_t>(rdispl[size_]));
-  std::vector<int> fill(sdispl.begin(), sdispl.end() - 1);
-  for (size_t i = 0; i < p.size(); ++i) p.pack(i, send.data() + rec * static_cast<size_t>(fill[dest[i]]++));
-  MPI_Alltoallv(send.data(), scount.data(), sdispl.data(), record, recv.data(), rcount.data(), rdispl.data(), record,
-                native_->comm);
-  MPI_Type_free(&record);
-  std::vector<char>().swap(send);
-  p.resize(0);
-  p.reserve(static_cast<size_t>(rdispl[size_]));
-  for (size_t off = 0; off < recv.size(); off += rec) p.unpack_append(recv.data() + off);
+  send_to_owners(p, false);
 }
 
 void Decomposition::migrate_far(Particles& p) const {
+  // Only the movers are packed: a new split moves a fraction of the
+  // particles, and a copy of all of them would raise the job's memory peak
+  // at every rebalance.
+  send_to_owners(p, true);
+}
+
+void Decomposition::send_to_owners(Particles& p, bool movers_only) const {
   const size_t rec = p.packed_bytes();
   std::vector<int> dest(p.size()), scount(size_, 0), rcount(size_, 0), sdispl(size_ + 1, 0), rdispl(size_ + 1, 0);
-  std::vector<char> keep(p.size(), 1);
+  std::vector<char> keep(p.size(), 0);  // movers_only: stays here, in place
   for (size_t i = 0; i < p.size(); ++i) {
     dest[i] = owner_of_cell(cell_of(p.position[i]));
-    if (dest[i] != rank_) {
+    if (movers_only && dest[i] == rank_)
+      keep[i] = 1;
+    else
       ++scount[dest[i]];
-      keep[i] = 0;
-    }
   }
   MPI_Alltoall(scount.data(), 1, MPI_INT, rcount.data(), 1, MPI_INT, native_->comm);
   count_alltoall(scount, rank_, rec);
@@ -223,9 +207,8 @@ void Decomposition::migrate_far(Particles& p) const {
     sdispl[r + 1] = sdispl[r] + scount[r];
     rdispl[r + 1] = rdispl[r] + rcount[r];
   }
-  // Counts in whole records, as in redistribute. Only the movers are packed:
-  // a new split moves a fraction of the particles, and a copy of all of them
-  // would raise the job's memory peak at every rebalance.
+  // Counts in whole records (one MPI type of rec bytes): a byte count would
+  // overflow int at 2^31 bytes, some 20 M particles of one rank.
   MPI_Datatype record;
   MPI_Type_contiguous(static_cast<int>(rec), MPI_BYTE, &record);
   MPI_Type_commit(&record);

@@ -278,11 +278,12 @@ void write_checkpoint(const std::string& path, sim::Simulation& sim, const Check
   h5::write_attr_int64(file, "ranks", dec.size());
   {
     std::string split;  // "24,24;48;12,12,12,12"
+    const std::array<std::vector<int>, 3> ranges = dec.ranges();
     for (int a = 0; a < 3; ++a) {
       if (a) split += ";";
-      for (int r = 0; r < dec.process_grid()[a]; ++r) {
+      for (size_t r = 0; r < ranges[a].size(); ++r) {
         if (r) split += ",";
-        split += std::to_string(dec.cell_starts(a)[size_t(r) + 1] - dec.cell_starts(a)[size_t(r)]);
+        split += std::to_string(ranges[a][r]);
       }
     }
     h5::write_attr_string(file, "split", split);

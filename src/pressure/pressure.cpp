@@ -295,9 +295,9 @@ void PressureSolver::setup_geometric_mg() {
   const PetscInt m = P[0], nn = P[1], p = P[2];
   std::array<std::vector<PetscInt>, 3> widths;
   const PetscInt* r[3];
+  const std::array<std::vector<int>, 3> split = dec_.ranges();
   for (int a = 0; a < 3; ++a) {
-    const auto& st = dec_.cell_starts(a);
-    for (int q = 0; q < P[a]; ++q) widths[a].push_back(st[q + 1] - st[q]);
+    widths[a].assign(split[a].begin(), split[a].end());
     r[a] = widths[a].data();
   }
   const Index3& n = dec_.geometry().cells;
