@@ -45,6 +45,35 @@ struct Traffic {
 /// Not collective.
 Traffic traffic();
 
+/// A halo exchange in flight (Decomposition::begin_fill_halo,
+/// begin_fill_faces): the owned layers are packed and the messages posted,
+/// the ghosts not yet written. Until finish(), work may read and write the
+/// field's owned values (the messages carry copies) but must not read the
+/// ghosts being filled: the overlap of communication with interior work.
+/// finish() waits for the messages and writes the ghosts; the destructor
+/// finishes an exchange left unfinished. The field must outlive it.
+/// Collective, like the begin that made it.
+class HaloExchange {
+ public:
+  HaloExchange();
+  HaloExchange(HaloExchange&&) noexcept;
+  HaloExchange& operator=(HaloExchange&&) noexcept;
+  ~HaloExchange();
+  /// Does nothing when already finished (or when there was nothing to send).
+  void finish();
+  /// Lets MPI move the messages along without waiting (MPI_Testall): a
+  /// large message between processes on one node is copied by the receiver
+  /// inside an MPI call, so work that never calls MPI would leave it where
+  /// it was until finish(). Kernels call it every so often between begin
+  /// and finish. Not collective.
+  void progress();
+
+ private:
+  friend class Decomposition;
+  struct State;  // buffers and requests: decomposition/migration.cpp
+  std::unique_ptr<State> state_;
+};
+
 /// Decomposition of a MAC grid over the ranks of a communicator.
 ///
 /// The cells are split into a tensor-product process grid of slabs (PETSc's
@@ -157,6 +186,14 @@ class Decomposition {
   /// their values. For 7-point stencils, which read no other ghost (the
   /// multigrid's smoother). Collective.
   void fill_faces(Field& f, int width) const;
+  /// fill_halo(f, width), fill_faces(f, width) and sum_halo(f, width) in
+  /// two parts: the begin sends, HaloExchange::finish receives (see there
+  /// for what may run in between; a sum's finish adds into the owned
+  /// layers, after whatever was deposited there meanwhile). With the option
+  /// -halo_overlap 0 they complete before returning. Collective.
+  HaloExchange begin_fill_halo(Field& f, int width) const;
+  HaloExchange begin_fill_faces(Field& f, int width) const;
+  HaloExchange begin_sum_halo(Field& f, int width) const;
 
   /// Moves every particle to the rank owning its cell. Assumes a particle moved
   /// at most one subdomain since the last migration (CFL <= halo keeps it in a
@@ -226,6 +263,7 @@ class Decomposition {
   std::unique_ptr<Native> native_;
   friend const Native& native(const Decomposition& d);
   int rank_ = 0, size_ = 1, halo_ = 1;
+  bool overlap_ = true;  ///< -halo_overlap: whether begin_* returns before the messages arrive
   GridGeometry geometry_;
   Index3 procs_{1, 1, 1};
   Index3 my_coord_{0, 0, 0};
@@ -234,6 +272,7 @@ class Decomposition {
   std::vector<int> neighbours_;
   std::vector<Index3> neighbour_dirs_;  ///< process-grid offset of each neighbour
   void exchange_layers(Field& f, int width, bool add, bool faces_only = false) const;
+  HaloExchange begin_layers(Field& f, int width, bool add, bool faces_only) const;
   /// redistribute (every particle sent, its own rank in rank order) and
   /// migrate_far (movers_only: the others stay in place, first).
   void send_to_owners(Particles& p, bool movers_only) const;

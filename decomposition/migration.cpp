@@ -11,6 +11,7 @@
 #include <string>
 
 #include "decomposition/native.hpp"
+#include "src/core/log.hpp"
 
 namespace ghostflip::decomposition {
 
@@ -48,7 +49,12 @@ void Decomposition::exchange(const std::vector<std::vector<char>>& send, std::ve
     g_traffic.bytes += static_cast<long long>(sizeof(long long)) + scount[s];
   }
   for (int s = 0; s < n; ++s) MPI_Isend(&scount[s], 1, MPI_LONG_LONG, neighbours_[s], 101, native_->comm, &req[n + s]);
+  // Waiting for neighbours' particles (migration, halo particles): apart
+  // from the field halos' gfHaloWait in -log_view.
+  static const core::Event wait("gfParticleWait");
+  wait.begin();
   MPI_Waitall(2 * n, req.data(), MPI_STATUSES_IGNORE);
+  wait.end();
   int nreq = 0;
   for (int s = 0; s < n; ++s) {
     recv[s].resize(static_cast<size_t>(rcount[s]));
@@ -60,7 +66,9 @@ void Decomposition::exchange(const std::vector<std::vector<char>>& send, std::ve
     if (scount[s] > 0)
       MPI_Isend(send[s].data(), static_cast<int>(scount[s]), MPI_BYTE, neighbours_[s], 102, native_->comm,
                 &req[nreq++]);
+  wait.begin();
   MPI_Waitall(nreq, req.data(), MPI_STATUSES_IGNORE);
+  wait.end();
 }
 
 void Decomposition::fill_halo(Field& f, int width) const {
@@ -75,8 +83,73 @@ void Decomposition::fill_faces(Field& f, int width) const {
   exchange_layers(f, width, false, true);
 }
 
+struct HaloExchange::State {
+  Field* f = nullptr;
+  bool add = false;
+  std::vector<Box3i> regions;  ///< per neighbour slot: where its message lands (empty: skipped)
+  std::vector<std::vector<double>> send, recv;
+  std::vector<MPI_Request> req;
+};
+
+HaloExchange::HaloExchange() = default;
+HaloExchange::HaloExchange(HaloExchange&&) noexcept = default;
+HaloExchange& HaloExchange::operator=(HaloExchange&& o) noexcept {
+  if (this != &o) {
+    finish();
+    state_ = std::move(o.state_);
+  }
+  return *this;
+}
+HaloExchange::~HaloExchange() {
+  finish();
+}
+
+void HaloExchange::progress() {
+  if (!state_) return;
+  int done = 0;
+  MPI_Testall(static_cast<int>(state_->req.size()), state_->req.data(), &done, MPI_STATUSES_IGNORE);
+}
+
+void HaloExchange::finish() {
+  if (!state_) return;
+  State& st = *state_;
+  {
+    static const core::Event wait("gfHaloWait");
+    core::Phase phase(wait);
+    MPI_Waitall(static_cast<int>(st.req.size()), st.req.data(), MPI_STATUSES_IGNORE);
+  }
+  Field& f = *st.f;
+  for (size_t s = 0; s < st.regions.size(); ++s) {
+    const std::vector<double>& in = st.recv[s];
+    if (in.empty()) continue;
+    size_t m = 0;
+    if (st.add)
+      grid::for_each(st.regions[s], [&](int i, int j, int k) { f(i, j, k) += in[m++]; });
+    else
+      grid::for_each(st.regions[s], [&](int i, int j, int k) { f(i, j, k) = in[m++]; });
+  }
+  state_.reset();
+}
+
 void Decomposition::exchange_layers(Field& f, int width, bool add, bool faces_only) const {
-  if (size_ == 1) return;
+  begin_layers(f, width, add, faces_only).finish();
+}
+
+HaloExchange Decomposition::begin_fill_halo(Field& f, int width) const {
+  return begin_layers(f, width, false, false);
+}
+
+HaloExchange Decomposition::begin_fill_faces(Field& f, int width) const {
+  return begin_layers(f, width, false, true);
+}
+
+HaloExchange Decomposition::begin_sum_halo(Field& f, int width) const {
+  return begin_layers(f, width, true, false);
+}
+
+HaloExchange Decomposition::begin_layers(Field& f, int width, bool add, bool faces_only) const {
+  HaloExchange ex;
+  if (size_ == 1) return ex;
   ++(faces_only ? g_traffic.face_rounds : g_traffic.rounds);
   const Box3i own = f.owned();
   // Any stagger: a face grid's owned box is its cells' along the other axes
@@ -106,8 +179,14 @@ void Decomposition::exchange_layers(Field& f, int width, bool add, bool faces_on
     for (int a = 0; a < 3; ++a) fits = fits && g.lo[a] >= held.lo[a] && g.hi[a] <= held.hi[a];
   }
   if (!fits) throw std::invalid_argument("halo layers: 1 <= width <= the field's ghost layers expected");
-  std::vector<std::vector<double>> send(n), recv(n);
-  std::vector<MPI_Request> req(2 * static_cast<size_t>(n), MPI_REQUEST_NULL);
+  ex.state_ = std::make_unique<HaloExchange::State>();
+  HaloExchange::State& st = *ex.state_;
+  st.f = &f;
+  st.add = add;
+  st.regions.resize(n);
+  st.send.resize(n);
+  st.recv.resize(n);
+  st.req.assign(2 * static_cast<size_t>(n), MPI_REQUEST_NULL);
   // A face neighbour differs from this rank along one axis only (the
   // relation is symmetric, so both ends skip the same pairs).
   auto skipped = [&](int s) {
@@ -117,31 +196,23 @@ void Decomposition::exchange_layers(Field& f, int width, bool add, bool faces_on
   for (int s = 0; s < n; ++s) {
     if (skipped(s)) continue;
     // fill: my owned layers to the neighbour's ghosts; add: my ghosts to its owned layers.
-    const Box3i rb = region(neighbour_dirs_[s], !add);
-    recv[s].resize(static_cast<size_t>(rb.volume()));
-    MPI_Irecv(recv[s].data(), static_cast<int>(recv[s].size()), MPI_DOUBLE, neighbours_[s], 103, native_->comm,
-              &req[s]);
+    st.regions[s] = region(neighbour_dirs_[s], !add);
+    st.recv[s].resize(static_cast<size_t>(st.regions[s].volume()));
+    MPI_Irecv(st.recv[s].data(), static_cast<int>(st.recv[s].size()), MPI_DOUBLE, neighbours_[s], 103, native_->comm,
+              &st.req[s]);
   }
   for (int s = 0; s < n; ++s) {
     if (skipped(s)) continue;
     const Box3i sb = region(neighbour_dirs_[s], add);
-    auto& buf = send[s];
+    auto& buf = st.send[s];
     buf.reserve(static_cast<size_t>(sb.volume()));
     grid::for_each(sb, [&](int i, int j, int k) { buf.push_back(f(i, j, k)); });
     ++g_traffic.messages;
     g_traffic.bytes += static_cast<long long>(buf.size() * sizeof(double));
-    MPI_Isend(buf.data(), static_cast<int>(buf.size()), MPI_DOUBLE, neighbours_[s], 103, native_->comm, &req[n + s]);
+    MPI_Isend(buf.data(), static_cast<int>(buf.size()), MPI_DOUBLE, neighbours_[s], 103, native_->comm, &st.req[n + s]);
   }
-  MPI_Waitall(2 * n, req.data(), MPI_STATUSES_IGNORE);
-  for (int s = 0; s < n; ++s) {
-    if (skipped(s)) continue;
-    const Box3i rb = region(neighbour_dirs_[s], !add);
-    size_t m = 0;
-    if (add)
-      grid::for_each(rb, [&](int i, int j, int k) { f(i, j, k) += recv[s][m++]; });
-    else
-      grid::for_each(rb, [&](int i, int j, int k) { f(i, j, k) = recv[s][m++]; });
-  }
+  if (!overlap_) ex.finish();
+  return ex;
 }
 
 void Decomposition::migrate(Particles& p) const {

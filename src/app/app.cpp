@@ -42,6 +42,8 @@ const char* const kUsage =
     "                   (max/mean of particles or liquid cells over the ranks that asks for a new\n"
     "                   split), -balance_cell_weight 3 -balance_box_weight 0.15 (work per liquid\n"
     "                   and per box cell, in particles); see docs/scaling.md\n"
+    "  halo exchanges   -halo_overlap 0 completes every exchange before the work that follows\n"
+    "                   (the default overlaps them where a kernel has work without ghosts)\n"
     "\n"
     "Exit status: 0 done, 2 bad scene, checkpoint or arguments (nothing written), 3 pressure\n"
     "solve diverged or a substep not computable (frames written so far are intact), 4 stopped\n"

@@ -14,6 +14,10 @@ using grid::Stagger;
 namespace {
 /// The largest coarsest grid gathered onto every rank (32^3 cells).
 constexpr double kMaxReplicaCells = 32768;
+/// Runs between two HaloExchange::progress() calls in the kernels that
+/// overlap an exchange: at 96^3 on 2 ranks a fine level's half-sweep does
+/// about 2,000 runs, so some 30 calls of a few microseconds each.
+constexpr int kProgressRuns = 64;
 }  // namespace
 
 Multigrid::Multigrid(const Decomposition& dec, FineOperator fine, CoarseGrids& coarse, const MultigridOptions& options)
@@ -71,6 +75,12 @@ template <class P>
 void Multigrid::scan_runs(Level& l, P&& unknown) {
   const Box3i own = l.dec->owned(Stagger::Cell);
   const Box3i gh = l.dec->ghosted(Stagger::Cell);
+  const Index3& n = l.dec->geometry().cells;
+  // Along each axis, the first and last owned layer face another rank
+  // unless they lie on the wall.
+  auto at_border = [&](int a, int v) {
+    return (v == own.lo[a] && own.lo[a] > 0) || (v == own.hi[a] - 1 && own.hi[a] < n[a]);
+  };
   long long row = 0;
   for (int k = own.lo[2]; k < own.hi[2]; ++k)
     for (int j = own.lo[1]; j < own.hi[1]; ++j)
@@ -82,8 +92,15 @@ void Multigrid::scan_runs(Level& l, P&& unknown) {
         const int i0 = i;
         while (i < own.hi[0] && unknown(i, j, k)) ++i;
         const bool edge = k - 1 < gh.lo[2] || k + 1 >= gh.hi[2];
-        l.runs.push_back(Run{static_cast<int>(l.d.at(i0, j, k)), static_cast<int>(row), static_cast<short>(i0),
-                             static_cast<short>(j), static_cast<short>(k), static_cast<short>(i - i0), edge});
+        Run run{static_cast<int>(l.d.at(i0, j, k)),
+                static_cast<int>(row),
+                static_cast<short>(i0),
+                static_cast<short>(j),
+                static_cast<short>(k),
+                static_cast<short>(i - i0),
+                edge};
+        run.border = at_border(1, j) || at_border(2, k) || at_border(0, i0) || at_border(0, i - 1);
+        l.runs.push_back(run);
         row += i - i0;
       }
   l.cells = row;
@@ -208,8 +225,19 @@ void Multigrid::sweep(Level& l, int colour, bool from_zero, bool whole_halo) {
   double* x = l.x.data();
   const double* b = l.b.data();
   const double* d = l.d.data();
-  with_stencil(l, [&](const auto& st) {
+  // The border runs first: their cells are what the exchange sends, so it
+  // can start while the other runs are swept (red-black: this colour reads
+  // only the other's values, so the order within a half-sweep is free and
+  // the result the same bit for bit).
+  decomposition::HaloExchange halo;
+  int since = 0;
+  auto pass = [&](const auto& st, bool border) {
     for (const Run& run : l.runs) {
+      if (run.border != border) continue;
+      if (++since == kProgressRuns) {
+        since = 0;
+        halo.progress();
+      }
       const int first = (colour - (run.i0 + run.j + run.k)) & 1;
       const long long end = run.idx + run.len;
       if (from_zero) {
@@ -223,11 +251,13 @@ void Multigrid::sweep(Level& l, int colour, bool from_zero, bool whole_halo) {
         }
       }
     }
+  };
+  with_stencil(l, [&](const auto& st) {
+    pass(st, true);
+    halo = whole_halo ? l.dec->begin_fill_halo(l.x, 1) : l.dec->begin_fill_faces(l.x, 1);
+    pass(st, false);
+    halo.finish();
   });
-  if (whole_halo)
-    l.dec->fill_halo(l.x, 1);
-  else
-    l.dec->fill_faces(l.x, 1);
 }
 
 bool Multigrid::corners(const Level& coarse, int level, int i, int j, int k, long long* idx, double* w) const {
@@ -496,16 +526,29 @@ void Multigrid::apply(const double* x, double* y) {
   Level& l = levels_[0];
   double* xx = l.x.data();
   for (const Run& run : l.runs) std::copy(x + run.row, x + run.row + run.len, xx + run.idx);
-  l.dec->fill_faces(l.x, 1);  // the 7-point stencil
   const double* d = l.d.data();
-  with_stencil(l, [&](const auto& st) {
-    for (const Run& run : l.runs)
+  decomposition::HaloExchange halo;
+  int since = 0;
+  auto rows = [&](const auto& st, bool border) {
+    for (const Run& run : l.runs) {
+      if (run.border != border) continue;
+      if (++since == kProgressRuns) {
+        since = 0;
+        halo.progress();
+      }
       for (int o = 0; o < run.len; ++o) {
         const long long n = run.idx + o;
         const double s = run.edge ? st.edge(l.x, run.i0 + o, run.j, run.k, n) : st.sum(xx, n);
         y[run.row + o] = d[n] * xx[n] - s;
       }
-  });
+    }
+  };
+  // The 7-point stencil reads the face neighbours' ghosts at the border
+  // runs only: the others are done while their values travel.
+  halo = l.dec->begin_fill_faces(l.x, 1);
+  with_stencil(l, [&](const auto& st) { rows(st, false); });
+  halo.finish();
+  with_stencil(l, [&](const auto& st) { rows(st, true); });
 }
 
 void Multigrid::precondition(const double* r, double* z) {

@@ -104,6 +104,11 @@ class Multigrid {
     /// is a solid: the transfers take them at fixed offsets from the parent
     /// (set once the coarse level exists).
     bool regular = false;
+    /// The run holds a cell next to another rank's (across a face of the
+    /// owned box that is not a wall): its cells are sent, and read ghosts.
+    /// The kernels do these runs apart from the others, so that the halo
+    /// exchange runs while they work on the rest (sweep(), apply()).
+    bool border = false;
   };
   struct Level {
     const Decomposition* dec = nullptr;
@@ -122,7 +127,8 @@ class Multigrid {
   /// Splits the runs of level - 1 where Run::regular changes.
   void mark_regular(int level);
   void list_cells(Level& l, int level);
-  /// Appends the runs of the owned cells where unknown(i, j, k) holds.
+  /// Appends the runs of the owned cells where unknown(i, j, k) holds (and
+  /// marks the border ones).
   template <class P>
   void scan_runs(Level& l, P&& unknown);
   /// One half-sweep of red-black Gauss-Seidel over the cells with (i + j +

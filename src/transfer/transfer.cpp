@@ -1,5 +1,7 @@
 #include "src/transfer/transfer.hpp"
 
+#include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
 
@@ -14,12 +16,13 @@ using grid::Stagger;
 
 namespace {
 
-void deposit_trilinear(const Particles& p, const std::vector<double>& mass, int a, double inv_dx, Field& mom,
-                       Field& wsum) {
+/// Deposits of particles n0 .. n1 - 1.
+void deposit_trilinear(const Particles& p, size_t n0, size_t n1, const std::vector<double>& mass, int a, double inv_dx,
+                       Field& mom, Field& wsum) {
   const Box3i& g = mom.ghosted();
   const Stagger s = mom.stagger();
   const long long sy = mom.stride(1), sz = mom.stride(2);
-  for (size_t n = 0; n < p.size(); ++n) {
+  for (size_t n = n0; n < n1; ++n) {
     const Vec3& x = p.position[n];
     int base[3];
     double t[3];
@@ -58,12 +61,12 @@ void deposit_trilinear(const Particles& p, const std::vector<double>& mass, int 
   }
 }
 
-void deposit_sharp(const Particles& p, const std::vector<double>& mass, int a, double dx, const P2GKernel& k,
-                   Field& mom, Field& wsum) {
+void deposit_sharp(const Particles& p, size_t n0, size_t n1, const std::vector<double>& mass, int a, double dx,
+                   const P2GKernel& k, Field& mom, Field& wsum) {
   const Box3i& g = mom.ghosted();
   const Stagger s = mom.stagger();
   const double inv_dx = 1.0 / dx, hr = k.h * inv_dx;
-  for (size_t n = 0; n < p.size(); ++n) {
+  for (size_t n = n0; n < n1; ++n) {
     const Vec3& x = p.position[n];
     int lo[3], hi[3];
     double gx[3];
@@ -90,16 +93,47 @@ void deposit_sharp(const Particles& p, const std::vector<double>& mass, int a, d
 void particles_to_grid(const Particles& p, const std::vector<double>& mass, const P2GKernel& kernel,
                        const Decomposition& dec, MacField& u, MacField& weight) {
   const double dx = dec.geometry().dx;
+  const int h = dec.halo();
+  // A pipeline over the three axes: the sums of an axis' ghost deposits
+  // travel while the next axis deposits, and its refreshed ghosts while
+  // the one after does (sum_halo in its two halves); each value gets the
+  // same additions in the same order as with sum_halo after each axis.
+  std::array<decomposition::HaloExchange, 3> sum_u, sum_w, fill_u, fill_w;
+  auto sums_done = [&](int a) {
+    sum_u[a].finish();
+    sum_w[a].finish();
+    fill_u[a] = dec.begin_fill_halo(u[a], h);
+    fill_w[a] = dec.begin_fill_halo(weight[a], h);
+  };
   for (int a = 0; a < 3; ++a) {
     u[a].fill(0);
     weight[a].fill(0);
-    if (kernel.kind == Kernel::Trilinear)
-      deposit_trilinear(p, mass, a, 1.0 / dx, u[a], weight[a]);
-    else
-      deposit_sharp(p, mass, a, dx, kernel, u[a], weight[a]);
-    dec.sum_halo(u[a]);
-    dec.sum_halo(weight[a]);
-    const double nan = std::numeric_limits<double>::quiet_NaN();
+    // In chunks, letting the previous axis' messages move between them
+    // (HaloExchange::progress).
+    constexpr size_t kChunk = 8192;
+    for (size_t n0 = 0; n0 < p.size(); n0 += kChunk) {
+      const size_t n1 = std::min(p.size(), n0 + kChunk);
+      if (kernel.kind == Kernel::Trilinear)
+        deposit_trilinear(p, n0, n1, mass, a, 1.0 / dx, u[a], weight[a]);
+      else
+        deposit_sharp(p, n0, n1, mass, a, dx, kernel, u[a], weight[a]);
+      if (a > 0) {
+        for (auto* e : {&sum_u[a - 1], &sum_w[a - 1], &fill_u[a - 1], &fill_w[a - 1]}) e->progress();
+      }
+      if (a > 1) {
+        fill_u[a - 2].progress();
+        fill_w[a - 2].progress();
+      }
+    }
+    sum_u[a] = dec.begin_sum_halo(u[a], h);
+    sum_w[a] = dec.begin_sum_halo(weight[a], h);
+    if (a > 0) sums_done(a - 1);
+  }
+  sums_done(2);
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  for (int a = 0; a < 3; ++a) {
+    fill_u[a].finish();
+    fill_w[a].finish();
     double* uu = u[a].data();
     const double* ww = weight[a].data();
     for (size_t n = 0; n < u[a].size(); ++n) uu[n] = ww[n] > 0 ? uu[n] / ww[n] : nan;
@@ -117,7 +151,9 @@ void grid_to_particles(Particles& p, const MacField& u, const MacField& u_old, d
 
 void extrapolate(MacField& u, int layers, const Decomposition& dec) {
   // Frontier sweep: only invalid faces next to valid ones are visited, so the
-  // cost follows the liquid's surface band, not the (mostly empty) box.
+  // cost follows the liquid's surface band, not the (mostly empty) box. An
+  // axis' halo travels while the next axis is extrapolated.
+  std::array<decomposition::HaloExchange, 3> halo;
   for (int a = 0; a < 3; ++a) {
     Field& f = u[a];
     const Box3i& g = f.ghosted();
@@ -162,6 +198,7 @@ void extrapolate(MacField& u, int layers, const Decomposition& dec) {
     }
     std::vector<std::pair<long long, double>> updates;
     for (int layer = 0; layer < layers && !front.empty(); ++layer) {
+      for (int b = 0; b < a; ++b) halo[b].progress();
       updates.clear();
       for (long long n : front) {
         double sum = 0;
@@ -190,8 +227,9 @@ void extrapolate(MacField& u, int layers, const Decomposition& dec) {
     }
     for (size_t n = 0; n < f.size(); ++n)
       if (!valid[n]) d[n] = 0;
-    dec.fill_halo(f);
+    halo[a] = dec.begin_fill_halo(f, dec.halo());
   }
+  for (auto& h : halo) h.finish();
 }
 
 }  // namespace ghostflip::transfer

@@ -75,6 +75,48 @@ TEST(Decomposition, LayerExchangeFillsAndSumsTheInnerGhostLayersOnly) {
   EXPECT_EQ(dec.sum(ghost_sum), static_cast<double>(dec.sum(deposits)));
 }
 
+TEST(Decomposition, ExchangesInFlightLandAsTheBlockingOnes) {
+  // Three exchanges of three staggers in flight at once (a fill of the
+  // whole halo, a fill across the faces, a sum), the owned values changed
+  // and more deposited after the begins: the fills carry the values as
+  // they were at their begin, the sum adds its ghosts to whatever the
+  // owned layers hold at finish.
+  Decomposition dec(geometry(), 3);
+  Field a = dec.make_field(Stagger::Cell, -1.0), b = dec.make_field(Stagger::FaceX, -1.0);
+  Field c = dec.make_field(Stagger::FaceY, 1.0);  // a unit deposited everywhere it is held
+  for_each(dec.owned(Stagger::Cell), [&](int i, int j, int k) { a(i, j, k) = value_of(Stagger::Cell, i, j, k); });
+  for_each(dec.owned(Stagger::FaceX), [&](int i, int j, int k) { b(i, j, k) = value_of(Stagger::FaceX, i, j, k); });
+  Field a_ref = a, b_ref = b, c_ref = c;
+  dec.fill_halo(a_ref, 3);
+  dec.fill_faces(b_ref, 1);
+  dec.sum_halo(c_ref, 2);
+  decomposition::HaloExchange ea = dec.begin_fill_halo(a, 3);
+  decomposition::HaloExchange eb = dec.begin_fill_faces(b, 1);
+  decomposition::HaloExchange ec = dec.begin_sum_halo(c, 2);
+  for_each(dec.owned(Stagger::Cell), [&](int i, int j, int k) { a(i, j, k) = -7; });
+  ea.progress();
+  for_each(dec.owned(Stagger::FaceX), [&](int i, int j, int k) { b(i, j, k) = -7; });
+  for_each(dec.owned(Stagger::FaceY), [&](int i, int j, int k) { c(i, j, k) += 2; });
+  eb.progress();
+  ec.finish();
+  eb.finish();
+  ea.finish();
+  ea.finish();  // a second finish does nothing
+  long long bad = 0;
+  for_each(dec.ghosted(Stagger::Cell), [&](int i, int j, int k) {
+    if (!dec.owned(Stagger::Cell).contains(i, j, k)) bad += a(i, j, k) != a_ref(i, j, k);
+  });
+  for_each(dec.ghosted(Stagger::FaceX), [&](int i, int j, int k) {
+    if (!dec.owned(Stagger::FaceX).contains(i, j, k)) bad += b(i, j, k) != b_ref(i, j, k);
+  });
+  // Small integers: exact. The owned values gained the 2 of this rank.
+  for_each(dec.ghosted(Stagger::FaceY), [&](int i, int j, int k) {
+    const bool own = dec.owned(Stagger::FaceY).contains(i, j, k);
+    bad += c(i, j, k) != c_ref(i, j, k) + (own ? 2 : 0);
+  });
+  EXPECT_EQ(dec.sum(bad), 0);
+}
+
 TEST(Decomposition, OwnedBoxesTileTheGrid) {
   Decomposition dec(geometry(), 3);
   const Index3 n = geometry().cells;
