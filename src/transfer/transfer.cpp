@@ -161,17 +161,17 @@ void extrapolate(MacField& u, int layers, const Decomposition& dec) {
     double* d = f.data();
     std::vector<char> valid(f.size());
     for (size_t n = 0; n < f.size(); ++n) valid[n] = !std::isnan(d[n]);
-    // Neighbour n +/- stride along c exists when the index stays in the box.
-    auto idx = [&](long long n, int c) {
-      const long long nx = g.extent(0), ny = g.extent(1);
-      return c == 0 ? n % nx : (c == 1 ? (n / nx) % ny : n / (nx * ny));
-    };
+    // Neighbour n +/- stride along c exists when the index stays in the box
+    // (the position found with two divisions per visited face).
+    const long long ex = g.extent(0), ey = g.extent(1), ez = g.extent(2);
     auto for_neighbours = [&](long long n, auto&& fn) {
-      for (int c = 0; c < 3; ++c) {
-        const long long i = idx(n, c);
-        if (i > 0) fn(n - st[c]);
-        if (i + 1 < g.extent(c)) fn(n + st[c]);
-      }
+      const long long i = n % ex, r = n / ex, j = r % ey, k = r / ey;
+      if (i > 0) fn(n - st[0]);
+      if (i + 1 < ex) fn(n + st[0]);
+      if (j > 0) fn(n - st[1]);
+      if (j + 1 < ey) fn(n + st[1]);
+      if (k > 0) fn(n - st[2]);
+      if (k + 1 < ez) fn(n + st[2]);
     };
     std::vector<long long> front;
     std::vector<char> queued(f.size(), 0);
