@@ -51,8 +51,11 @@ Traffic traffic();
 /// field's owned values (the messages carry copies) but must not read the
 /// ghosts being filled: the overlap of communication with interior work.
 /// finish() waits for the messages and writes the ghosts; the destructor
-/// finishes an exchange left unfinished. The field must outlive it.
-/// Collective, like the begin that made it.
+/// finishes an exchange left unfinished. The field must outlive it. Several
+/// exchanges may be in flight at once; their messages are matched in the
+/// order the exchanges began, so every rank begins them in the same order
+/// (as every collective code path does). Collective, like the begin that
+/// made it.
 class HaloExchange {
  public:
   HaloExchange();
