@@ -42,6 +42,11 @@ Multigrid::Multigrid(const Decomposition& dec, FineOperator fine, CoarseGrids& c
     // The coarse decompositions depend on the grid alone: made once, kept
     // by the caller across systems (a DMDA per level is collective and slow).
     const size_t l = levels_.size() - 1;
+    // Agglomeration (MultigridOptions::gather_cells): below a small level
+    // the replica takes over.
+    if (levels() > 1 && f.dec->size() > 1 &&
+        static_cast<double>(n[0]) * n[1] * n[2] <= static_cast<double>(opt_.gather_cells))
+      break;
     if (coarse.levels.size() <= l) coarse.levels.push_back(f.dec->coarsened(1));
     if (!coarse.levels[l]) break;
     Level& c = levels_.emplace_back();
@@ -53,9 +58,11 @@ Multigrid::Multigrid(const Decomposition& dec, FineOperator fine, CoarseGrids& c
   // does not halve far, keeps the distributed sweeps.)
   const Index3& nc = levels_.back().dec->geometry().cells;
   if (levels_.back().dec->size() > 1 && static_cast<double>(nc[0]) * nc[1] * nc[2] <= kMaxReplicaCells) {
-    if (!coarse.replica || coarse.replica->geometry().cells != nc)
+    if (!coarse.replica || coarse.replica->geometry().cells != nc) {
       coarse.replica = std::make_unique<Decomposition>(levels_.back().dec->geometry(), 1, Decomposition::Scope::Self);
-    build_replica(*coarse.replica);
+      coarse.below = std::make_unique<CoarseGrids>();
+    }
+    build_replica(*coarse.replica, *coarse.below);
   }
   // The fine faces' coefficients were needed for level 1 only.
   fine_open_ = nullptr;
@@ -109,9 +116,7 @@ void Multigrid::scan_runs(Level& l, P&& unknown) {
 void Multigrid::list_cells(Level& l, int level) {
   // A coarse cell sealed from its neighbours (d = 0) has no equation; every
   // fine unknown has an open face and so a diagonal.
-  scan_runs(l, [&](int i, int j, int k) {
-    return role(l, level, i, j, k) == CellRole::Unknown && (level == 0 || l.d(i, j, k) > 0);
-  });
+  scan_runs(l, [&](int i, int j, int k) { return role(l, level, i, j, k) == CellRole::Unknown && l.d(i, j, k) > 0; });
 }
 
 void Multigrid::build_coarse(int level) {
@@ -419,49 +424,55 @@ void Multigrid::prolong_from(const Level& coarse, Level& fine, int level) const 
   fine.dec->fill_faces(fine.x, 1);  // the post-sweeps read the faces only
 }
 
-void Multigrid::build_replica(const Decomposition& grid) {
-  // Every rank sends (linear index in the whole grid, d, c0, c1, c2) of its
-  // owned unknowns in run order; the order is also that of the right-hand
-  // side gathered each cycle.
+void Multigrid::build_replica(const Decomposition& grid, CoarseGrids& below) {
+  // Every rank sends, for each owned cell in for_each order: its linear
+  // index in the whole grid, role, diagonal, 3 couplings and 3 face
+  // coefficients. The listed unknowns among them come in run order, the
+  // order of the right-hand side gathered each cycle.
+  const int level = levels() - 1;
   const Level& l = levels_.back();
   const Index3& n = grid.geometry().cells;
+  const Box3i own = l.dec->owned(Stagger::Cell);
+  constexpr int kWords = 9;
   std::vector<char> mine;
-  mine.reserve(static_cast<size_t>(l.cells) * 5 * sizeof(double));
+  mine.reserve(static_cast<size_t>(own.volume()) * kWords * sizeof(double));
   auto put = [&](double v) {
     const char* p = reinterpret_cast<const char*>(&v);
     mine.insert(mine.end(), p, p + sizeof v);
   };
-  for (const Run& run : l.runs)
-    for (int o = 0; o < run.len; ++o) {
-      const long long m = run.idx + o;
-      const int i = run.i0 + o;
-      put(static_cast<double>(i + static_cast<long long>(n[0]) * (run.j + static_cast<long long>(n[1]) * run.k)));
-      put(l.d.data()[m]);
-      for (int a = 0; a < 3; ++a) put(l.float_c ? l.cf[a].data()[m] : l.c[a].data()[m]);
-    }
+  for_each(own, [&](int i, int j, int k) {
+    const long long m = l.d.at(i, j, k);
+    put(static_cast<double>(i + static_cast<long long>(n[0]) * (j + static_cast<long long>(n[1]) * k)));
+    put(static_cast<double>(role(l, level, i, j, k)));
+    put(l.d.data()[m]);
+    for (int a = 0; a < 3; ++a) put(l.float_c ? l.cf[a].data()[m] : l.c[a].data()[m]);
+    for (int a = 0; a < 3; ++a) put(level == 0 ? fine_open_(a, i, j, k) : l.open[a].data()[m]);
+  });
   const std::vector<char> all = l.dec->allgather(mine);
-  replica_ = std::make_unique<Level>();
-  Level& r = *replica_;
-  r.dec = &grid;
-  r.d = grid.make_field(Stagger::Cell, 0.0);
-  for (Field& c : r.c) c = grid.make_field(Stagger::Cell, 0.0);
-  r.x = grid.make_field(Stagger::Cell, 0.0);
-  r.b = grid.make_field(Stagger::Cell, 0.0);
-  const size_t count = all.size() / (5 * sizeof(double));
-  replica_cells_.resize(count);
+  FineOperator op;
+  op.diag = grid.make_field(Stagger::Cell, 0.0);
+  for (Field& c : op.coupling) c = grid.make_field(Stagger::Cell, 0.0);
+  op.role = grid.make_field<char>(Stagger::Cell, 0);
+  auto open = std::make_shared<std::array<Field, 3>>();
+  for (Field& o : *open) o = grid.make_field(Stagger::Cell, 0.0);
+  const size_t count = all.size() / (kWords * sizeof(double));
+  replica_cells_.clear();
   for (size_t q = 0; q < count; ++q) {
-    double v[5];
+    double v[kWords];
     std::memcpy(v, all.data() + q * sizeof v, sizeof v);
     const long long g = static_cast<long long>(v[0]);
     const int i = static_cast<int>(g % n[0]), j = static_cast<int>((g / n[0]) % n[1]),
               k = static_cast<int>(g / (static_cast<long long>(n[0]) * n[1]));
-    const long long m = r.d.at(i, j, k);
-    replica_cells_[q] = m;
-    r.d.data()[m] = v[1];
-    for (int a = 0; a < 3; ++a) r.c[a].data()[m] = v[2 + a];
+    const long long m = op.diag.at(i, j, k);
+    const auto r = static_cast<CellRole>(static_cast<int>(v[1]));
+    op.role.data()[m] = static_cast<char>(r);
+    op.diag.data()[m] = v[2];
+    for (int a = 0; a < 3; ++a) op.coupling[a].data()[m] = v[3 + a];
+    for (int a = 0; a < 3; ++a) (*open)[a].data()[m] = v[6 + a];
+    if (r == CellRole::Unknown && v[2] > 0) replica_cells_.push_back(m);  // a listed unknown (list_cells)
   }
-  // Runs of the replica (the whole grid): its unknowns are the cells with a diagonal.
-  scan_runs(r, [&](int i, int j, int k) { return r.d(i, j, k) > 0; });
+  op.open = [open](int a, int i, int j, int k) { return (*open)[a](i, j, k); };
+  replica_ = std::make_unique<Multigrid>(grid, std::move(op), below, opt_);
 }
 
 void Multigrid::sweep_coarsest(Level& l) {
@@ -490,14 +501,14 @@ void Multigrid::solve_coarsest(Level& l) {
     sweep_coarsest(l);
     return;
   }
-  Level& r = *replica_;
+  Level& r = replica_->levels_[0];
   std::vector<char> mine(static_cast<size_t>(l.cells) * sizeof(double));
   double* bm = reinterpret_cast<double*>(mine.data());
   for (const Run& run : l.runs) bm = std::copy(l.b.data() + run.idx, l.b.data() + run.idx + run.len, bm);
   const std::vector<char> all = l.dec->allgather(mine);
   const double* ba = reinterpret_cast<const double*>(all.data());
   for (size_t q = 0; q < replica_cells_.size(); ++q) r.b.data()[replica_cells_[q]] = ba[q];
-  sweep_coarsest(r);
+  replica_->vcycle(0);
   // The owned cells and the halo: the transfers read both.
   for_each(l.x.ghosted(), [&](int i, int j, int k) { l.x(i, j, k) = r.x(i, j, k); });
 }

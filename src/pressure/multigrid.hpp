@@ -29,6 +29,11 @@ struct MultigridOptions {
   int coarse_sweeps = 0;  ///< sweeps on the coarsest level each way (0: twice its largest extent, at most 16)
   int max_levels = 12;
   int min_cells = 4;  ///< stop coarsening before an axis would have fewer global cells than this
+  /// Agglomeration: where several ranks share the levels, the first coarse
+  /// level of at most this many cells (all ranks together) is gathered onto
+  /// every rank, and the cycle goes on below it there, on each rank alike,
+  /// without messages (0: only the coarsest is gathered).
+  int gather_cells = 4096;
 };
 
 /// The fine level: the system A x = b over the unknown cells, A x = d x -
@@ -67,9 +72,10 @@ class Multigrid {
   /// by the next system on the same grid.
   struct CoarseGrids {
     std::vector<std::unique_ptr<Decomposition>> levels;
-    /// The coarsest level's grid whole on each rank (Scope::Self), where
-    /// several ranks share it.
+    /// The gathered level's grid whole on each rank (Scope::Self), where
+    /// several ranks share the levels, and the grids of its own levels.
     std::unique_ptr<Decomposition> replica;
+    std::unique_ptr<CoarseGrids> below;
   };
   Multigrid(const Decomposition& dec, FineOperator fine, CoarseGrids& coarse, const MultigridOptions& options = {});
   ~Multigrid();
@@ -146,22 +152,25 @@ class Multigrid {
   void restrict_to(const Level& fine, Level& coarse, int level) const;
   void prolong_from(const Level& coarse, Level& fine, int level) const;
   void vcycle(int level);
-  /// The coarsest level's sweeps (solve_coarsest: on the level itself on
-  /// one rank, on the replica where several ranks share it).
+  /// The coarsest level's sweeps (solve_coarsest: on the level itself, or
+  /// one V-cycle of the replica where several ranks share the levels).
   void sweep_coarsest(Level& l);
   void solve_coarsest(Level& l);
-  /// Gathers the coarsest operator onto every rank (the replica level).
-  void build_replica(const Decomposition& grid);
+  /// Gathers the last level (its cells' roles, diagonals, couplings and
+  /// face coefficients) onto every rank as the fine level of a multigrid of
+  /// its own (the replica). Collective.
+  void build_replica(const Decomposition& grid, CoarseGrids& below);
 
   MultigridOptions opt_;
   std::function<double(int, int, int, int)> fine_open_;
   grid::BasicField<char> fine_role_;
   std::vector<Level> levels_;
-  /// The coarsest level on every rank: its sweeps need messages to the
-  /// neighbours twice per sweep (tens per cycle, the latency that made the
-  /// cycle on 2 ranks slower than on 1 at 32^3); gathered, they need one
-  /// allgather of the right-hand side and are repeated on every rank.
-  std::unique_ptr<Level> replica_;
+  /// The last distributed level and all below it on every rank: their
+  /// sweeps and transfers need messages to the neighbours about ten times
+  /// per level and cycle, each around little work (the latency that made
+  /// the cycle on 2 ranks slower than on 1 at 32^3); gathered, they need
+  /// one allgather of the right-hand side and are repeated on every rank.
+  std::unique_ptr<Multigrid> replica_;
   std::vector<long long> replica_cells_;  ///< the replica's linear index of each gathered unknown, in rank order
   long long rows_ = 0;
 };

@@ -224,6 +224,11 @@ PressureSolver::PressureSolver(const Decomposition& dec, const std::string& pref
                              "level's largest extent, at most 16), got " +
                              std::to_string(v));
     mg_options_.coarse_sweeps = static_cast<int>(v);
+    v = mg_options_.gather_cells;
+    GF_PETSC(PetscOptionsGetInt(nullptr, pre, "-mfmg_gather_cells", &v, &set));
+    if (set && v < 0)
+      throw core::InputError("option -" + prefix_ + "mfmg_gather_cells: expected at least 0, got " + std::to_string(v));
+    mg_options_.gather_cells = static_cast<int>(v);
   }
   const bool bjacobi = pc_given && pc_type == PCBJACOBI;
   GF_PETSC(PetscOptionsHasName(nullptr, pre, "-sub_pc_type", &set));

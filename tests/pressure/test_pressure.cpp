@@ -171,40 +171,49 @@ TEST(Multigrid, VCycleIsASymmetricPositiveMap) {
   // entry of B u is a sum over a few hundred operations of values of order
   // |u|, so the two products agree to about 1e-13 of their size; 1e-10 is
   // far above that and far below what an asymmetric cycle gives (running
-  // the post-sweeps in the pre-sweeps' order: about 1e-3).
+  // the post-sweeps in the pre-sweeps' order: about 1e-3). Twice: with
+  // every level distributed (gather_cells 0), and with the levels below
+  // 8^3 gathered onto every rank (the default), whose cycle there is the
+  // replica's own.
   const int n = 16;
   GridGeometry g{{n, n, n}, 1.0 / n};
   Decomposition dec(g, 2);
-  Multigrid::CoarseGrids grids;
-  Multigrid mg(dec, tank_operator(dec, n), grids);
-  EXPECT_GE(mg.levels(), 3);
-  const long long rows = mg.rows();
-  std::vector<double> u(rows), v(rows), bu(rows), bv(rows);
-  long long r = 0;
-  const Box3i own = dec.owned(Stagger::Cell);
-  for_each(own, [&](int i, int j, int k) {
-    if (j + 0.5 < 0.6 * n && !(i >= n / 4 && i < n / 2 && j >= n / 8 && j < n / 4 && k >= n / 4 && k < n / 2)) {
-      u[r] = pattern(i, j, k, 1);
-      v[r++] = pattern(i, j, k, 2);
+  for (const int gather : {0, MultigridOptions{}.gather_cells}) {
+    SCOPED_TRACE("gather_cells " + std::to_string(gather));
+    MultigridOptions opt;
+    opt.gather_cells = gather;
+    Multigrid::CoarseGrids grids;
+    Multigrid mg(dec, tank_operator(dec, n), grids, opt);
+    EXPECT_GE(mg.levels(), gather == 0 || dec.size() == 1 ? 3 : 2);
+    const long long rows = mg.rows();
+    std::vector<double> u(rows), v(rows), bu(rows), bv(rows);
+    long long r = 0;
+    const Box3i own = dec.owned(Stagger::Cell);
+    for_each(own, [&](int i, int j, int k) {
+      if (j + 0.5 < 0.6 * n && !(i >= n / 4 && i < n / 2 && j >= n / 8 && j < n / 4 && k >= n / 4 && k < n / 2)) {
+        u[r] = pattern(i, j, k, 1);
+        v[r++] = pattern(i, j, k, 2);
+      }
+    });
+    ASSERT_EQ(r, rows);
+    mg.precondition(u.data(), bu.data());
+    mg.precondition(v.data(), bv.data());
+    double buv = 0, ubv = 0, buu = 0, scale = 0;
+    for (long long i = 0; i < rows; ++i) {
+      buv += bu[i] * v[i];
+      ubv += u[i] * bv[i];
+      buu += bu[i] * u[i];
+      scale += std::abs(bu[i] * v[i]) + std::abs(u[i] * bv[i]);
     }
-  });
-  ASSERT_EQ(r, rows);
-  mg.precondition(u.data(), bu.data());
-  mg.precondition(v.data(), bv.data());
-  double buv = 0, ubv = 0, buu = 0, scale = 0;
-  for (long long i = 0; i < rows; ++i) {
-    buv += bu[i] * v[i];
-    ubv += u[i] * bv[i];
-    buu += bu[i] * u[i];
-    scale += std::abs(bu[i] * v[i]) + std::abs(u[i] * bv[i]);
+    buv = dec.sum(buv);
+    ubv = dec.sum(ubv);
+    buu = dec.sum(buu);
+    scale = dec.sum(scale);
+    std::printf("figure: <Bu,v> %.15g, <u,Bv> %.15g, relative difference %.2e\n", buv, ubv,
+                std::abs(buv - ubv) / scale);
+    EXPECT_LT(std::abs(buv - ubv), 1e-10 * scale);
+    EXPECT_GT(buu, 0.0);
   }
-  buv = dec.sum(buv);
-  ubv = dec.sum(ubv);
-  buu = dec.sum(buu);
-  scale = dec.sum(scale);
-  std::printf("figure: <Bu,v> %.15g, <u,Bv> %.15g, relative difference %.2e\n", buv, ubv, std::abs(buv - ubv) / scale);
-  EXPECT_LT(std::abs(buv - ubv), 1e-10 * scale);
-  EXPECT_GT(buu, 0.0);
 }
 
 TEST(Multigrid, IterationsStayFlatFromCoarseToFineGrids) {
