@@ -12,9 +12,8 @@ namespace ghostflip::decomposition {
 
 BalanceOptions BalanceOptions::from_options() {
   BalanceOptions o;
-  PetscBool set = PETSC_FALSE, on = PETSC_TRUE;
-  GF_PETSC(PetscOptionsGetBool(nullptr, nullptr, "-balance", &on, &set));
-  if (set) o.enabled = on == PETSC_TRUE;
+  o.enabled = core::option_bool(nullptr, "-balance", o.enabled);
+  PetscBool set = PETSC_FALSE;
   PetscReal v = 0;
   GF_PETSC(PetscOptionsGetReal(nullptr, nullptr, "-balance_threshold", &v, &set));
   if (set) {

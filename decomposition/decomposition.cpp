@@ -138,9 +138,7 @@ std::unique_ptr<Decomposition> Decomposition::coarsened(int halo) const {
 void Decomposition::build(const std::array<std::vector<int>, 3>& ranges) {
   // -halo_overlap 0: every begin_* exchange completes at once, as the plain
   // exchanges do (the same results; the before/after of the overlap).
-  PetscBool on = PETSC_TRUE, set = PETSC_FALSE;
-  GF_PETSC(PetscOptionsGetBool(nullptr, nullptr, "-halo_overlap", &on, &set));
-  overlap_ = on == PETSC_TRUE;
+  overlap_ = core::option_bool(nullptr, "-halo_overlap", true);
   const Index3& n = geometry_.cells;
   for (int a = 0; a < 3; ++a) {
     procs_[a] = static_cast<int>(ranges[a].size());

@@ -8,6 +8,8 @@
 #include <string>
 #include <utility>
 
+#include "src/core/error.hpp"
+
 namespace ghostflip::core {
 
 /// Throws when a PETSc call failed (PETSc has already printed its trace).
@@ -49,6 +51,25 @@ class Owned {
  private:
   T h_ = nullptr;
 };
+
+/// A boolean option (-name, -name 1|0|true|false|yes|no|on|off): the
+/// default when absent; a value PETSc cannot read is an input error naming
+/// the option (exit 2), not a PETSc trace.
+inline bool option_bool(const char* prefix, const char* name, bool fallback) {
+  char value[64] = "";
+  PetscBool set = PETSC_FALSE;
+  petsc_check(PetscOptionsGetString(nullptr, prefix, name, value, sizeof value, &set), "PetscOptionsGetString");
+  if (!set) return fallback;
+  if (value[0] == '\0') return true;  // the bare flag
+  PetscBool on = PETSC_FALSE;
+  PetscPushErrorHandler(PetscReturnErrorHandler, nullptr);
+  const PetscErrorCode ierr = PetscOptionsStringToBool(value, &on);
+  PetscPopErrorHandler();
+  if (ierr != 0)
+    throw InputError(std::string("option ") + name + ": '" + value +
+                     "', expected 1, 0, true, false, yes, no, on or off");
+  return on == PETSC_TRUE;
+}
 
 using OwnedMat = Owned<Mat, MatDestroy>;
 using OwnedVec = Owned<Vec, VecDestroy>;

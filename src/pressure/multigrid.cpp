@@ -18,6 +18,21 @@ constexpr double kMaxReplicaCells = 32768;
 /// overlap an exchange: at 96^3 on 2 ranks a fine level's half-sweep does
 /// about 2,000 runs, so some 30 calls of a few microseconds each.
 constexpr int kProgressRuns = 64;
+
+/// f(run) for the runs on (border) or off the border, letting `halo` move
+/// every kProgressRuns runs.
+template <class R, class F>
+void for_runs(const std::vector<R>& runs, bool border, decomposition::HaloExchange& halo, F&& f) {
+  int since = 0;
+  for (const R& run : runs) {
+    if (run.border != border) continue;
+    if (++since == kProgressRuns) {
+      since = 0;
+      halo.progress();
+    }
+    f(run);
+  }
+}
 }  // namespace
 
 Multigrid::Multigrid(const Decomposition& dec, FineOperator fine, CoarseGrids& coarse, const MultigridOptions& options)
@@ -115,7 +130,8 @@ void Multigrid::scan_runs(Level& l, P&& unknown) {
 
 void Multigrid::list_cells(Level& l, int level) {
   // A coarse cell sealed from its neighbours (d = 0) has no equation; every
-  // fine unknown has an open face and so a diagonal.
+  // fine unknown has an open face and so a diagonal, but a replica's fine
+  // level is a gathered coarse one, so every level checks.
   scan_runs(l, [&](int i, int j, int k) { return role(l, level, i, j, k) == CellRole::Unknown && l.d(i, j, k) > 0; });
 }
 
@@ -235,14 +251,8 @@ void Multigrid::sweep(Level& l, int colour, bool from_zero, bool whole_halo) {
   // only the other's values, so the order within a half-sweep is free and
   // the result the same bit for bit).
   decomposition::HaloExchange halo;
-  int since = 0;
   auto pass = [&](const auto& st, bool border) {
-    for (const Run& run : l.runs) {
-      if (run.border != border) continue;
-      if (++since == kProgressRuns) {
-        since = 0;
-        halo.progress();
-      }
+    for_runs(l.runs, border, halo, [&](const Run& run) {
       const int first = (colour - (run.i0 + run.j + run.k)) & 1;
       const long long end = run.idx + run.len;
       if (from_zero) {
@@ -255,7 +265,7 @@ void Multigrid::sweep(Level& l, int colour, bool from_zero, bool whole_halo) {
           x[n] = (b[n] + st.edge(l.x, run.i0 + o, run.j, run.k, n)) / d[n];
         }
       }
-    }
+    });
   };
   with_stencil(l, [&](const auto& st) {
     pass(st, true);
@@ -539,20 +549,14 @@ void Multigrid::apply(const double* x, double* y) {
   for (const Run& run : l.runs) std::copy(x + run.row, x + run.row + run.len, xx + run.idx);
   const double* d = l.d.data();
   decomposition::HaloExchange halo;
-  int since = 0;
   auto rows = [&](const auto& st, bool border) {
-    for (const Run& run : l.runs) {
-      if (run.border != border) continue;
-      if (++since == kProgressRuns) {
-        since = 0;
-        halo.progress();
-      }
+    for_runs(l.runs, border, halo, [&](const Run& run) {
       for (int o = 0; o < run.len; ++o) {
         const long long n = run.idx + o;
         const double s = run.edge ? st.edge(l.x, run.i0 + o, run.j, run.k, n) : st.sum(xx, n);
         y[run.row + o] = d[n] * xx[n] - s;
       }
-    }
+    });
   };
   // The 7-point stencil reads the face neighbours' ghosts at the border
   // runs only: the others are done while their values travel.

@@ -82,6 +82,8 @@ class Multigrid {
   Multigrid(const Multigrid&) = delete;
   Multigrid& operator=(const Multigrid&) = delete;
 
+  /// Levels of this multigrid (where several ranks share them, the
+  /// distributed ones down to the gathered level; the replica's are its own).
   int levels() const { return static_cast<int>(levels_.size()); }
   /// Owned unknown cells of the fine level in the for_each order of the
   /// owned box: the rows of this rank, numbered 0..rows()-1.

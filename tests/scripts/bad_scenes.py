@@ -90,6 +90,8 @@ case("negative_rtol", base, [], ["option -pressure_ksp_rtol", "(0, 1)"], ["-pres
 case("mfmg_no_sweeps", base, [], ["option -pressure_mfmg_sweeps", "at least 1"], ["-pressure_mfmg_sweeps", "0"])
 case("mfmg_negative_gather", base, [], ["option -pressure_mfmg_gather_cells", "at least 0"],
      ["-pressure_mfmg_gather_cells", "-1"])
+case("halo_overlap_not_a_bool", base, [], ["option -halo_overlap", "'maybe'", "expected 1, 0"],
+     ["-halo_overlap", "maybe"])
 with open(base) as f:
     typo = scene_file("profile_typo", f.read() + "\n[profiles.typo.domain]\ncels = [8, 8, 8]\n")
 case("typo_in_unselected_profile", typo, [], ["profile 'typo'", "unknown key 'domain.cels'"])
