@@ -272,6 +272,7 @@ void run(const Args& args, const decomposition::Runtime& runtime) {
   // it would have gone on to the frame's end first, with its split.)
   if (!resume || resume->frame_substeps == 0) rebalance("at start");
   if (!resume) out.frame(*sim, 0, frames, 0, 0.0, 0.0);
+  double pss_peak = proportional_bytes();  // see the run's last lines
   for (int frame = first; frame <= frames; ++frame) {
     const auto f_start = std::chrono::steady_clock::now();
     const double t_end = std::min(time.end, frame / time.fps);
@@ -292,6 +293,7 @@ void run(const Args& args, const decomposition::Runtime& runtime) {
       if (sim->time() < t_end - 1e-12 * std::max(1.0, t_end)) stop_if_asked(frame - 1, substeps);
     }
     out.frame(*sim, frame, frames, substeps, seconds_since(f_start), seconds_since(t_start));
+    pss_peak = std::max(pss_peak, proportional_bytes());
     const bool last = frame == frames || (time.max_steps > 0 && sim->steps() >= time.max_steps);
     if (scene.output.checkpoint_every > 0 && (frame % scene.output.checkpoint_every == 0 || last)) {
       const std::string path = out.checkpoint(*sim, frame, 0);
@@ -305,9 +307,18 @@ void run(const Args& args, const decomposition::Runtime& runtime) {
   // What the whole job held at its peak (each rank's peak, summed: they
   // need not coincide, so this bounds the job's peak from above).
   const double peak = peak_resident_bytes(), all = runtime.sum(peak), largest = runtime.max(peak);
-  if (rank == 0)
+  // The same with the pages the ranks share (the libraries' code) counted
+  // once, as the machine holds them; sampled at the frames' ends (the kernel
+  // keeps no peak of it), so it can miss a peak inside a frame.
+  const double pss_all = runtime.sum(std::max(pss_peak, proportional_bytes()));
+  if (rank == 0) {
     std::printf("  peak memory: %.1f MiB over %d ranks (largest rank %.1f MiB); wall %.2f s\n", all / (1 << 20),
                 runtime.size(), largest / (1 << 20), seconds_since(t_start));
+    std::printf(
+        "  shared pages counted once: %.1f MiB over %d ranks (the largest proportional set size at a frame's "
+        "end, summed)\n",
+        pss_all / (1 << 20), runtime.size());
+  }
   // What the ranks sent each other per substep of this run (scaling studies
   // read this line; docs/scaling.md).
   const long long run_steps = sim->steps() - (resume ? resume->steps : 0);

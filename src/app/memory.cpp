@@ -73,6 +73,13 @@ void check_memory(const scene::Scene& s, int ranks, double limit_per_rank, const
   throw core::InputError(s.file + ": " + b);
 }
 
+double proportional_bytes() {
+  std::ifstream in("/proc/self/smaps_rollup");
+  for (std::string line; std::getline(in, line);)
+    if (line.rfind("Pss:", 0) == 0) return std::stod(line.substr(4)) * 1024;  // "Pss:   123456 kB"
+  return 0;
+}
+
 double peak_resident_bytes() {
   std::ifstream in("/proc/self/status");
   for (std::string line; std::getline(in, line);)

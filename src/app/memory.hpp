@@ -33,4 +33,11 @@ void check_memory(const scene::Scene& s, int ranks, double limit_per_rank, const
 /// /proc/self/status, 0 where there is none). Not collective.
 double peak_resident_bytes();
 
+/// This process's proportional set size now (bytes; Pss of
+/// /proc/self/smaps_rollup, 0 where there is none): its resident pages with
+/// each page shared among n processes counted 1/n, so that a job's ranks
+/// summed count the shared libraries' pages once, as the machine holds
+/// them. The kernel keeps no peak of it. Not collective.
+double proportional_bytes();
+
 }  // namespace ghostflip::app
