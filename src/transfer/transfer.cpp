@@ -117,13 +117,10 @@ void particles_to_grid(const Particles& p, const std::vector<double>& mass, cons
         deposit_trilinear(p, n0, n1, mass, a, 1.0 / dx, u[a], weight[a]);
       else
         deposit_sharp(p, n0, n1, mass, a, dx, kernel, u[a], weight[a]);
-      if (a > 0) {
-        for (auto* e : {&sum_u[a - 1], &sum_w[a - 1], &fill_u[a - 1], &fill_w[a - 1]}) e->progress();
-      }
-      if (a > 1) {
-        fill_u[a - 2].progress();
-        fill_w[a - 2].progress();
-      }
+      // In flight: the previous axis' sums and the one before's fills
+      // (a finished or unstarted exchange does nothing).
+      for (int b = 0; b < a; ++b)
+        for (auto* e : {&sum_u[b], &sum_w[b], &fill_u[b], &fill_w[b]}) e->progress();
     }
     sum_u[a] = dec.begin_sum_halo(u[a], h);
     sum_w[a] = dec.begin_sum_halo(weight[a], h);
