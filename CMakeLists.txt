@@ -13,6 +13,7 @@ option(GHOSTFLIP_TESTS "Build the CTest suite" ON)
 option(GHOSTFLIP_WERROR "Treat warnings as errors (developer build)" OFF)
 option(GHOSTFLIP_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(GHOSTFLIP_ASSERTIONS "Enable libstdc++ assertions (test build)" OFF)
+option(GHOSTFLIP_OPENVDB "Write OpenVDB frames (output.vdb); needs libopenvdb-dev" OFF)
 
 include(cmake/GhostflipDependencies.cmake)
 

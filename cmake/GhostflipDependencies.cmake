@@ -117,3 +117,20 @@ if(GHOSTFLIP_TESTS)
     ghostflip_missing("/usr/bin/time for the memory checks of the tests" "time")
   endif()
 endif()
+
+# OpenVDB (output.vdb) only when asked for. Its own FindOpenVDB module wants
+# Boost's iostreams CMake config, which only the library (built with delayed
+# loading) needs, not its headers: look for the library and its TBB directly.
+if(GHOSTFLIP_OPENVDB)
+  find_path(OPENVDB_INCLUDE_DIR openvdb/openvdb.h)
+  find_library(OPENVDB_LIBRARY openvdb)
+  find_library(OPENVDB_TBB_LIBRARY tbb)
+  find_library(OPENVDB_IMATH_LIBRARY NAMES Imath Imath-3_1)  # its half type, in the headers
+  if(NOT OPENVDB_INCLUDE_DIR OR NOT OPENVDB_LIBRARY OR NOT OPENVDB_TBB_LIBRARY OR NOT OPENVDB_IMATH_LIBRARY)
+    ghostflip_missing("OpenVDB for GHOSTFLIP_OPENVDB=ON" "libopenvdb-dev"
+                      "Or configure without -DGHOSTFLIP_OPENVDB=ON (output.vdb is then refused).")
+  endif()
+  add_library(OpenVDB::openvdb INTERFACE IMPORTED)
+  set_target_properties(OpenVDB::openvdb PROPERTIES INTERFACE_INCLUDE_DIRECTORIES ${OPENVDB_INCLUDE_DIR}
+                        INTERFACE_LINK_LIBRARIES "${OPENVDB_LIBRARY};${OPENVDB_TBB_LIBRARY};${OPENVDB_IMATH_LIBRARY}")
+endif()

@@ -248,6 +248,11 @@ class Decomposition {
   /// Every rank's bytes, concatenated in rank order, on every rank. Collective;
   /// for small lists that a stage must process identically everywhere.
   std::vector<char> allgather(const std::vector<char>& mine) const;
+  /// Every rank's bytes, concatenated in rank order, on rank 0 (empty on the
+  /// others), in messages of at most 1 GiB, so that a frame's particles
+  /// gathered for a one-file format (the OpenVDB output) may pass MPI's int
+  /// counts. Collective; not counted in traffic() (output, not the substep).
+  std::vector<char> gather_to_root(const std::vector<char>& mine) const;
   void barrier() const;
 
  private:

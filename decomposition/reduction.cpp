@@ -1,5 +1,7 @@
 #include <mpi.h>
 
+#include <algorithm>
+
 #include "decomposition/native.hpp"
 
 namespace ghostflip::decomposition {
@@ -56,6 +58,27 @@ std::vector<char> Decomposition::allgather(const std::vector<char>& mine) const 
   for (int r = 0; r < size_; ++r) displs[r + 1] = displs[r] + counts[r];
   std::vector<char> all(static_cast<size_t>(displs[size_]));
   MPI_Allgatherv(mine.data(), n, MPI_BYTE, all.data(), counts.data(), displs.data(), MPI_BYTE, native_->comm);
+  return all;
+}
+std::vector<char> Decomposition::gather_to_root(const std::vector<char>& mine) const {
+  constexpr long long kChunk = 1LL << 30;
+  long long n = static_cast<long long>(mine.size());
+  std::vector<long long> counts(rank_ == 0 ? size_ : 0);
+  MPI_Gather(&n, 1, MPI_LONG_LONG, counts.data(), 1, MPI_LONG_LONG, 0, native_->comm);
+  if (rank_ != 0) {
+    for (long long at = 0; at < n; at += kChunk)
+      MPI_Send(mine.data() + at, static_cast<int>(std::min(kChunk, n - at)), MPI_BYTE, 0, 0, native_->comm);
+    return {};
+  }
+  long long total = 0;
+  for (long long c : counts) total += c;
+  std::vector<char> all(static_cast<size_t>(total));
+  std::copy(mine.begin(), mine.end(), all.begin());
+  long long offset = n;
+  for (int r = 1; r < size_; offset += counts[r++])
+    for (long long at = 0; at < counts[r]; at += kChunk)
+      MPI_Recv(all.data() + offset + at, static_cast<int>(std::min(kChunk, counts[r] - at)), MPI_BYTE, r, 0,
+               native_->comm, MPI_STATUS_IGNORE);
   return all;
 }
 int Decomposition::broadcast(int v) const {

@@ -48,6 +48,14 @@ ghostflip_module(io SOURCES io/checkpoint.cpp io/files.cpp io/frame_writer.cpp i
                  DEPS gf_sim ${HDF5_C_LIBRARIES} ${VTK_MODULES})
 target_include_directories(gf_io PRIVATE ${HDF5_INCLUDE_DIRS})
 target_compile_definitions(gf_io PRIVATE ${HDF5_DEFINITIONS})
+# OpenVDB output (output.vdb), only where asked for: the library and its TBB
+# are linked into nothing otherwise (cmake/GhostflipDependencies.cmake).
+if(GHOSTFLIP_OPENVDB)
+  target_sources(gf_io PRIVATE io/vdb_writer.cpp)
+  target_link_libraries(gf_io PUBLIC OpenVDB::openvdb)
+  target_compile_definitions(gf_io PRIVATE GHOSTFLIP_OPENVDB)
+  target_compile_definitions(gf_scene PRIVATE GHOSTFLIP_OPENVDB)
+endif()
 ghostflip_module(app SOURCES app/app.cpp app/memory.cpp DEPS gf_io gf_sim)
 
 add_executable(ghostflip main.cpp)

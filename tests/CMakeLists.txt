@@ -85,3 +85,11 @@ add_test(NAME layers COMMAND ${GF_PY}/layers.py ${GF_RUN_ARGS})
 set_tests_properties(clang_format layers PROPERTIES LABELS "unit" TIMEOUT 300)
 add_test(NAME water_behaves COMMAND ${GF_PY}/water_behaves.py ${GF_RUN_ARGS})
 set_tests_properties(water_behaves PROPERTIES LABELS "regression" PROCESSORS 2 ENVIRONMENT "${GHOSTFLIP_TEST_ENV}" TIMEOUT 900)
+
+# The OpenVDB frames, where the build has them (GHOSTFLIP_OPENVDB; scripts/test turns it on).
+if(GHOSTFLIP_OPENVDB)
+  add_executable(vdb_probe io/vdb_probe.cpp)
+  target_link_libraries(vdb_probe PRIVATE OpenVDB::openvdb ghostflip_warnings)
+  add_test(NAME vdb_output COMMAND ${GF_PY}/vdb_output.py ${GF_RUN_ARGS} --probe $<TARGET_FILE:vdb_probe>)
+  set_tests_properties(vdb_output PROPERTIES LABELS "io" PROCESSORS 2 ENVIRONMENT "${GHOSTFLIP_TEST_ENV}" TIMEOUT 600)
+endif()

@@ -70,6 +70,11 @@ Output::Output(const scene::Scene& scene, const Decomposition& dec, const sim::S
   }
   if (scene.output.frames) {
     frames_ = std::make_unique<FrameWriter>(scene, dec, pipeline);  // creates the folder
+#ifdef GHOSTFLIP_OPENVDB
+    // The scene refuses output.vdb in a build without OpenVDB.
+    if (scene.output.vdb)
+      vdb_ = std::make_unique<VdbWriter>(scene.output.folder, dec, scene.grid.dx, pipeline, scene.resolved);
+#endif
     for (const auto& st : sim.stages())
       for (const stage::MeshOutput& m : st->meshes())
         meshes_.push_back(std::make_unique<MeshWriter>(scene.output.folder, m.series, dec, pipeline));
@@ -112,6 +117,7 @@ void Output::frame(sim::Simulation& sim, int frame, int frames, long long subste
     sim.frame();
     const double t = sim.time();
     frames_->write(sim, frame, t);
+    if (vdb_) vdb_->write(sim, frame, t);
     size_t m = 0;
     for (const auto& st : sim.stages())
       for (const stage::MeshOutput& mesh : st->meshes()) meshes_[m++]->write(mesh.piece, frame, t);
@@ -123,6 +129,7 @@ void Output::frame(sim::Simulation& sim, int frame, int frames, long long subste
   if (dec_.rank() != 0) return;
   if (frames_) {
     manifest_->add(frames_->files(frame));
+    if (vdb_) manifest_->add(VdbWriter::file_name(frame));
     for (const auto& m : meshes_) manifest_->add(m->files(frame));
   }
   char b[512];

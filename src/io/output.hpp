@@ -14,6 +14,7 @@
 #include "src/io/files.hpp"
 #include "src/io/frame_writer.hpp"
 #include "src/io/mesh_writer.hpp"
+#include "src/io/vdb_writer.hpp"
 #include "src/sim/simulation.hpp"
 
 namespace ghostflip::io {
@@ -56,6 +57,7 @@ class Output {
   core::Event checkpoint_event_{"gfCheckpoint"};
   std::string stats_path_, header_;
   std::unique_ptr<FrameWriter> frames_;
+  std::unique_ptr<VdbWriter> vdb_;  ///< with output.vdb (built with GHOSTFLIP_OPENVDB only)
   std::vector<std::unique_ptr<MeshWriter>> meshes_;  ///< one per stage mesh, in stages order
   std::unique_ptr<Manifest> manifest_;               ///< rank 0: the files this run wrote
 };

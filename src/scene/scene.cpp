@@ -89,6 +89,17 @@ void read_output(const config::Table& root, Scene& s) {
   s.output.folder = t->string("folder", s.output.folder, "output folder (default out/<name>)");
   t->require(!s.output.folder.empty(), "folder", "a non-empty path");
   s.output.frames = t->boolean("frames", s.output.frames, "write HDF5 + XDMF frames");
+  s.output.vdb = t->boolean("vdb", s.output.vdb,
+                            "also write frame_NNNNN.vdb per frame: the particles as an OpenVDB points grid and, with "
+                            "the surface effect, its level set (Houdini, Blender)");
+  t->require(!s.output.vdb || s.output.frames, "vdb", "false when frames = false (it is written with the frames)");
+#ifndef GHOSTFLIP_OPENVDB
+  // Asked for, never linked in otherwise (the library and its TBB cost
+  // every run start-up time and memory).
+  t->require(!s.output.vdb, "vdb",
+             "false: this ghostflip was built without OpenVDB (scripts/run builds one with it when the scene or an "
+             "override sets output.vdb; or configure with -DGHOSTFLIP_OPENVDB=ON and install libopenvdb-dev)");
+#endif
   for (const std::string& g : t->strings("grid", "grid fields per frame", {"pressure", "divergence", "liquid"})) {
     s.output.pressure = s.output.pressure || g == "pressure";
     s.output.divergence = s.output.divergence || g == "divergence";

@@ -112,7 +112,10 @@ struct GridOutput {
   Index3 cells{0, 0, 0};       ///< cells of the lattice (Node: one more point per axis)
   double spacing = 0;          ///< lattice spacing (m), origin at 0
   Box3i owned;                 ///< this rank's points, in lattice indices
-  std::vector<double> values;  ///< the owned points' values, x fastest
+  std::vector<double> values;  ///< the owned points' values, x fastest (level_sets: held's)
+  /// Stage::level_sets only: the points `values` covers, owned and the
+  /// neighbours' next to them (a sign change across ranks shows on both).
+  Box3i held;
 };
 
 /// A surface mesh piece of this rank, written as a VTK poly data series
@@ -182,6 +185,12 @@ class Stage {
   /// list on every rank.
   virtual std::vector<GridOutput> grid_outputs(const FluidState& /*state*/) const { return {}; }
   virtual std::vector<MeshOutput> meshes() const { return {}; }
+  /// The level sets of the frame being written for the OpenVDB output
+  /// (io/vdb_writer.hpp): node lattices of level set values (m, negative
+  /// inside, origin at 0) over `held`, this rank's owned nodes and one layer
+  /// of its neighbours'; `name` names the grid. Collective; the same list on
+  /// every rank.
+  virtual std::vector<GridOutput> level_sets(const FluidState& /*state*/) const { return {}; }
   /// Names, in c, every member that outlives a substep and is not derived
   /// from the particles at the next one (warm starts, counters, Eq. 16's
   /// target); a restart that misses one differs from the run it continues

@@ -86,6 +86,8 @@ class SurfaceStage : public stage::Stage {
   std::vector<double> values(const stage::FluidState& s) override;
   std::vector<stage::GridOutput> grid_outputs(const stage::FluidState& s) const override;
   std::vector<stage::MeshOutput> meshes() const override { return {{"surface", mesh_}}; }
+  /// The level set as grid "surface" (whether or not write_level_set).
+  std::vector<stage::GridOutput> level_sets(const stage::FluidState& s) const override;
 
   /// Covariance (anisotropic kernels), level set, node halo, isosurface of
   /// this rank's block. liquid: the FLIP grid's liquid cells (phi < 0, halos
@@ -114,6 +116,8 @@ class SurfaceStage : public stage::Stage {
   /// into the covariance attributes. Collective (one halo gather).
   void covariance(Particles& p, const Field* liquid);
   void level_set(const Particles& own, const Particles& halo);
+  /// phi on this rank's owned nodes, as the HDF5 frames write it.
+  stage::GridOutput phi_output() const;
   void extract();
   /// Area and volume of the mesh (measures_). Collective.
   void measure();

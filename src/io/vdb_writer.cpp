@@ -1,0 +1,295 @@
+#include "src/io/vdb_writer.hpp"
+
+#include <openvdb/openvdb.h>
+#include <openvdb/points/PointConversion.h>
+#include <openvdb/tools/SignedFloodFill.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <limits>
+#include <queue>
+#include <stdexcept>
+#include <unordered_map>
+#include <utility>
+#include <vector>
+
+namespace ghostflip::io {
+
+namespace {
+
+/// One particle as it travels to rank 0: float32 as the points grid stores
+/// its attributes (what Houdini and Blender read), the id whole.
+struct PointRecord {
+  float position[3], velocity[3], mass, ghost_mass;
+  std::int64_t id;
+  std::int32_t thin, pad;
+};
+static_assert(sizeof(PointRecord) == 48);
+
+/// An interface node of a level set (one with a face neighbour of the
+/// other sign) as it travels to rank 0: its lattice index and value.
+struct NodeRecord {
+  std::int32_t i, j, k;
+  float phi;
+};
+static_assert(sizeof(NodeRecord) == 16);
+
+template <class T>
+std::vector<T> unpack(const std::vector<char>& bytes) {
+  std::vector<T> out(bytes.size() / sizeof(T));
+  if (!out.empty()) std::memcpy(out.data(), bytes.data(), out.size() * sizeof(T));
+  return out;
+}
+
+template <class T>
+std::vector<char> pack(const std::vector<T>& v) {
+  std::vector<char> bytes(v.size() * sizeof(T));
+  if (!v.empty()) std::memcpy(bytes.data(), v.data(), bytes.size());
+  return bytes;
+}
+
+/// The points grid of the gathered particles (voxel size dx, positions in m).
+openvdb::points::PointDataGrid::Ptr points_grid(const std::vector<PointRecord>& all, double dx, bool ghost_mass,
+                                                bool thin) {
+  namespace pts = openvdb::points;
+  std::vector<openvdb::Vec3R> position(all.size());
+  std::vector<openvdb::Vec3f> velocity(all.size());
+  std::vector<float> mass(all.size()), ghost(ghost_mass ? all.size() : 0);
+  std::vector<std::int64_t> id(all.size());
+  std::vector<std::int32_t> flag(thin ? all.size() : 0);
+  for (size_t n = 0; n < all.size(); ++n) {
+    const PointRecord& r = all[n];
+    position[n] = openvdb::Vec3R(r.position[0], r.position[1], r.position[2]);
+    velocity[n] = openvdb::Vec3f(r.velocity[0], r.velocity[1], r.velocity[2]);
+    mass[n] = r.mass;
+    id[n] = r.id;
+    if (ghost_mass) ghost[n] = r.ghost_mass;
+    if (thin) flag[n] = r.thin;
+  }
+  const openvdb::math::Transform::Ptr transform = openvdb::math::Transform::createLinearTransform(dx);
+  const pts::PointAttributeVector<openvdb::Vec3R> positions(position);
+  const auto index = openvdb::tools::createPointIndexGrid<openvdb::tools::PointIndexGrid>(positions, *transform);
+  // NullCodec: the voxel-relative position as a float, so that a reader gets
+  // the position to float32 rounding (Houdini's default codec keeps 16 bits).
+  auto grid = pts::createPointDataGrid<pts::NullCodec, pts::PointDataGrid>(*index, positions, *transform);
+  grid->setName("points");
+  auto add = [&](const char* name, const auto& values) {
+    using T = typename std::decay_t<decltype(values)>::value_type;
+    pts::appendAttribute<T>(grid->tree(), name);
+    pts::populateAttribute<pts::PointDataTree, openvdb::tools::PointIndexTree, pts::PointAttributeVector<T>>(
+        grid->tree(), index->tree(), name, pts::PointAttributeVector<T>(values));
+  };
+  add("v", velocity);  // Houdini's and Blender's name for the velocity
+  add("mass", mass);
+  add("id", id);
+  if (ghost_mass) add("ghost_mass", ghost);
+  if (thin) add("thin", flag);
+  return grid;
+}
+
+/// This rank's interface nodes of level set `o`: the owned nodes with a
+/// face neighbour of the other sign (the neighbour may be another rank's:
+/// o.held has a layer of theirs). Nothing else of the level set is needed:
+/// a node off the interface has the sign of every face neighbour, so the
+/// band's signs follow from the interface's along the fast marching.
+std::vector<NodeRecord> interface_nodes(const stage::GridOutput& o) {
+  const core::Box3i& H = o.held;
+  const core::Box3i& O = o.owned;
+  auto held = [&](int i, int j, int k) {
+    return o.values[(static_cast<size_t>(k - H.lo[2]) * H.extent(1) + (j - H.lo[1])) * H.extent(0) + (i - H.lo[0])];
+  };
+  std::vector<NodeRecord> out;
+  for (int k = O.lo[2]; k < O.hi[2]; ++k)
+    for (int j = O.lo[1]; j < O.hi[1]; ++j)
+      for (int i = O.lo[0]; i < O.hi[0]; ++i) {
+        const double phi = held(i, j, k);
+        const int nb[6][3] = {{i - 1, j, k}, {i + 1, j, k}, {i, j - 1, k}, {i, j + 1, k}, {i, j, k - 1}, {i, j, k + 1}};
+        for (const auto& n : nb)
+          if (H.contains(n[0], n[1], n[2]) && (held(n[0], n[1], n[2]) < 0) != (phi < 0)) {
+            out.push_back({i, j, k, static_cast<float>(phi)});
+            break;
+          }
+      }
+  return out;
+}
+
+/// The narrow-band level set from its interface nodes on a lattice of
+/// `nodes` points per axis (spacing h, node at index * h as in the surface
+/// stage's lattice). The interface nodes keep their values (clamped to the
+/// band), so the grid's zero crossing is the mesh's. The others within the
+/// band get the distance from them by fast marching (the first-order upwind
+/// Eikonal update, Sethian 1996) and the sign of the node they were reached
+/// from, so that the band holds distances as the tools that read a level
+/// set expect: a particle level set is none inside the liquid (Zhu &
+/// Bridson's flattens at minus the particle radius) nor where the kernels'
+/// reach ends (a constant far value).
+openvdb::FloatGrid::Ptr level_set_grid(const std::string& name, const std::vector<NodeRecord>& iface,
+                                       const core::Index3& nodes, double h, float band) {
+  struct Node {
+    float dist;  // |value|
+    bool inside, known;
+  };
+  std::unordered_map<std::int64_t, Node> state;
+  state.reserve(iface.size() * 8);
+  auto key = [](std::int64_t i, std::int64_t j, std::int64_t k) { return (k << 42) | (j << 21) | i; };
+  const float inf = std::numeric_limits<float>::infinity(), hf = static_cast<float>(h);
+  struct Trial {
+    float dist;
+    std::int32_t i, j, k;
+    bool operator>(const Trial& o) const { return dist > o.dist; }
+  };
+  std::priority_queue<Trial, std::vector<Trial>, std::greater<Trial>> trial;
+  auto known_dist = [&](std::int64_t i, std::int64_t j, std::int64_t k) {
+    const auto it = state.find(key(i, j, k));
+    return it != state.end() && it->second.known ? it->second.dist : inf;
+  };
+  // The Godunov update from the known neighbours, axis by axis.
+  auto update = [&](int i, int j, int k) {
+    float m[3] = {std::min(known_dist(i - 1, j, k), known_dist(i + 1, j, k)),
+                  std::min(known_dist(i, j - 1, k), known_dist(i, j + 1, k)),
+                  std::min(known_dist(i, j, k - 1), known_dist(i, j, k + 1))};
+    std::sort(m, m + 3);
+    float d = m[0] + hf;
+    if (d > m[1]) {
+      const float s2 = m[0] + m[1];
+      d = 0.5f * (s2 + std::sqrt(2 * hf * hf - (m[0] - m[1]) * (m[0] - m[1])));
+      if (d > m[2]) {
+        const float s3 = s2 + m[2];
+        const float q = s3 * s3 - 3 * (m[0] * m[0] + m[1] * m[1] + m[2] * m[2] - hf * hf);
+        d = (s3 + std::sqrt(std::max(q, 0.0f))) / 3;
+      }
+    }
+    return d;
+  };
+  auto offer = [&](int i, int j, int k, bool inside) {
+    const int nb[6][3] = {{i - 1, j, k}, {i + 1, j, k}, {i, j - 1, k}, {i, j + 1, k}, {i, j, k - 1}, {i, j, k + 1}};
+    for (const auto& n : nb) {
+      if (n[0] < 0 || n[1] < 0 || n[2] < 0 || n[0] >= nodes[0] || n[1] >= nodes[1] || n[2] >= nodes[2]) continue;
+      auto [it, fresh] = state.try_emplace(key(n[0], n[1], n[2]), Node{inf, inside, false});
+      if (it->second.known) continue;
+      const float d = update(n[0], n[1], n[2]);
+      if (d < it->second.dist) {
+        it->second = {d, inside, false};
+        trial.push({d, n[0], n[1], n[2]});
+      }
+    }
+  };
+  for (const NodeRecord& r : iface) state[key(r.i, r.j, r.k)] = {std::min(std::abs(r.phi), band), r.phi < 0, true};
+  for (const NodeRecord& r : iface) offer(r.i, r.j, r.k, r.phi < 0);
+  while (!trial.empty()) {
+    const Trial t = trial.top();
+    trial.pop();
+    Node& n = state[key(t.i, t.j, t.k)];
+    if (n.known || t.dist > n.dist) continue;  // a stale entry
+    if (t.dist >= band) break;                 // the rest lies beyond the band
+    n.known = true;
+    offer(t.i, t.j, t.k, n.inside);
+  }
+
+  auto grid = openvdb::FloatGrid::create(band);
+  grid->setName(name);
+  grid->setGridClass(openvdb::GRID_LEVEL_SET);
+  grid->setTransform(openvdb::math::Transform::createLinearTransform(h));
+  auto acc = grid->getAccessor();
+  for (const NodeRecord& r : iface)
+    if (std::abs(r.phi) < band) acc.setValue(openvdb::Coord(r.i, r.j, r.k), r.phi);
+  for (const auto& [k, n] : state)
+    if (n.known && n.dist < band) {
+      const openvdb::Coord c(static_cast<int>(k & 0x1fffff), static_cast<int>((k >> 21) & 0x1fffff),
+                             static_cast<int>(k >> 42));
+      if (!acc.isValueOn(c)) acc.setValue(c, n.inside ? -n.dist : n.dist);
+    }
+  // The inactive inside gets -band, so that the grid is a closed level set
+  // to the tools that read it (Houdini's VDB to polygons, Blender's mesher).
+  openvdb::tools::signedFloodFill(grid->tree());
+  return grid;
+}
+
+}  // namespace
+
+VdbWriter::VdbWriter(std::string folder, const decomposition::Decomposition& dec, double dx, std::string pipeline,
+                     std::string scene)
+    : folder_(std::move(folder)), pipeline_(std::move(pipeline)), scene_(std::move(scene)), dec_(dec), dx_(dx) {
+  openvdb::initialize();  // registers the grid types; idempotent
+}
+
+std::string VdbWriter::file_name(int frame) {
+  char b[64];
+  std::snprintf(b, sizeof b, "frame_%05d.vdb", frame);
+  return b;
+}
+
+void VdbWriter::write(const sim::Simulation& sim, int frame, double t) {
+  core::Phase ph(event_);
+  const particles::Particles& p = sim.particles();
+  const particles::Attribute ghost = p.find("ghost_mass"), thin = p.find("thin");
+  std::vector<PointRecord> mine(p.size());
+  for (size_t n = 0; n < p.size(); ++n) {
+    PointRecord& r = mine[n];
+    for (int a = 0; a < 3; ++a) {
+      r.position[a] = static_cast<float>(p.position[n][a]);
+      r.velocity[a] = static_cast<float>(p.velocity[n][a]);
+    }
+    r.mass = static_cast<float>(p.mass[n]);
+    r.ghost_mass = ghost ? static_cast<float>(p[ghost][n]) : 0.0f;
+    r.id = p.id[n];
+    r.thin = thin && p[thin][n] != 0 ? 1 : 0;
+    r.pad = 0;
+  }
+  const std::vector<char> points = dec_.gather_to_root(pack(mine));
+  mine = {};
+
+  // Each level set's interface nodes, from their owners only (the ghost
+  // copies would add the same node twice).
+  struct Gathered {
+    std::string name;
+    double spacing;
+    core::Index3 nodes;       // lattice points per axis
+    std::vector<char> iface;  // the interface nodes (NodeRecord)
+  };
+  std::vector<Gathered> level_sets;
+  for (const auto& st : sim.stages())
+    for (const stage::GridOutput& o : st->level_sets(sim.state())) {
+      level_sets.push_back({o.name,
+                            o.spacing,
+                            {o.cells[0] + 1, o.cells[1] + 1, o.cells[2] + 1},
+                            dec_.gather_to_root(pack(interface_nodes(o)))});
+    }
+
+  const std::string final_path = folder_ + "/" + file_name(frame), tmp_path = final_path + ".tmp";
+  int ok = 1;
+  std::string err;
+  if (dec_.rank() == 0) {
+    try {
+      openvdb::GridPtrVec grids;
+      grids.push_back(points_grid(unpack<PointRecord>(points), dx_, static_cast<bool>(ghost), static_cast<bool>(thin)));
+      for (const Gathered& g : level_sets) {
+        const float band = static_cast<float>(openvdb::LEVEL_SET_HALF_WIDTH * g.spacing);
+        grids.push_back(level_set_grid(g.name, unpack<NodeRecord>(g.iface), g.nodes, g.spacing, band));
+      }
+      openvdb::MetaMap meta;
+      meta.insertMeta("time", openvdb::DoubleMetadata(t));
+      meta.insertMeta("frame", openvdb::Int32Metadata(frame));
+      meta.insertMeta("pipeline", openvdb::StringMetadata(pipeline_));
+      meta.insertMeta("scene", openvdb::StringMetadata(scene_));
+      openvdb::io::File file(tmp_path);
+      if (openvdb::io::Archive::hasBloscCompression())
+        file.setCompression(openvdb::io::COMPRESS_BLOSC | openvdb::io::COMPRESS_ACTIVE_MASK);
+      file.write(grids, meta);
+      file.close();
+      std::filesystem::rename(tmp_path, final_path);
+    } catch (const std::exception& e) {
+      ok = 0;
+      err = e.what();
+      std::error_code ec;
+      std::filesystem::remove(tmp_path, ec);
+    }
+  }
+  if (!dec_.broadcast(ok)) throw std::runtime_error("cannot write " + final_path + ": " + err);
+}
+
+}  // namespace ghostflip::io
