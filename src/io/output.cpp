@@ -117,7 +117,9 @@ void Output::frame(sim::Simulation& sim, int frame, int frames, long long subste
     sim.frame();
     const double t = sim.time();
     frames_->write(sim, frame, t);
+#ifdef GHOSTFLIP_OPENVDB
     if (vdb_) vdb_->write(sim, frame, t);
+#endif
     size_t m = 0;
     for (const auto& st : sim.stages())
       for (const stage::MeshOutput& mesh : st->meshes()) meshes_[m++]->write(mesh.piece, frame, t);
@@ -129,7 +131,9 @@ void Output::frame(sim::Simulation& sim, int frame, int frames, long long subste
   if (dec_.rank() != 0) return;
   if (frames_) {
     manifest_->add(frames_->files(frame));
+#ifdef GHOSTFLIP_OPENVDB
     if (vdb_) manifest_->add(VdbWriter::file_name(frame));
+#endif
     for (const auto& m : meshes_) manifest_->add(m->files(frame));
   }
   char b[512];
