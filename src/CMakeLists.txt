@@ -45,6 +45,7 @@ ghostflip_module(scene SOURCES scene/scene.cpp DEPS gf_flip gf_solids gf_stage g
 ghostflip_module(sim SOURCES sim/registry.cpp sim/simulation.cpp
                  DEPS gf_scene gf_flip gf_pressure gf_sheets gf_ghost_mass gf_surface)
 ghostflip_module(io SOURCES io/checkpoint.cpp io/files.cpp io/frame_writer.cpp io/mesh_writer.cpp io/output.cpp
+                 io/view_state.cpp
                  DEPS gf_sim ${HDF5_C_LIBRARIES} ${VTK_MODULES})
 target_include_directories(gf_io PRIVATE ${HDF5_INCLUDE_DIRS})
 target_compile_definitions(gf_io PRIVATE ${HDF5_DEFINITIONS})

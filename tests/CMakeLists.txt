@@ -78,6 +78,9 @@ set_tests_properties(paper_profiles PROPERTIES LABELS "regression" ENVIRONMENT "
 add_test(NAME scenes_smoke COMMAND ${GF_PY}/scenes_smoke.py ${GF_RUN_ARGS})
 set_tests_properties(scenes_smoke PROPERTIES LABELS "regression" PROCESSORS 2 ENVIRONMENT "${GHOSTFLIP_TEST_ENV}" TIMEOUT 900)
 set_tests_properties(frame_reader PROPERTIES LABELS "io" FIXTURES_REQUIRED "dam_break_np_2")
+# scripts/view and the run's ParaView state: a 2-rank run, pvbatch renders.
+add_test(NAME view COMMAND ${GF_PY}/view.py ${GF_RUN_ARGS})
+set_tests_properties(view PROPERTIES LABELS "regression" PROCESSORS 2 ENVIRONMENT "${GHOSTFLIP_TEST_ENV}" TIMEOUT 600)
 
 # The code's own rules: formatting and the layers of docs/architecture.md.
 add_test(NAME clang_format COMMAND ${GF_PY}/format.py ${GF_RUN_ARGS})

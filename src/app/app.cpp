@@ -12,6 +12,7 @@
 #include "src/core/error.hpp"
 #include "src/io/checkpoint.hpp"
 #include "src/io/output.hpp"
+#include "src/io/view_state.hpp"
 #include "src/sim/simulation.hpp"
 
 namespace ghostflip::app {
@@ -273,6 +274,8 @@ void run(const Args& args, const decomposition::Runtime& runtime) {
   if (!resume || resume->frame_substeps == 0) rebalance("at start");
   if (!resume) out.frame(*sim, 0, frames, 0, 0.0, 0.0);
   double pss_peak = proportional_bytes();  // see the run's last lines
+  // The newest frame written (the last line names the frames).
+  int last_frame = resume ? resume->frame : 0;
   for (int frame = first; frame <= frames; ++frame) {
     const auto f_start = std::chrono::steady_clock::now();
     const double t_end = std::min(time.end, frame / time.fps);
@@ -293,6 +296,7 @@ void run(const Args& args, const decomposition::Runtime& runtime) {
       if (sim->time() < t_end - 1e-12 * std::max(1.0, t_end)) stop_if_asked(frame - 1, substeps);
     }
     out.frame(*sim, frame, frames, substeps, seconds_since(f_start), seconds_since(t_start));
+    last_frame = frame;
     pss_peak = std::max(pss_peak, proportional_bytes());
     const bool last = frame == frames || (time.max_steps > 0 && sim->steps() >= time.max_steps);
     if (scene.output.checkpoint_every > 0 && (frame % scene.output.checkpoint_every == 0 || last)) {
@@ -336,6 +340,17 @@ void run(const Args& args, const decomposition::Runtime& runtime) {
           "  traffic per rank and substep: %.4g MB in %.4g messages, %.4g reductions (mean over ranks; "
           "largest rank %.4g MB); %.4g rounds to all neighbours, %.4g to the face neighbours\n",
           bytes / 1e6, messages, reductions, most / 1e6, rounds, face_rounds);
+  }
+  // The run's last line: where its output is and the command that shows it.
+  if (rank == 0) {
+    const std::string& folder = scene.output.folder;
+    const std::string abs = std::filesystem::absolute(folder).lexically_normal().string();
+    if (scene.output.frames)
+      std::printf("  output: %s (frames 0-%d, stats.csv); see it: scripts/view %s  (or: paraview --state %s/%s)\n",
+                  abs.c_str(), last_frame, folder.c_str(), abs.c_str(), io::view_state_name(scene.name).c_str());
+    else
+      std::printf("  output: %s (stats.csv; no frames: output.frames = false)\n", abs.c_str());
+    std::fflush(stdout);
   }
   // What PETSc users expect of -options_left: name the options nothing read.
   if (rank == 0) {

@@ -1,8 +1,11 @@
 #include "src/io/output.hpp"
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <stdexcept>
+
+#include "src/io/view_state.hpp"
 
 namespace ghostflip::io {
 
@@ -91,6 +94,14 @@ Output::Output(const scene::Scene& scene, const Decomposition& dec, const sim::S
     try {
       std::filesystem::create_directories(scene.output.folder);
       manifest_->add("stats.csv");
+      if (frames_) {
+        // The ParaView view of the run (paraview --state, scripts/view).
+        const bool surface =
+            std::any_of(meshes_.begin(), meshes_.end(), [](auto& m) { return m->series() == "surface"; });
+        manifest_->add(view_state_name(scene.name));
+        write_atomically(scene.output.folder + "/" + view_state_name(scene.name),
+                         view_state(view_sources(scene, surface)));
+      }
       std::string text = "# " + scene.name + ": pipeline: " + pipeline + "\n" + header_ + "\n";
       if (resume) {
         // The rows up to the checkpoint's frame; later ones are computed again.
