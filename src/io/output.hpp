@@ -57,7 +57,7 @@ class Output {
   core::Event checkpoint_event_{"gfCheckpoint"};
   std::string stats_path_, header_;
   std::unique_ptr<FrameWriter> frames_;
-  std::unique_ptr<VdbWriter> vdb_;  ///< with output.vdb (built with GHOSTFLIP_OPENVDB only)
+  std::unique_ptr<VdbWriter> vdb_;                   ///< with output.vdb (built with GHOSTFLIP_OPENVDB only)
   std::vector<std::unique_ptr<MeshWriter>> meshes_;  ///< one per stage mesh, in stages order
   std::unique_ptr<Manifest> manifest_;               ///< rank 0: the files this run wrote
 };

@@ -5,12 +5,14 @@
 #include <openvdb/tools/SignedFloodFill.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <limits>
+#include <optional>
 #include <queue>
 #include <stdexcept>
 #include <unordered_map>
@@ -129,24 +131,51 @@ std::vector<NodeRecord> interface_nodes(const stage::GridOutput& o) {
 /// reach ends (a constant far value).
 openvdb::FloatGrid::Ptr level_set_grid(const std::string& name, const std::vector<NodeRecord>& iface,
                                        const core::Index3& nodes, double h, float band) {
-  struct Node {
-    float dist;  // |value|
-    bool inside, known;
-  };
-  std::unordered_map<std::int64_t, Node> state;
-  state.reserve(iface.size() * 8);
-  auto key = [](std::int64_t i, std::int64_t j, std::int64_t k) { return (k << 42) | (j << 21) | i; };
   const float inf = std::numeric_limits<float>::infinity(), hf = static_cast<float>(h);
+  // The marching's state in 8^3 blocks, allocated where the band reaches
+  // (a hash per node cost 0.4-0.8 s a frame at 128^3 surface nodes).
+  struct Node {
+    float dist = std::numeric_limits<float>::infinity();  // |value|
+    bool inside = false, known = false;
+  };
+  using Block = std::array<Node, 512>;
+  std::unordered_map<std::int64_t, size_t> blocks;
+  std::vector<Block> store;
+  std::int64_t cached_key = -1;
+  size_t cached = 0;
+  auto block_of = [&](int i, int j, int k, bool make) -> Block* {
+    const std::int64_t b =
+        (static_cast<std::int64_t>(k >> 3) << 42) | (static_cast<std::int64_t>(j >> 3) << 21) | (i >> 3);
+    if (b != cached_key) {
+      const auto it = blocks.find(b);
+      if (it == blocks.end()) {
+        if (!make) return nullptr;
+        store.emplace_back();
+        blocks.emplace(b, store.size() - 1);
+        cached = store.size() - 1;
+      } else {
+        cached = it->second;
+      }
+      cached_key = b;
+    }
+    return &store[cached];
+  };
+  auto node = [&](int i, int j, int k) -> Node& {
+    return (*block_of(i, j, k, true))[((k & 7) * 8 + (j & 7)) * 8 + (i & 7)];
+  };
+  auto known_dist = [&](int i, int j, int k) {
+    if (i < 0 || j < 0 || k < 0) return inf;
+    const Block* b = block_of(i, j, k, false);
+    if (!b) return inf;
+    const Node& n = (*b)[((k & 7) * 8 + (j & 7)) * 8 + (i & 7)];
+    return n.known ? n.dist : inf;
+  };
   struct Trial {
     float dist;
     std::int32_t i, j, k;
     bool operator>(const Trial& o) const { return dist > o.dist; }
   };
   std::priority_queue<Trial, std::vector<Trial>, std::greater<Trial>> trial;
-  auto known_dist = [&](std::int64_t i, std::int64_t j, std::int64_t k) {
-    const auto it = state.find(key(i, j, k));
-    return it != state.end() && it->second.known ? it->second.dist : inf;
-  };
   // The Godunov update from the known neighbours, axis by axis.
   auto update = [&](int i, int j, int k) {
     float m[3] = {std::min(known_dist(i - 1, j, k), known_dist(i + 1, j, k)),
@@ -169,24 +198,26 @@ openvdb::FloatGrid::Ptr level_set_grid(const std::string& name, const std::vecto
     const int nb[6][3] = {{i - 1, j, k}, {i + 1, j, k}, {i, j - 1, k}, {i, j + 1, k}, {i, j, k - 1}, {i, j, k + 1}};
     for (const auto& n : nb) {
       if (n[0] < 0 || n[1] < 0 || n[2] < 0 || n[0] >= nodes[0] || n[1] >= nodes[1] || n[2] >= nodes[2]) continue;
-      auto [it, fresh] = state.try_emplace(key(n[0], n[1], n[2]), Node{inf, inside, false});
-      if (it->second.known) continue;
+      if (node(n[0], n[1], n[2]).known) continue;
       const float d = update(n[0], n[1], n[2]);
-      if (d < it->second.dist) {
-        it->second = {d, inside, false};
+      Node& x = node(n[0], n[1], n[2]);
+      if (d < x.dist) {
+        x = {d, inside, false};
         trial.push({d, n[0], n[1], n[2]});
       }
     }
   };
-  for (const NodeRecord& r : iface) state[key(r.i, r.j, r.k)] = {std::min(std::abs(r.phi), band), r.phi < 0, true};
+  for (const NodeRecord& r : iface) node(r.i, r.j, r.k) = {std::min(std::abs(r.phi), band), r.phi < 0, true};
   for (const NodeRecord& r : iface) offer(r.i, r.j, r.k, r.phi < 0);
+  std::vector<Trial> accepted;  // the band off the interface, for the grid
   while (!trial.empty()) {
     const Trial t = trial.top();
     trial.pop();
-    Node& n = state[key(t.i, t.j, t.k)];
+    Node& n = node(t.i, t.j, t.k);
     if (n.known || t.dist > n.dist) continue;  // a stale entry
     if (t.dist >= band) break;                 // the rest lies beyond the band
     n.known = true;
+    accepted.push_back({n.inside ? -t.dist : t.dist, t.i, t.j, t.k});
     offer(t.i, t.j, t.k, n.inside);
   }
 
@@ -197,12 +228,7 @@ openvdb::FloatGrid::Ptr level_set_grid(const std::string& name, const std::vecto
   auto acc = grid->getAccessor();
   for (const NodeRecord& r : iface)
     if (std::abs(r.phi) < band) acc.setValue(openvdb::Coord(r.i, r.j, r.k), r.phi);
-  for (const auto& [k, n] : state)
-    if (n.known && n.dist < band) {
-      const openvdb::Coord c(static_cast<int>(k & 0x1fffff), static_cast<int>((k >> 21) & 0x1fffff),
-                             static_cast<int>(k >> 42));
-      if (!acc.isValueOn(c)) acc.setValue(c, n.inside ? -n.dist : n.dist);
-    }
+  for (const Trial& t : accepted) acc.setValue(openvdb::Coord(t.i, t.j, t.k), t.dist);
   // The inactive inside gets -band, so that the grid is a closed level set
   // to the tools that read it (Houdini's VDB to polygons, Blender's mesher).
   openvdb::tools::signedFloodFill(grid->tree());
@@ -225,6 +251,7 @@ std::string VdbWriter::file_name(int frame) {
 
 void VdbWriter::write(const sim::Simulation& sim, int frame, double t) {
   core::Phase ph(event_);
+  std::optional<core::Phase> gather(gather_event_);
   const particles::Particles& p = sim.particles();
   const particles::Attribute ghost = p.find("ghost_mass"), thin = p.find("thin");
   std::vector<PointRecord> mine(p.size());
@@ -260,17 +287,24 @@ void VdbWriter::write(const sim::Simulation& sim, int frame, double t) {
                             dec_.gather_to_root(pack(interface_nodes(o)))});
     }
 
+  gather.reset();
   const std::string final_path = folder_ + "/" + file_name(frame), tmp_path = final_path + ".tmp";
   int ok = 1;
   std::string err;
   if (dec_.rank() == 0) {
     try {
       openvdb::GridPtrVec grids;
-      grids.push_back(points_grid(unpack<PointRecord>(points), dx_, static_cast<bool>(ghost), static_cast<bool>(thin)));
+      {
+        core::Phase ph_points(points_event_);
+        grids.push_back(
+            points_grid(unpack<PointRecord>(points), dx_, static_cast<bool>(ghost), static_cast<bool>(thin)));
+      }
       for (const Gathered& g : level_sets) {
+        core::Phase ph_level_set(level_set_event_);
         const float band = static_cast<float>(openvdb::LEVEL_SET_HALF_WIDTH * g.spacing);
         grids.push_back(level_set_grid(g.name, unpack<NodeRecord>(g.iface), g.nodes, g.spacing, band));
       }
+      core::Phase ph_file(file_event_);
       openvdb::MetaMap meta;
       meta.insertMeta("time", openvdb::DoubleMetadata(t));
       meta.insertMeta("frame", openvdb::Int32Metadata(frame));

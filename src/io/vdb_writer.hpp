@@ -43,6 +43,10 @@ class VdbWriter {
   const decomposition::Decomposition& dec_;
   double dx_;
   core::Event event_{"gfOutputVdb"};
+  /// Within it: packing and gathering; rank 0's points grid, level sets
+  /// (the fast marching), and compressing and writing the file.
+  core::Event gather_event_{"gfVdbGather"}, points_event_{"gfVdbPoints"}, level_set_event_{"gfVdbLevelSet"},
+      file_event_{"gfVdbFile"};
 };
 
 }  // namespace ghostflip::io

@@ -48,9 +48,9 @@ struct FluidParams {
 };
 
 struct OutputParams {
-  std::string folder;                                         ///< default out/<name>
-  bool frames = true;                                         ///< HDF5 + XDMF per frame
-  bool vdb = false;  ///< also frame_NNNNN.vdb per frame (OpenVDB points and level set; io/vdb_writer.hpp)
+  std::string folder;  ///< default out/<name>
+  bool frames = true;  ///< HDF5 + XDMF per frame
+  bool vdb = false;    ///< also frame_NNNNN.vdb per frame (OpenVDB points and level set; io/vdb_writer.hpp)
   bool pressure = false, divergence = false, liquid = false;  ///< grid fields per frame (output.grid)
   long long checkpoint_every = 0;                             ///< frames between checkpoints (0: none but on a signal)
   long long checkpoint_keep = 2;                              ///< newest checkpoints kept; older ones are removed
