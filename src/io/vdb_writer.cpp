@@ -93,11 +93,15 @@ openvdb::points::PointDataGrid::Ptr points_grid(const std::vector<PointRecord>& 
   return grid;
 }
 
-/// This rank's interface nodes of level set `o`: the owned nodes with a
-/// face neighbour of the other sign (the neighbour may be another rank's:
-/// o.held has a layer of theirs). Nothing else of the level set is needed:
-/// a node off the interface has the sign of every face neighbour, so the
-/// band's signs follow from the interface's along the fast marching.
+/// This rank's seeds of level set `o` for the fast marching: the owned
+/// interface nodes (a face neighbour of the other sign; the neighbour may be
+/// another rank's: o.held has a layer of theirs) with their values, and the
+/// owned liquid nodes on the domain's walls, at -h/2: rank 0 puts +h/2 one
+/// node beyond them, so that the level set closes half a node outside the
+/// walls (the liquid ends there; a lattice open at the walls would leave
+/// the grid's inside running on into the background). Nothing else of the
+/// level set is needed: a node off the interface has the sign of every face
+/// neighbour, so the band's signs follow from the seeds' along the marching.
 std::vector<NodeRecord> interface_nodes(const stage::GridOutput& o) {
   const core::Box3i& H = o.held;
   const core::Box3i& O = o.owned;
@@ -110,11 +114,14 @@ std::vector<NodeRecord> interface_nodes(const stage::GridOutput& o) {
       for (int i = O.lo[0]; i < O.hi[0]; ++i) {
         const double phi = held(i, j, k);
         const int nb[6][3] = {{i - 1, j, k}, {i + 1, j, k}, {i, j - 1, k}, {i, j + 1, k}, {i, j, k - 1}, {i, j, k + 1}};
+        bool iface = false;
         for (const auto& n : nb)
-          if (H.contains(n[0], n[1], n[2]) && (held(n[0], n[1], n[2]) < 0) != (phi < 0)) {
-            out.push_back({i, j, k, static_cast<float>(phi)});
-            break;
-          }
+          iface = iface || (H.contains(n[0], n[1], n[2]) && (held(n[0], n[1], n[2]) < 0) != (phi < 0));
+        const bool wall = i == 0 || j == 0 || k == 0 || i == o.cells[0] || j == o.cells[1] || k == o.cells[2];
+        if (iface)
+          out.push_back({i, j, k, static_cast<float>(phi)});
+        else if (wall && phi < 0)
+          out.push_back({i, j, k, static_cast<float>(-0.5 * o.spacing)});
       }
   return out;
 }
@@ -226,8 +233,19 @@ openvdb::FloatGrid::Ptr level_set_grid(const std::string& name, const std::vecto
   grid->setGridClass(openvdb::GRID_LEVEL_SET);
   grid->setTransform(openvdb::math::Transform::createLinearTransform(h));
   auto acc = grid->getAccessor();
-  for (const NodeRecord& r : iface)
+  for (const NodeRecord& r : iface) {
     if (std::abs(r.phi) < band) acc.setValue(openvdb::Coord(r.i, r.j, r.k), r.phi);
+    if (r.phi >= 0) continue;
+    // The cap beyond a liquid node on a wall: air half a node out.
+    const int c[3] = {r.i, r.j, r.k};
+    for (int a = 0; a < 3; ++a)
+      for (const int beyond : {-1, nodes[a]})
+        if (c[a] == (beyond < 0 ? 0 : nodes[a] - 1)) {
+          int q[3] = {c[0], c[1], c[2]};
+          q[a] = beyond;
+          acc.setValue(openvdb::Coord(q[0], q[1], q[2]), 0.5f * hf);
+        }
+  }
   for (const Trial& t : accepted) acc.setValue(openvdb::Coord(t.i, t.j, t.k), t.dist);
   // The inactive inside gets -band, so that the grid is a closed level set
   // to the tools that read it (Houdini's VDB to polygons, Blender's mesher).

@@ -22,6 +22,28 @@ c = gftest.Checks()
 F32 = 2.0 ** -24  # float32's unit roundoff: the points grid and the level set are float32
 
 
+def godunov(m, h):
+    """The first-order upwind Eikonal update from the nearest known
+    neighbour per axis (sorted m), and the float32 rounding bound of the
+    writer's evaluation of it (the inputs are float32 already). Counting
+    roundings of u: the square root's argument q gathers at most 6
+    (three-term) or 4 (two-term) relative to the size of its terms, which the
+    root divides by 2 sqrt(q); the sums, the root and the division add one
+    each; h itself is rounded once (2 u h covers it through any branch)."""
+    d, tol = m[0] + h, F32 * (m[0] + h)
+    if d > m[1]:
+        q = 2 * h ** 2 - (m[0] - m[1]) ** 2
+        d = 0.5 * (m[0] + m[1] + math.sqrt(q))
+        tol = 0.5 * F32 * (4 * (2 * h ** 2 + (m[0] - m[1]) ** 2) / (2 * math.sqrt(q)) + 2 * (m[0] + m[1] + math.sqrt(q)))
+        if d > m[2]:
+            s3 = m[0] + m[1] + m[2]
+            q = max(s3 * s3 - 3 * (m[0] ** 2 + m[1] ** 2 + m[2] ** 2 - h ** 2), 1e-300)
+            d = (s3 + math.sqrt(q)) / 3
+            tol = F32 * (6 * (s3 * s3 + 3 * (m[0] ** 2 + m[1] ** 2 + m[2] ** 2 + h ** 2)) / (2 * math.sqrt(q))
+                         + 3 * (s3 + math.sqrt(q))) / 3
+    return d, tol + 2 * F32 * h
+
+
 def probe(path):
     """vdb_probe's lines and the points it dumped, as a numpy record array."""
     dump = path + ".points"
@@ -114,6 +136,30 @@ for row in rows:
         iface[tuple(lo_)] |= d
         iface[tuple(hi_)] |= d
     kept = np.clip(phi.astype(np.float32), -band, band)
+    # The liquid's nodes on the walls that are not interface nodes are seeds
+    # at -h/2, each with +h/2 one node beyond the wall: the level set closes
+    # half a node outside the domain.
+    wall = np.zeros_like(neg)
+    for ax in range(3):
+        for end in (0, -1):
+            idx = [slice(None)] * 3
+            idx[ax] = end
+            wall[tuple(idx)] = True
+    wall_seed = wall & neg & ~iface
+    c.check(bool(np.all(dense[wall_seed] == np.float32(-0.5 * h_ls))),
+            f"frame {f}: the {int(np.sum(wall_seed))} liquid nodes on the walls off the interface are -h/2")
+    acc = g.getConstAccessor()
+    caps_ok, caps = True, 0
+    for z, y, x in zip(*np.nonzero(wall & neg)):
+        for ax, (pos, n_ax) in enumerate(zip((x, y, z), phi.shape[::-1])):
+            for end, beyond in ((0, -1), (n_ax - 1, n_ax)):
+                if pos == end:
+                    q = [x, y, z]
+                    q[ax] = beyond
+                    value, on = acc.probeValue(tuple(int(v) for v in q))
+                    caps_ok = caps_ok and on and value == np.float32(0.5 * h_ls)
+                    caps += 1
+    c.check(caps > 0 and caps_ok, f"frame {f}: {caps} cap voxels beyond the wetted walls hold +h/2")
     c.check(np.array_equal(dense[iface], kept[iface]),
             f"frame {f}: the {int(np.sum(iface))} interface nodes keep the frame's phi (clamped to the band)")
     c.check(bool(np.all(active[iface] == (np.abs(kept[iface]) < band))), f"frame {f}: interface nodes active")
@@ -121,41 +167,26 @@ for row in rows:
             f"frame {f}: active values inside the band, with the frame's sign")
     c.check(np.array_equal(dense[~active], np.where(neg[~active], -band, band)),
             f"frame {f}: the rest -band inside and +band outside (the signed flood fill)")
-    # The band holds distances: each active node off the interface is the
-    # first-order upwind Eikonal update (Godunov) from its active neighbours
-    # nearer the interface, to the update's float32 rounding (the inputs are
-    # the stored float32 values themselves). Counting roundings of u: the
-    # square root's argument q gathers at most 6 (three-term) or 4 (two-term)
-    # relative to the size of its terms, which the root divides by 2 sqrt(q);
-    # the sums, the root and the division add one each; h itself is rounded
-    # once (2 u h covers it through any branch).
+    # The band holds distances: each active node off the seeds is the
+    # first-order upwind Eikonal update (godunov) from its active neighbours
+    # nearer the interface, to the update's float32 rounding.
     av = np.abs(np.where(active, dense, np.inf)).astype(np.float64)
     padded = np.pad(av, 1, constant_values=np.inf)
     worst, checked = 0.0, 0
-    for z, y, x in zip(*np.nonzero(active & ~iface)):
+    for z, y, x in zip(*np.nonzero(active & ~iface & ~wall_seed)):
         me = av[z, y, x]
-        m = []
-        for ax in range(3):
-            o = [0, 0, 0]
-            o[ax] = 1
-            a1 = padded[z + 1 - o[0], y + 1 - o[1], x + 1 - o[2]]
-            a2 = padded[z + 1 + o[0], y + 1 + o[1], x + 1 + o[2]]
-            m.append(min(v for v in (a1, a2, np.inf) if v < me) if min(a1, a2) < me else np.inf)
-        m.sort()
-        d, tol = m[0] + h_ls, F32 * (m[0] + h_ls)
-        if d > m[1]:
-            q = 2 * h_ls ** 2 - (m[0] - m[1]) ** 2
-            d = 0.5 * (m[0] + m[1] + math.sqrt(q))
-            tol = 0.5 * F32 * (4 * (2 * h_ls ** 2 + (m[0] - m[1]) ** 2) / (2 * math.sqrt(q))
-                               + 2 * (m[0] + m[1] + math.sqrt(q)))
-            if d > m[2]:
-                s3 = m[0] + m[1] + m[2]
-                q = max(s3 * s3 - 3 * (m[0] ** 2 + m[1] ** 2 + m[2] ** 2 - h_ls ** 2), 1e-300)
-                d = (s3 + math.sqrt(q)) / 3
-                tol = F32 * (6 * (s3 * s3 + 3 * (m[0] ** 2 + m[1] ** 2 + m[2] ** 2 + h_ls ** 2)) / (2 * math.sqrt(q))
-                             + 3 * (s3 + math.sqrt(q))) / 3
-        tol += 2 * F32 * h_ls
-        worst, checked = max(worst, abs(d - me) / tol), checked + 1
+        pairs = [(padded[z, y + 1, x + 1], padded[z + 2, y + 1, x + 1]),
+                 (padded[z + 1, y, x + 1], padded[z + 1, y + 2, x + 1]),
+                 (padded[z + 1, y + 1, x], padded[z + 1, y + 1, x + 2])]
+        # The marching used the neighbours known when it last updated the
+        # node: those below it, and, where the update's rounding left the
+        # node just below a neighbour accepted before it, that one too.
+        errs = []
+        for limit in (me, me + 8 * F32 * (band + h_ls)):
+            m = sorted(min([v for v in p_ if v < limit] + [np.inf]) for p_ in pairs)
+            d, tol = godunov(m, h_ls)
+            errs.append(abs(d - me) / tol)
+        worst, checked = max(worst, min(errs)), checked + 1
     c.check(checked > 0 and worst <= 1,
             f"frame {f}: {checked} band nodes are Eikonal updates of their neighbours (worst error {worst:.2f} of its bound)")
     def grow(mask, box):
@@ -173,7 +204,7 @@ for row in rows:
     # Each accepted update adds at least h / sqrt(3) (three equal neighbours),
     # so a value below the band 3h is less than 3 sqrt(3) < 6 steps per axis away.
     near = grow(iface & (np.abs(kept) < band - h_ls), False) & ~iface
-    reach = iface
+    reach = iface | wall_seed
     for _ in range(5):
         reach = grow(reach, True)
     print(f"     near inactive {int(np.sum(near & ~active))}, active beyond reach {int(np.sum(active & ~reach))}")
