@@ -4,6 +4,7 @@ python3-openvdb for the level set. The sphere drop with the paper's method
 and the surface on 2 ranks, checked against the run's HDF5 frames (h5py) and
 stats.csv: every particle by id, the narrow band's voxels one for one, and
 the level set's zero crossing on the surface mesh's vertices."""
+import heapq
 import math
 import os
 import subprocess
@@ -207,10 +208,50 @@ for row in rows:
     reach = iface | wall_seed
     for _ in range(5):
         reach = grow(reach, True)
-    print(f"     near inactive {int(np.sum(near & ~active))}, active beyond reach {int(np.sum(active & ~reach))}")
     c.check(bool(np.all(active[near])) and not bool(np.any(active & ~reach)),
-            f"frame {f}: a narrow band ({int(np.sum(active))} active voxels; {int(np.sum(np.abs(phi) < band))} "
-            f"nodes of the particle level set lie within the band's values)")
+            f"frame {f}: a narrow band ({int(np.sum(near & ~active))} of the interface's neighbours inactive, "
+            f"{int(np.sum(active & ~reach))} active voxels far from it)")
+    # The voxel count, from a fast marching of this script's own (float64,
+    # from the interface and wall seeds the frame's phi gives): the lattice's
+    # active voxels are the seeds within the band and every node it reaches
+    # below the band, to the nodes whose distance lies within rounding of the
+    # band's edge (float32 against float64: 64 u band covers the roundings of
+    # the few updates from a seed to the edge).
+    seeds = {}
+    for z, y, x in zip(*np.nonzero(iface)):
+        seeds[(z, y, x)] = float(abs(kept[z, y, x]))
+    for z, y, x in zip(*np.nonzero(wall_seed)):
+        seeds[(z, y, x)] = 0.5 * h_ls
+    known, dist, trial = dict(seeds), {}, []
+
+    def offer(k):
+        z, y, x = k
+        for n in ((z - 1, y, x), (z + 1, y, x), (z, y - 1, x), (z, y + 1, x), (z, y, x - 1), (z, y, x + 1)):
+            if n in known or not all(0 <= n[a] < phi.shape[a] for a in range(3)):
+                continue
+            m = sorted(min(known.get((n[0] - (a == 0) * s_, n[1] - (a == 1) * s_, n[2] - (a == 2) * s_), np.inf)
+                           for s_ in (-1, 1)) for a in range(3))
+            d_n = godunov(m, h_ls)[0]
+            if d_n < dist.get(n, np.inf):
+                dist[n] = d_n
+                heapq.heappush(trial, (d_n, n))
+    for k in seeds:
+        offer(k)
+    while trial:
+        d, k = heapq.heappop(trial)
+        if k in known or d > dist[k]:
+            continue
+        if d >= band:
+            break
+        known[k] = d
+        offer(k)
+    edge = 64 * F32 * band
+    predicted = sum(1 for k, d in known.items() if d < band - edge)  # the seeds at band are inactive
+    unsure = sum(1 for k, d in known.items() if band - edge <= d < band + edge) + \
+        sum(1 for k, d in dist.items() if k not in known and d < band + edge)
+    got = int(np.sum(active))
+    c.check(predicted <= got <= predicted + unsure,
+            f"frame {f}: {got} active voxels in the lattice, {predicted} predicted (+{unsure} at the band's edge)")
 
     # The zero crossing on the mesh: flying edges puts each vertex where phi,
     # linear along a lattice edge, is zero; trilinear interpolation equals
