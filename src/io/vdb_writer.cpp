@@ -12,7 +12,6 @@
 #include <cstring>
 #include <filesystem>
 #include <limits>
-#include <optional>
 #include <queue>
 #include <stdexcept>
 #include <unordered_map>
@@ -40,40 +39,47 @@ struct NodeRecord {
 };
 static_assert(sizeof(NodeRecord) == 16);
 
-template <class T>
-std::vector<T> unpack(const std::vector<char>& bytes) {
-  std::vector<T> out(bytes.size() / sizeof(T));
-  if (!out.empty()) std::memcpy(out.data(), bytes.data(), out.size() * sizeof(T));
-  return out;
-}
-
-template <class T>
-std::vector<char> pack(const std::vector<T>& v) {
-  std::vector<char> bytes(v.size() * sizeof(T));
-  if (!v.empty()) std::memcpy(bytes.data(), v.data(), bytes.size());
+/// The records as bytes for Decomposition::gather_to_root, written in place.
+template <class T, class F>
+std::vector<char> packed(size_t count, F&& record) {
+  std::vector<char> bytes(count * sizeof(T));
+  for (size_t n = 0; n < count; ++n) {
+    const T r = record(n);
+    std::memcpy(bytes.data() + n * sizeof(T), &r, sizeof(T));
+  }
   return bytes;
 }
 
-/// The points grid of the gathered particles (voxel size dx, positions in m).
-openvdb::points::PointDataGrid::Ptr points_grid(const std::vector<PointRecord>& all, double dx, bool ghost_mass,
-                                                bool thin) {
+/// Record n of gathered bytes.
+template <class T>
+T record(const std::vector<char>& bytes, size_t n) {
+  T r;
+  std::memcpy(&r, bytes.data() + n * sizeof(T), sizeof(T));
+  return r;
+}
+
+/// The points grid of the gathered particles (PointRecord bytes, released
+/// once read: rank 0 holds the frame's particles once, as the grid's
+/// attribute arrays). Voxel size dx, positions in m.
+openvdb::points::PointDataGrid::Ptr points_grid(std::vector<char>&& bytes, double dx, bool ghost_mass, bool thin) {
   namespace pts = openvdb::points;
-  std::vector<openvdb::Vec3R> position(all.size());
-  std::vector<openvdb::Vec3f> velocity(all.size());
-  std::vector<float> mass(all.size()), ghost(ghost_mass ? all.size() : 0);
-  std::vector<std::int64_t> id(all.size());
-  std::vector<std::int32_t> flag(thin ? all.size() : 0);
-  for (size_t n = 0; n < all.size(); ++n) {
-    const PointRecord& r = all[n];
-    position[n] = openvdb::Vec3R(r.position[0], r.position[1], r.position[2]);
+  const size_t count = bytes.size() / sizeof(PointRecord);
+  std::vector<openvdb::Vec3f> position(count), velocity(count);
+  std::vector<float> mass(count), ghost(ghost_mass ? count : 0);
+  std::vector<std::int64_t> id(count);
+  std::vector<std::int32_t> flag(thin ? count : 0);
+  for (size_t n = 0; n < count; ++n) {
+    const PointRecord r = record<PointRecord>(bytes, n);
+    position[n] = openvdb::Vec3f(r.position[0], r.position[1], r.position[2]);
     velocity[n] = openvdb::Vec3f(r.velocity[0], r.velocity[1], r.velocity[2]);
     mass[n] = r.mass;
     id[n] = r.id;
     if (ghost_mass) ghost[n] = r.ghost_mass;
     if (thin) flag[n] = r.thin;
   }
+  bytes = {};
   const openvdb::math::Transform::Ptr transform = openvdb::math::Transform::createLinearTransform(dx);
-  const pts::PointAttributeVector<openvdb::Vec3R> positions(position);
+  const pts::PointAttributeVector<openvdb::Vec3f> positions(position);
   const auto index = openvdb::tools::createPointIndexGrid<openvdb::tools::PointIndexGrid>(positions, *transform);
   // NullCodec: the voxel-relative position as a float, so that a reader gets
   // the position to float32 rounding (Houdini's default codec keeps 16 bits).
@@ -102,7 +108,7 @@ openvdb::points::PointDataGrid::Ptr points_grid(const std::vector<PointRecord>& 
 /// the grid's inside running on into the background). Nothing else of the
 /// level set is needed: a node off the interface has the sign of every face
 /// neighbour, so the band's signs follow from the seeds' along the marching.
-std::vector<NodeRecord> interface_nodes(const stage::GridOutput& o) {
+std::vector<char> interface_nodes(const stage::GridOutput& o) {
   const core::Box3i& H = o.held;
   const core::Box3i& O = o.owned;
   auto held = [&](int i, int j, int k) {
@@ -123,7 +129,7 @@ std::vector<NodeRecord> interface_nodes(const stage::GridOutput& o) {
         else if (wall && phi < 0)
           out.push_back({i, j, k, static_cast<float>(-0.5 * o.spacing)});
       }
-  return out;
+  return packed<NodeRecord>(out.size(), [&](size_t n) { return out[n]; });
 }
 
 /// The narrow-band level set from its interface nodes on a lattice of
@@ -136,8 +142,10 @@ std::vector<NodeRecord> interface_nodes(const stage::GridOutput& o) {
 /// set expect: a particle level set is none inside the liquid (Zhu &
 /// Bridson's flattens at minus the particle radius) nor where the kernels'
 /// reach ends (a constant far value).
-openvdb::FloatGrid::Ptr level_set_grid(const std::string& name, const std::vector<NodeRecord>& iface,
+openvdb::FloatGrid::Ptr level_set_grid(const std::string& name, const std::vector<char>& seeds,
                                        const core::Index3& nodes, double h, float band) {
+  std::vector<NodeRecord> iface(seeds.size() / sizeof(NodeRecord));
+  for (size_t n = 0; n < iface.size(); ++n) iface[n] = record<NodeRecord>(seeds, n);
   const float inf = std::numeric_limits<float>::infinity(), hf = static_cast<float>(h);
   // The marching's state in 8^3 blocks, allocated where the band reaches
   // (a hash per node cost 0.4-0.8 s a frame at 128^3 surface nodes).
@@ -269,25 +277,8 @@ std::string VdbWriter::file_name(int frame) {
 
 void VdbWriter::write(const sim::Simulation& sim, int frame, double t) {
   core::Phase ph(event_);
-  std::optional<core::Phase> gather(gather_event_);
   const particles::Particles& p = sim.particles();
   const particles::Attribute ghost = p.find("ghost_mass"), thin = p.find("thin");
-  std::vector<PointRecord> mine(p.size());
-  for (size_t n = 0; n < p.size(); ++n) {
-    PointRecord& r = mine[n];
-    for (int a = 0; a < 3; ++a) {
-      r.position[a] = static_cast<float>(p.position[n][a]);
-      r.velocity[a] = static_cast<float>(p.velocity[n][a]);
-    }
-    r.mass = static_cast<float>(p.mass[n]);
-    r.ghost_mass = ghost ? static_cast<float>(p[ghost][n]) : 0.0f;
-    r.id = p.id[n];
-    r.thin = thin && p[thin][n] != 0 ? 1 : 0;
-    r.pad = 0;
-  }
-  const std::vector<char> points = dec_.gather_to_root(pack(mine));
-  mine = {};
-
   // Each level set's interface nodes, from their owners only (the ghost
   // copies would add the same node twice).
   struct Gathered {
@@ -296,16 +287,29 @@ void VdbWriter::write(const sim::Simulation& sim, int frame, double t) {
     core::Index3 nodes;       // lattice points per axis
     std::vector<char> iface;  // the interface nodes (NodeRecord)
   };
+  std::vector<char> points;
   std::vector<Gathered> level_sets;
-  for (const auto& st : sim.stages())
-    for (const stage::GridOutput& o : st->level_sets(sim.state())) {
-      level_sets.push_back({o.name,
-                            o.spacing,
-                            {o.cells[0] + 1, o.cells[1] + 1, o.cells[2] + 1},
-                            dec_.gather_to_root(pack(interface_nodes(o)))});
-    }
-
-  gather.reset();
+  {
+    core::Phase ph_gather(gather_event_);
+    points = dec_.gather_to_root(packed<PointRecord>(p.size(), [&](size_t n) {
+      PointRecord r{};
+      for (int a = 0; a < 3; ++a) {
+        r.position[a] = static_cast<float>(p.position[n][a]);
+        r.velocity[a] = static_cast<float>(p.velocity[n][a]);
+      }
+      r.mass = static_cast<float>(p.mass[n]);
+      r.ghost_mass = ghost ? static_cast<float>(p[ghost][n]) : 0.0f;
+      r.id = p.id[n];
+      r.thin = thin && p[thin][n] != 0 ? 1 : 0;
+      return r;
+    }));
+    for (const auto& st : sim.stages())
+      for (const stage::GridOutput& o : st->level_sets(sim.state()))
+        level_sets.push_back({o.name,
+                              o.spacing,
+                              {o.cells[0] + 1, o.cells[1] + 1, o.cells[2] + 1},
+                              dec_.gather_to_root(interface_nodes(o))});
+  }
   const std::string final_path = folder_ + "/" + file_name(frame), tmp_path = final_path + ".tmp";
   int ok = 1;
   std::string err;
@@ -314,13 +318,12 @@ void VdbWriter::write(const sim::Simulation& sim, int frame, double t) {
       openvdb::GridPtrVec grids;
       {
         core::Phase ph_points(points_event_);
-        grids.push_back(
-            points_grid(unpack<PointRecord>(points), dx_, static_cast<bool>(ghost), static_cast<bool>(thin)));
+        grids.push_back(points_grid(std::move(points), dx_, static_cast<bool>(ghost), static_cast<bool>(thin)));
       }
       for (const Gathered& g : level_sets) {
         core::Phase ph_level_set(level_set_event_);
         const float band = static_cast<float>(openvdb::LEVEL_SET_HALF_WIDTH * g.spacing);
-        grids.push_back(level_set_grid(g.name, unpack<NodeRecord>(g.iface), g.nodes, g.spacing, band));
+        grids.push_back(level_set_grid(g.name, g.iface, g.nodes, g.spacing, band));
       }
       core::Phase ph_file(file_event_);
       openvdb::MetaMap meta;

@@ -565,30 +565,24 @@ std::vector<double> SurfaceStage::values(const stage::FluidState&) {
 
 std::vector<stage::GridOutput> SurfaceStage::grid_outputs(const stage::FluidState&) const {
   if (!prm_.write_level_set) return {};
-  return {phi_output()};
+  // The surface grid's nodes: (nz+1, ny+1, nx+1) values, each from its owner.
+  return {phi_output(stage::GridOutput::named("level_set", "surface", "phi"), grid_.owned())};
 }
 
 std::vector<stage::GridOutput> SurfaceStage::level_sets(const stage::FluidState&) const {
-  auto o = stage::GridOutput::named("", "", "surface");
-  o.centring = stage::GridOutput::Centring::Node;
-  o.cells = grid_.cells();
-  o.spacing = grid_.spacing();
-  o.owned = grid_.owned();
-  o.held = grid_.ghosted();  // the node halo is filled: the mesh is extracted over it
-  o.values.reserve(static_cast<size_t>(o.held.volume()));
-  for_each(o.held, [&](int i, int j, int k) { o.values.push_back(phi_(i, j, k)); });
+  // With the node halo, filled: the mesh is extracted over it.
+  auto o = phi_output(stage::GridOutput::named("", "", "surface"), grid_.ghosted());
+  o.held = grid_.ghosted();
   return {o};
 }
 
-stage::GridOutput SurfaceStage::phi_output() const {
-  // The surface grid's nodes: (nz+1, ny+1, nx+1) values, each from its owner.
-  auto o = stage::GridOutput::named("level_set", "surface", "phi");
+stage::GridOutput SurfaceStage::phi_output(stage::GridOutput o, const core::Box3i& box) const {
   o.centring = stage::GridOutput::Centring::Node;
   o.cells = grid_.cells();
   o.spacing = grid_.spacing();
   o.owned = grid_.owned();
-  o.values.reserve(static_cast<size_t>(o.owned.volume()));
-  for_each(o.owned, [&](int i, int j, int k) { o.values.push_back(phi_(i, j, k)); });
+  o.values.reserve(static_cast<size_t>(box.volume()));
+  for_each(box, [&](int i, int j, int k) { o.values.push_back(phi_(i, j, k)); });
   return o;
 }
 

@@ -116,8 +116,8 @@ class SurfaceStage : public stage::Stage {
   /// into the covariance attributes. Collective (one halo gather).
   void covariance(Particles& p, const Field* liquid);
   void level_set(const Particles& own, const Particles& halo);
-  /// phi on this rank's owned nodes, as the HDF5 frames write it.
-  stage::GridOutput phi_output() const;
+  /// o (named) with phi on the nodes of `box` (x fastest) and the lattice.
+  stage::GridOutput phi_output(stage::GridOutput o, const core::Box3i& box) const;
   void extract();
   /// Area and volume of the mesh (measures_). Collective.
   void measure();
