@@ -425,7 +425,7 @@ void PressureSolver::assemble(System& sys, const Field& phi, const FaceWeights& 
 }
 
 void PressureSolver::build_matrix_free(System& sys, const Field& phi, const FaceWeights& w, const Field& q,
-                                       const Rhs& rhs, const MacField* density) {
+                                       const Rhs& rhs, const MacField* density, const std::function<void()>& built) {
   // The same A as assemble() (the fine operator's stencil), held as
   // coefficient fields on the grid: A_ii in diag, -A_ij in the coupling of
   // the face between the two cells.
@@ -481,6 +481,7 @@ void PressureSolver::build_matrix_free(System& sys, const Field& phi, const Face
   });
   GF_PETSC(VecRestoreArray(sys.b, &bb));
   GF_PETSC(VecRestoreArray(sys.x, &xx));
+  if (built) built();  // before the levels: the build's peak of memory is theirs
   f.open = coef;
   sys.mg = std::make_unique<Multigrid>(dec_, std::move(f), mg_grids_, mg_options_);
   if (sys.mg->rows() != sys.local) throw std::logic_error("multigrid rows differ from the pressure rows");
@@ -601,9 +602,10 @@ ProjectionStats PressureSolver::project(MacField& u, const Field& phi, const Fac
   return st;
 }
 
-ProjectionStats PressureSolver::solve(const Field& rhs, const Field& phi, const FaceWeights& w, Field& psi) {
+ProjectionStats PressureSolver::solve(Field rhs, const Field& phi, const FaceWeights& w, Field& psi) {
   const double dx2 = dec_.geometry().dx * dec_.geometry().dx;
-  return solve_cells(phi, w, psi, [&](int i, int j, int k) { return dx2 * rhs(i, j, k); });
+  return solve_cells(
+      phi, w, psi, [&](int i, int j, int k) { return dx2 * rhs(i, j, k); }, nullptr, [&] { rhs = Field(); });
 }
 
 void PressureSolver::gradient(const Field& psi, const Field& phi, const FaceWeights& w, MacField& out) const {
@@ -612,7 +614,7 @@ void PressureSolver::gradient(const Field& psi, const Field& phi, const FaceWeig
 }
 
 ProjectionStats PressureSolver::solve_cells(const Field& phi, const FaceWeights& w, Field& q, const Rhs& rhs,
-                                            const MacField* density) {
+                                            const MacField* density, const std::function<void()>& built) {
   const Box3i own = dec_.owned(Stagger::Cell);
   ProjectionStats st;
   System sys;
@@ -631,7 +633,7 @@ ProjectionStats PressureSolver::solve_cells(const Field& phi, const FaceWeights&
     sys.local = full_box_ ? own.volume() : sys.liquid;
     sys.rows = dec_.sum(sys.local);
     if (matrix_free_) {
-      build_matrix_free(sys, phi, w, q, rhs, density);  // rows: the owned unknowns in order, no index field
+      build_matrix_free(sys, phi, w, q, rhs, density, built);  // rows: the owned unknowns in order, no index field
     } else {
       sys.index = dec_.make_field(Stagger::Cell, -1.0);
       long long next = dec_.exscan(sys.local);
@@ -640,6 +642,7 @@ ProjectionStats PressureSolver::solve_cells(const Field& phi, const FaceWeights&
       });
       dec_.fill_halo(sys.index);
       assemble(sys, phi, w, q, rhs, density);
+      if (built) built();
     }
     st.singular = dec_.sum(sys.surface_faces) == 0;
   }

@@ -66,9 +66,11 @@ class PressureSolver {
   /// Solves the same system for another right-hand side: A psi = dx^2 rhs
   /// over the liquid cells (A ~ -dx^2 div grad: psi = 0 at the free surface
   /// through the ghost fluid, no flux through solid faces). psi: the initial
-  /// guess in, the solution out (air cells 0, halos filled). Throws
+  /// guess in, the solution out (air cells 0, halos filled). rhs is taken
+  /// over and released once the system holds it, before the solve: its
+  /// field is not alive at the solve's peak of memory. Throws
   /// core::SolverDiverged. Collective.
-  ProjectionStats solve(const Field& rhs, const Field& phi, const FaceWeights& weights, Field& psi);
+  ProjectionStats solve(Field rhs, const Field& phi, const FaceWeights& weights, Field& psi);
   /// out = -grad psi on every open face next to a liquid cell (ghost fluid
   /// at the free surface), 0 on every other face. Not collective.
   void gradient(const Field& psi, const Field& phi, const FaceWeights& weights, MacField& out) const;
@@ -87,10 +89,12 @@ class PressureSolver {
   /// The fine operator's coefficient fields and roles for the matrix-free
   /// multigrid (-pressure_pc_type mfmg), and b, x as compact vectors.
   void build_matrix_free(System& sys, const Field& phi, const FaceWeights& w, const Field& q, const Rhs& rhs,
-                         const MacField* density);
-  /// Numbers the rows, assembles A q = b, solves and writes q (air 0, halos filled).
+                         const MacField* density, const std::function<void()>& built);
+  /// Numbers the rows, assembles A q = b, solves and writes q (air 0, halos
+  /// filled). built: called once b is held (before the multigrid's levels
+  /// are built), when rhs is no longer read.
   ProjectionStats solve_cells(const Field& phi, const FaceWeights& w, Field& q, const Rhs& rhs,
-                              const MacField* density = nullptr);
+                              const MacField* density = nullptr, const std::function<void()>& built = nullptr);
   grid::BasicField<char> mark_unknowns(const Field& phi, const FaceWeights& w) const;
   void assemble(System& sys, const Field& phi, const FaceWeights& w, const Field& q, const Rhs& rhs,
                 const MacField* density) const;

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <utility>
 
 namespace ghostflip::pressure {
 
@@ -86,11 +87,16 @@ void VolumeStage::density(const stage::FluidState& s, grid::Field& rho) const {
   for (size_t k = 0; k < rho.size(); ++k) rho.data()[k] *= scale;
 }
 
-void VolumeStage::error(const stage::FluidState& s, const grid::Field& rho, grid::Field& e) const {
+void VolumeStage::error(const stage::FluidState& s, grid::Field& e) const {
+  // In place: each cell reads its own density only. Cells outside the owned
+  // liquid end 0 (halos included: smoothed_max fills them).
   const Index3& n = s.constants.grid.cells;
-  e.fill(0);
-  for_each(s.dec.owned(Stagger::Cell), [&](int i, int j, int k) {
-    if (s.phi(i, j, k) >= 0) return;
+  const Box3i own = s.dec.owned(Stagger::Cell);
+  for_each(e.ghosted(), [&](int i, int j, int k) {
+    if (!own.contains(i, j, k) || s.phi(i, j, k) >= 0) {
+      e(i, j, k) = 0;
+      return;
+    }
     // Interior: every face closed (a wall) or fully open to a liquid cell.
     bool interior = true;
     for (int a = 0; a < 3 && interior; ++a)
@@ -102,7 +108,7 @@ void VolumeStage::error(const stage::FluidState& s, const grid::Field& rho, grid
         if (wf <= 0) continue;
         interior = wf >= 1 && nb[a] >= 0 && nb[a] < n[a] && s.phi(nb[0], nb[1], nb[2]) < 0;
       }
-    const double err = rho(i, j, k) - 1;
+    const double err = e(i, j, k) - 1;
     e(i, j, k) = interior ? err : std::max(err, 0.0);
   });
 }
@@ -135,19 +141,21 @@ double VolumeStage::smoothed_max(const stage::FluidState& s, grid::Field& e) con
 
 void VolumeStage::run(stage::FluidState& s) {
   if (!prm_.correction || substeps_++ % prm_.every != 0) return;
-  grid::Field rho = s.dec.make_field(Stagger::Cell, 0.0), e = s.dec.make_field(Stagger::Cell, 0.0);
+  // One field: the density, then in its place the error, which the solve
+  // takes over and releases before its own peak of memory.
+  grid::Field e = s.dec.make_field(Stagger::Cell, 0.0);
   double worst = 0;
   {
     Phase ph(density_event_);
-    density(s, rho);
-    error(s, rho, e);
+    density(s, e);
+    error(s, e);
     worst = smoothed_max(s, e);
   }
   last_max_ = worst;
   if (worst <= prm_.tolerance) return;
   // -div grad psi = e, psi = 0 at the free surface: A psi = dx^2 e.
   if (psi_.size() == 0) psi_ = s.dec.make_field(Stagger::Cell, 0.0);
-  solver_.solve(e, s.phi, s.weights, psi_);  // warm start from the last correction
+  solver_.solve(std::move(e), s.phi, s.weights, psi_);  // warm start from the last correction
   ++solves_;
   Phase ph(shift_event_);
   grid::MacField shift = s.dec.make_mac();

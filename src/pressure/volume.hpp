@@ -53,8 +53,9 @@ class VolumeStage : public stage::Stage {
   /// The error the correction removes: rho - 1 in liquid cells whose six
   /// neighbours are liquid or solid (an interior void pulls particles in),
   /// max(rho - 1, 0) in liquid cells next to air (the surface is sparse by
-  /// nature), 0 elsewhere. Not collective.
-  void error(const stage::FluidState& s, const grid::Field& rho, grid::Field& e) const;
+  /// nature), 0 elsewhere (halos too). In place: e holds the density on
+  /// entry. Not collective.
+  void error(const stage::FluidState& s, grid::Field& e) const;
   /// The largest |e| smoothed by [1 2 1]/4 along each axis over the liquid
   /// cells, which decides whether to correct (the seeding's jitter noise
   /// cancels in it; the correction then removes e itself). Fills e's halo.

@@ -38,9 +38,9 @@ struct Tank {
   void liquid() { flip::LiquidStage(flip::distance_radii(scene.flip, scene.constants.d0), false).run(state); }
   /// Largest |rho - 1| over the cells the error counts (its own definition), all ranks.
   double worst(const VolumeStage& v) {
-    Field rho = dec.make_field(Stagger::Cell, 0.0), e = dec.make_field(Stagger::Cell, 0.0);
-    v.density(state, rho);
-    v.error(state, rho, e);
+    Field e = dec.make_field(Stagger::Cell, 0.0);
+    v.density(state, e);
+    v.error(state, e);  // in place
     double w = 0;
     for_each(dec.owned(Stagger::Cell), [&](int i, int j, int k) { w = std::max(w, std::abs(e(i, j, k))); });
     return dec.max(w);
