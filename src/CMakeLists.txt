@@ -21,7 +21,7 @@ endfunction()
 set(VTK_MODULES VTK::CommonCore VTK::CommonDataModel VTK::FiltersCore VTK::IOXML)
 
 # core and configuration
-ghostflip_module(core SOURCES core/log.cpp DEPS PkgConfig::PETSC MPI::MPI_CXX)
+ghostflip_module(core SOURCES core/log.cpp core/module.cpp DEPS PkgConfig::PETSC MPI::MPI_CXX ${CMAKE_DL_LIBS})
 ghostflip_module(config SOURCES config/config.cpp DEPS gf_core PkgConfig::TOMLPP)
 # storage: no MPI, no PETSc DM
 ghostflip_module(grid DEPS gf_core)
@@ -39,14 +39,14 @@ ghostflip_module(pressure SOURCES pressure/pressure.cpp pressure/multigrid.cpp p
                  DEPS gf_stage gf_transfer gf_config)
 ghostflip_module(sheets SOURCES sheets/sheets.cpp sheets/support.cpp DEPS gf_stage gf_config Eigen3::Eigen)
 ghostflip_module(ghost_mass SOURCES ghost_mass/ghost_mass.cpp DEPS gf_stage)
-ghostflip_module(surface SOURCES surface/surface.cpp DEPS gf_stage gf_config Eigen3::Eigen ${VTK_MODULES})
+ghostflip_module(surface SOURCES surface/params.cpp surface/factory.cpp DEPS gf_stage gf_config)
 # the scene, the pipeline, output, the program
 ghostflip_module(scene SOURCES scene/scene.cpp DEPS gf_flip gf_solids gf_stage gf_config)
 ghostflip_module(sim SOURCES sim/registry.cpp sim/simulation.cpp
                  DEPS gf_scene gf_flip gf_pressure gf_sheets gf_ghost_mass gf_surface)
 ghostflip_module(io SOURCES io/checkpoint.cpp io/files.cpp io/frame_writer.cpp io/mesh_writer.cpp io/output.cpp
                  io/view_state.cpp
-                 DEPS gf_sim ${HDF5_C_LIBRARIES} ${VTK_MODULES})
+                 DEPS gf_sim ${HDF5_C_LIBRARIES})
 target_include_directories(gf_io PRIVATE ${HDF5_INCLUDE_DIRS})
 target_compile_definitions(gf_io PRIVATE ${HDF5_DEFINITIONS})
 # OpenVDB output (output.vdb), only where asked for: the library and its TBB
@@ -59,10 +59,30 @@ if(GHOSTFLIP_OPENVDB)
 endif()
 ghostflip_module(app SOURCES app/app.cpp app/memory.cpp DEPS gf_io gf_sim)
 
-add_executable(ghostflip main.cpp)
-target_link_libraries(ghostflip PRIVATE gf_app ghostflip_warnings)
-set_target_properties(ghostflip PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
+# The VTK module (core/module.hpp, surface/factory.hpp): the surface stage
+# and the mesh pieces, the code that calls VTK, as ghostflip_vtk.so beside
+# the executable, which loads it only for a pipeline with the surface effect.
+# It links VTK and the shared libraries below; every symbol of the project it
+# uses resolves against the executable, which exports them (ENABLE_EXPORTS)
+# and holds every object of the modules it calls into (whole archive), so
+# that no module state exists twice.
+add_library(gf_vtk OBJECT surface/surface.cpp io/vtk_piece.cpp)
+set_target_properties(gf_vtk PROPERTIES POSITION_INDEPENDENT_CODE ON)
+target_include_directories(gf_vtk PRIVATE ${PROJECT_SOURCE_DIR})
+target_compile_options(gf_vtk PRIVATE -fopenmp-simd)
+target_link_libraries(gf_vtk PRIVATE ghostflip_warnings PkgConfig::PETSC MPI::MPI_CXX PkgConfig::TOMLPP Eigen3::Eigen
+                                     ${VTK_MODULES})
+add_library(ghostflip_vtk MODULE $<TARGET_OBJECTS:gf_vtk>)
+target_link_libraries(ghostflip_vtk PRIVATE PkgConfig::PETSC MPI::MPI_CXX PkgConfig::TOMLPP ${VTK_MODULES})
+set_target_properties(ghostflip_vtk PROPERTIES PREFIX "" LIBRARY_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
 
-# Everything, for the tests.
+add_executable(ghostflip main.cpp)
+target_link_libraries(ghostflip PRIVATE "-Wl,--whole-archive" gf_core gf_config gf_particles gf_decomposition gf_stage
+                                        "-Wl,--no-whole-archive" gf_app ghostflip_warnings)
+set_target_properties(ghostflip PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR} ENABLE_EXPORTS ON)
+add_dependencies(ghostflip ghostflip_vtk)
+
+# Everything, for the tests: the VTK module's objects linked in.
 add_library(ghostflip_all INTERFACE)
-target_link_libraries(ghostflip_all INTERFACE gf_app)
+target_sources(ghostflip_all INTERFACE $<TARGET_OBJECTS:gf_vtk>)
+target_link_libraries(ghostflip_all INTERFACE gf_app ${VTK_MODULES} Eigen3::Eigen)

@@ -35,6 +35,9 @@ set(GF_RUN_ARGS --ghostflip $<TARGET_FILE:ghostflip> --mpiexec ${MPIEXEC_EXECUTA
 
 add_test(NAME bad_scenes COMMAND ${GF_PY}/bad_scenes.py ${GF_RUN_ARGS})
 set_tests_properties(bad_scenes PROPERTIES LABELS "unit" ENVIRONMENT "${GHOSTFLIP_TEST_ENV}" TIMEOUT 300)
+# VTK only in the VTK module, loaded for the surface effect alone.
+add_test(NAME vtk_module COMMAND ${GF_PY}/vtk_module.py ${GF_RUN_ARGS})
+set_tests_properties(vtk_module PROPERTIES LABELS "unit" PROCESSORS 2 ENVIRONMENT "${GHOSTFLIP_TEST_ENV}" TIMEOUT 300)
 
 add_test(NAME hard_cases COMMAND ${GF_PY}/hard_cases.py ${GF_RUN_ARGS})
 set_tests_properties(hard_cases PROPERTIES LABELS "regression" PROCESSORS 2 ENVIRONMENT "${GHOSTFLIP_TEST_ENV}" TIMEOUT 900)

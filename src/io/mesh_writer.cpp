@@ -1,11 +1,5 @@
 #include "src/io/mesh_writer.hpp"
 
-#include <vtkFieldData.h>
-#include <vtkNew.h>
-#include <vtkPolyData.h>
-#include <vtkStringArray.h>
-#include <vtkXMLPolyDataWriter.h>
-
 #include <cctype>
 #include <cstdio>
 #include <filesystem>
@@ -13,7 +7,13 @@
 #include <stdexcept>
 
 #include "src/core/log.hpp"
+#include "src/core/module.hpp"
 #include "src/io/files.hpp"
+#include "src/io/vtk_piece.hpp"
+
+// Weak: defined where the VTK module's objects are linked in (the tests),
+// null in the executable, which loads the module instead (surface/factory.hpp).
+#pragma weak ghostflip_vtk_write_piece
 
 namespace fs = std::filesystem;
 
@@ -51,22 +51,12 @@ std::string MeshWriter::piece_name(int frame, int rank) const {
 
 void MeshWriter::write(vtkPolyData* mesh, int frame, double t) {
   core::Phase ph(event_);
-  // The piece with the pipeline as field data (a shallow copy: the stage's
-  // mesh stays as it is).
-  vtkNew<vtkPolyData> piece;
-  piece->ShallowCopy(mesh);
-  vtkNew<vtkFieldData> fd;
-  vtkNew<vtkStringArray> pipe;
-  pipe->SetName("pipeline");
-  pipe->InsertNextValue(pipeline_);
-  fd->AddArray(pipe);
-  piece->SetFieldData(fd);
-  vtkNew<vtkXMLPolyDataWriter> w;
-  w->SetInputData(piece);
-  w->SetFileName((folder_ + "/" + piece_name(frame, dec_.rank())).c_str());
-  w->SetDataModeToAppended();
-  w->EncodeAppendedDataOff();  // raw binary, zlib-compressed (VTK's default compressor)
-  const long long failed = dec_.sum(static_cast<long long>(w->Write() == 1 ? 0 : 1));
+  auto* write_piece = &ghostflip_vtk_write_piece;
+  if (!write_piece)
+    write_piece = core::module_symbol<decltype(&ghostflip_vtk_write_piece)>(
+        "ghostflip_vtk", "ghostflip_vtk_write_piece", "the " + series_ + " mesh series");
+  const std::string path = folder_ + "/" + piece_name(frame, dec_.rank());
+  const long long failed = dec_.sum(static_cast<long long>(write_piece(mesh, pipeline_.c_str(), path.c_str()) ? 0 : 1));
   if (failed > 0)
     throw std::runtime_error("cannot write the " + series_ + " pieces of frame " + std::to_string(frame) + " in " +
                              folder_ + "/" + series_ + " (" + std::to_string(failed) + " ranks failed)");

@@ -9,7 +9,7 @@
 #include "src/pressure/projection.hpp"
 #include "src/pressure/volume.hpp"
 #include "src/sheets/sheets.hpp"
-#include "src/surface/surface.hpp"
+#include "src/surface/factory.hpp"
 
 namespace ghostflip::sim {
 
@@ -130,11 +130,10 @@ Entry surface() {
               return std::make_shared<surface::SurfaceParams>(surface::parse_surface(t));
             }};
   e.halo = [](const scene::Scene& s) {
-    return surface::SurfaceStage::halo_cells(s.params<surface::SurfaceParams>("surface"), s.constants);
+    return surface::halo_cells(s.params<surface::SurfaceParams>("surface"), s.constants);
   };
   e.make = [](const scene::Scene& s, stage::FluidState& st) {
-    return std::make_unique<surface::SurfaceStage>(s.params<surface::SurfaceParams>("surface"), s.constants, st.dec,
-                                                   st.particles);
+    return surface::make_stage(s.params<surface::SurfaceParams>("surface"), s.constants, st.dec, st.particles);
   };
   return e;
 }
