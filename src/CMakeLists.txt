@@ -20,6 +20,21 @@ endfunction()
 
 set(VTK_MODULES VTK::CommonCore VTK::CommonDataModel VTK::FiltersCore VTK::IOXML)
 
+# The CUDA kernels (gpu.hpp names no MPI, PETSc or CUDA type), or the
+# stand-in that says the build has none.
+if(GHOSTFLIP_CUDA)
+  add_library(gf_gpu STATIC gpu/kernels.cu)
+  # --fmad=false: no fused multiply-adds, so that a kernel's arithmetic is
+  # the CPU reference's, operation for operation (tests/gpu/gpu_kernels.cpp).
+  target_compile_options(gf_gpu PRIVATE --fmad=false -Xcompiler=-Wall,-Wextra,-Wshadow)
+  set_target_properties(gf_gpu PROPERTIES CUDA_RUNTIME_LIBRARY Static POSITION_INDEPENDENT_CODE ON CUDA_STANDARD 17)
+  target_link_libraries(gf_gpu PUBLIC CUDA::cudart_static)
+else()
+  add_library(gf_gpu STATIC gpu/none.cpp)
+  target_link_libraries(gf_gpu PRIVATE ghostflip_warnings)
+endif()
+target_include_directories(gf_gpu PUBLIC ${PROJECT_SOURCE_DIR})
+
 # core and configuration
 ghostflip_module(core SOURCES core/log.cpp core/module.cpp DEPS PkgConfig::PETSC MPI::MPI_CXX ${CMAKE_DL_LIBS})
 ghostflip_module(config SOURCES config/config.cpp DEPS gf_core PkgConfig::TOMLPP)
@@ -32,7 +47,7 @@ add_subdirectory(${PROJECT_SOURCE_DIR}/decomposition ${PROJECT_BINARY_DIR}/decom
 ghostflip_module(solids SOURCES solids/solids.cpp DEPS gf_decomposition gf_config)
 ghostflip_module(stage SOURCES stage/stage.cpp DEPS gf_solids)
 # the physics stages
-ghostflip_module(transfer SOURCES transfer/transfer.cpp DEPS gf_decomposition)
+ghostflip_module(transfer SOURCES transfer/transfer.cpp transfer/kernels.cpp DEPS gf_decomposition)
 ghostflip_module(flip SOURCES flip/params.cpp flip/liquid.cpp flip/stages.cpp DEPS gf_stage gf_transfer gf_config)
 ghostflip_module(pressure SOURCES pressure/pressure.cpp pressure/multigrid.cpp pressure/projection.cpp
                  pressure/volume.cpp
@@ -57,7 +72,7 @@ if(GHOSTFLIP_OPENVDB)
   target_compile_definitions(gf_io PRIVATE GHOSTFLIP_OPENVDB)
   target_compile_definitions(gf_scene PRIVATE GHOSTFLIP_OPENVDB)
 endif()
-ghostflip_module(app SOURCES app/app.cpp app/memory.cpp DEPS gf_io gf_sim)
+ghostflip_module(app SOURCES app/app.cpp app/memory.cpp DEPS gf_io gf_sim gf_gpu)
 
 # The VTK module (core/module.hpp, surface/factory.hpp): the surface stage
 # and the mesh pieces, the code that calls VTK, as ghostflip_vtk.so beside

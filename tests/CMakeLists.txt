@@ -99,3 +99,20 @@ if(GHOSTFLIP_OPENVDB)
   add_test(NAME vdb_output COMMAND ${GF_PY}/vdb_output.py ${GF_RUN_ARGS} --probe $<TARGET_FILE:vdb_probe>)
   set_tests_properties(vdb_output PROPERTIES LABELS "io" PROCESSORS 2 ENVIRONMENT "${GHOSTFLIP_TEST_ENV}" TIMEOUT 600)
 endif()
+
+# The CUDA kernels against their CPU references (docs/gpu.md): a program
+# with no MPI or PETSc, the CUDA runtime and the C++ library linked in, to
+# carry to a GPU machine; here (no device) it exits 77 and ctest shows it as
+# skipped, with the reason.
+add_executable(gpu_kernels gpu/gpu_kernels.cpp ${PROJECT_SOURCE_DIR}/src/transfer/kernels.cpp
+                           ${PROJECT_SOURCE_DIR}/src/particles/particles.cpp)
+target_include_directories(gpu_kernels PRIVATE ${PROJECT_SOURCE_DIR})
+target_compile_options(gpu_kernels PRIVATE -Wall -Wextra -Wshadow)
+target_link_libraries(gpu_kernels PRIVATE gf_gpu)
+target_link_options(gpu_kernels PRIVATE -static-libstdc++ -static-libgcc)
+add_test(NAME gpu_kernels COMMAND gpu_kernels --sizes 1 --repeat 3)
+set_tests_properties(gpu_kernels PROPERTIES LABELS "unit" SKIP_RETURN_CODE 77 TIMEOUT 300)
+# The same program without a device: the P2G bounds against the CPU's
+# deposit in reverse particle order.
+add_test(NAME gpu_kernels_bounds COMMAND gpu_kernels --cpu-only --sizes 1)
+set_tests_properties(gpu_kernels_bounds PROPERTIES LABELS "unit" TIMEOUT 300)

@@ -10,6 +10,8 @@
 
 #include "src/app/memory.hpp"
 #include "src/core/error.hpp"
+#include "src/core/petsc.hpp"
+#include "src/gpu/gpu.hpp"
 #include "src/io/checkpoint.hpp"
 #include "src/io/output.hpp"
 #include "src/io/view_state.hpp"
@@ -45,6 +47,8 @@ const char* const kUsage =
     "                   and per box cell, in particles); see docs/scaling.md\n"
     "  halo exchanges   -halo_overlap 0 completes every exchange before the work that follows\n"
     "                   (the default overlaps them where a kernel has work without ghosts)\n"
+    "  GPU              -use_gpu 1 asks for the CUDA path: it says whether a device is there;\n"
+    "                   the stages still run on the CPU (docs/gpu.md)\n"
     "\n"
     "Exit status: 0 done, 2 bad scene, checkpoint or arguments (nothing written), 3 pressure\n"
     "solve diverged or a substep not computable (frames written so far are intact), 4 stopped\n"
@@ -201,8 +205,22 @@ void run(const Args& args, const decomposition::Runtime& runtime) {
     throw core::InputError(scene.file +
                            ": key 'fluid': the fluid regions contain no particle (zero liquid cells); "
                            "expected blocks or spheres larger than a cell and outside the solids");
+  // -use_gpu: the CUDA path (docs/gpu.md). Its kernels are checked against
+  // the CPU references by tests/gpu/gpu_kernels, but no stage calls them
+  // yet: every run takes the CPU path, and one that asks says why, once.
+  const bool use_gpu = core::option_bool(nullptr, "-use_gpu", false);
   if (rank == 0) {
     print_start(scene, *dec, st, sim->pipeline());
+    if (use_gpu) {
+      const gpu::DeviceInfo d = gpu::probe();
+      if (d.present)
+        std::printf(
+            "  gpu: %s found, but the stages do not run on the CUDA kernels yet (docs/gpu.md): the CPU path "
+            "runs\n",
+            d.name.c_str());
+      else
+        std::printf("  gpu: %s: the CPU path runs\n", d.why.c_str());
+    }
     if (resume) {
       std::printf("  restart: from %s (frame %d + %lld substeps, t = %.6g s, %lld substeps, written by %d ranks)\n",
                   resume->path.c_str(), resume->frame, resume->frame_substeps, resume->time, resume->steps,

@@ -177,9 +177,9 @@ void AdvectionStage::run(FluidState& s) {
     for (size_t n = 0; n < p.size(); ++n) {
       const Vec3 x0 = p.position[n];
       // RK2 (midpoint) through the grid velocity.
-      const Vec3 xm = x0 + (0.5 * dt) * interpolate(s.u, x0, inv_dx);
+      Vec3 xm, x1;
+      transfer::rk2_midpoint(s.u, x0, dt, inv_dx, xm, x1);
       check(xm);
-      Vec3 x1 = x0 + dt * interpolate(s.u, xm, inv_dx);
       check(x1);
       // Never end inside a solid or outside the domain: else the last valid
       // position (out of where a moving solid has gone, along its path).

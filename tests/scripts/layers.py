@@ -20,6 +20,8 @@ BELOW = {
     "solids": {"core", "config", "grid", "particles", "decomposition"},
     "stage": {"core", "grid", "particles", "decomposition", "solids"},
     "transfer": {"core", "grid", "particles", "decomposition"},
+    # The CUDA kernels' interface: plain arrays, nothing of the project's.
+    "gpu": set(),
 }
 PHYSICS_BASE = {"core", "config", "grid", "particles", "decomposition", "solids", "stage", "transfer"}
 for m in ("flip", "pressure", "sheets", "ghost_mass", "surface"):
@@ -27,7 +29,7 @@ for m in ("flip", "pressure", "sheets", "ghost_mass", "surface"):
 BELOW["scene"] = PHYSICS_BASE | {"flip"}
 BELOW["sim"] = PHYSICS_BASE | {"flip", "pressure", "sheets", "ghost_mass", "surface", "scene"}
 BELOW["io"] = BELOW["sim"] | {"sim"}
-BELOW["app"] = BELOW["io"] | {"io"}
+BELOW["app"] = BELOW["io"] | {"io", "gpu"}
 BELOW["main"] = {"app", "core", "decomposition"}
 
 args = gftest.parse_args()

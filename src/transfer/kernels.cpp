@@ -1,0 +1,95 @@
+#include "src/transfer/kernels.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+namespace ghostflip::transfer {
+
+using core::Box3i;
+using core::floor_int;
+using core::Vec3;
+using grid::Field;
+using grid::sample_offset;
+using grid::Stagger;
+
+void deposit_trilinear(const Particles& p, size_t n0, size_t n1, const std::vector<double>& mass, int a, double inv_dx,
+                       Field& mom, Field& wsum) {
+  const Box3i& g = mom.ghosted();
+  const Stagger s = mom.stagger();
+  const long long sy = mom.stride(1), sz = mom.stride(2);
+  for (size_t n = n0; n < n1; ++n) {
+    const Vec3& x = p.position[n];
+    int base[3];
+    double t[3];
+    bool interior = true;
+    for (int c = 0; c < 3; ++c) {
+      const double gx = x[c] * inv_dx - sample_offset(s, c);
+      base[c] = floor_int(gx);
+      t[c] = gx - base[c];
+      interior = interior && base[c] >= g.lo[c] && base[c] + 1 < g.hi[c];
+    }
+    const double m = mass[n], mu = m * p.velocity[n][a];
+    if (interior) {
+      const long long o = mom.at(base[0], base[1], base[2]);
+      for (int dk = 0; dk < 2; ++dk)
+        for (int dj = 0; dj < 2; ++dj) {
+          const double wjk = (dj ? t[1] : 1 - t[1]) * (dk ? t[2] : 1 - t[2]);
+          const long long r = o + dj * sy + dk * sz;
+          const double w0 = (1 - t[0]) * wjk, w1 = t[0] * wjk;
+          mom.data()[r] += w0 * mu;
+          wsum.data()[r] += w0 * m;
+          mom.data()[r + 1] += w1 * mu;
+          wsum.data()[r + 1] += w1 * m;
+        }
+      continue;
+    }
+    // Near the domain edge some of the eight samples do not exist.
+    for (int dk = 0; dk < 2; ++dk)
+      for (int dj = 0; dj < 2; ++dj)
+        for (int di = 0; di < 2; ++di) {
+          const int i = base[0] + di, j = base[1] + dj, k = base[2] + dk;
+          if (!g.contains(i, j, k)) continue;
+          const double w = (di ? t[0] : 1 - t[0]) * (dj ? t[1] : 1 - t[1]) * (dk ? t[2] : 1 - t[2]);
+          mom(i, j, k) += w * mu;
+          wsum(i, j, k) += w * m;
+        }
+  }
+}
+
+void deposit_sharp(const Particles& p, size_t n0, size_t n1, const std::vector<double>& mass, int a, double dx,
+                   const P2GKernel& k, Field& mom, Field& wsum) {
+  const Box3i& g = mom.ghosted();
+  const Stagger s = mom.stagger();
+  const double inv_dx = 1.0 / dx, hr = k.h * inv_dx;
+  for (size_t n = n0; n < n1; ++n) {
+    const Vec3& x = p.position[n];
+    int lo[3], hi[3];
+    double gx[3];
+    for (int c = 0; c < 3; ++c) {
+      gx[c] = x[c] * inv_dx - sample_offset(s, c);
+      lo[c] = std::max(g.lo[c], static_cast<int>(std::ceil(gx[c] - hr)));
+      hi[c] = std::min(g.hi[c] - 1, floor_int(gx[c] + hr));
+    }
+    const double m = mass[n], mu = m * p.velocity[n][a];
+    for (int kk = lo[2]; kk <= hi[2]; ++kk)
+      for (int j = lo[1]; j <= hi[1]; ++j)
+        for (int i = lo[0]; i <= hi[0]; ++i) {
+          const double rx = (i - gx[0]) * dx, ry = (j - gx[1]) * dx, rz = (kk - gx[2]) * dx;
+          const double w = w_sharp(rx * rx + ry * ry + rz * rz, k.h, k.clamp);
+          if (w <= 0) continue;
+          mom(i, j, kk) += w * mu;
+          wsum(i, j, kk) += w * m;
+        }
+  }
+}
+
+void grid_to_particles(Particles& p, const MacField& u, const MacField& u_old, double flip_ratio, double dx) {
+  const double inv_dx = 1.0 / dx;
+  for (size_t n = 0; n < p.size(); ++n) {
+    Vec3 un, uo;
+    grid::interpolate_pair(u, u_old, p.position[n], inv_dx, un, uo);
+    p.velocity[n] = flip_ratio * (p.velocity[n] + un - uo) + (1 - flip_ratio) * un;
+  }
+}
+
+}  // namespace ghostflip::transfer
