@@ -52,8 +52,8 @@ ghostflip_module(flip SOURCES flip/params.cpp flip/liquid.cpp flip/stages.cpp DE
 ghostflip_module(pressure SOURCES pressure/pressure.cpp pressure/multigrid.cpp pressure/projection.cpp
                  pressure/volume.cpp
                  DEPS gf_stage gf_transfer gf_config)
-ghostflip_module(sheets SOURCES sheets/sheets.cpp sheets/support.cpp DEPS gf_stage gf_config Eigen3::Eigen)
-ghostflip_module(ghost_mass SOURCES ghost_mass/ghost_mass.cpp DEPS gf_stage)
+ghostflip_module(sheets SOURCES sheets/sheets.cpp sheets/support.cpp sheets/moments.cpp DEPS gf_stage gf_config Eigen3::Eigen)
+ghostflip_module(ghost_mass SOURCES ghost_mass/ghost_mass.cpp ghost_mass/density.cpp DEPS gf_stage)
 ghostflip_module(surface SOURCES surface/params.cpp surface/factory.cpp DEPS gf_stage gf_config)
 # the scene, the pipeline, output, the program
 ghostflip_module(scene SOURCES scene/scene.cpp DEPS gf_flip gf_solids gf_stage gf_config)

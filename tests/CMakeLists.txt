@@ -105,10 +105,11 @@ endif()
 # carry to a GPU machine; here (no device) it exits 77 and ctest shows it as
 # skipped, with the reason.
 add_executable(gpu_kernels gpu/gpu_kernels.cpp ${PROJECT_SOURCE_DIR}/src/transfer/kernels.cpp
-                           ${PROJECT_SOURCE_DIR}/src/particles/particles.cpp)
+                           ${PROJECT_SOURCE_DIR}/src/particles/particles.cpp
+                           ${PROJECT_SOURCE_DIR}/src/ghost_mass/density.cpp ${PROJECT_SOURCE_DIR}/src/sheets/moments.cpp)
 target_include_directories(gpu_kernels PRIVATE ${PROJECT_SOURCE_DIR})
-target_compile_options(gpu_kernels PRIVATE -Wall -Wextra -Wshadow)
-target_link_libraries(gpu_kernels PRIVATE gf_gpu)
+target_compile_options(gpu_kernels PRIVATE -Wall -Wextra -Wshadow -fopenmp-simd)
+target_link_libraries(gpu_kernels PRIVATE gf_gpu Eigen3::Eigen)
 target_link_options(gpu_kernels PRIVATE -static-libstdc++ -static-libgcc)
 add_test(NAME gpu_kernels COMMAND gpu_kernels --sizes 1 --repeat 3)
 set_tests_properties(gpu_kernels PROPERTIES LABELS "unit" SKIP_RETURN_CODE 77 TIMEOUT 300)

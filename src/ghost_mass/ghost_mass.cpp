@@ -7,7 +7,7 @@
 #include <cstring>
 
 #include "src/core/compensated_sum.hpp"
-#include "src/core/simd.hpp"
+#include "src/ghost_mass/density.hpp"
 #include "src/particles/neighbour_grid.hpp"
 
 namespace ghostflip::ghost_mass {
@@ -23,54 +23,6 @@ GhostMassParams parse_ghost_mass(const config::Table* t) {
                           "rho_G (docs/ghost-mass.md)");
   return q;
 }
-
-namespace {
-
-/// Eq. 15 at every owned point of the grid (index below `own`), into rho
-/// (by index); returns the largest.
-///
-/// The grid's buckets are two radii wide, so the cube around a particle
-/// meets 2 buckets per axis: each particle sums in place over the 4 runs of
-/// 2 buckets (rows along x) that hold its reach, about 64 points at the
-/// seeded spacing (one gathered neighbourhood of 27 buckets per bucket took
-/// 216 per particle and 4x the time; buckets of one radius, 27 points in 9
-/// runs, took as long as these and 8x the buckets' memory).
-///
-/// Each term is W_smooth in fixed point (multiples of 2^-50), 0 at and
-/// beyond the radius; the integer sum does not depend on the order. With
-/// w = 1 - r^2/h^2, the term max(0, w) 2^50 = (w + |w|) 2^49 (exact:
-/// doubling and halving are), in [0, 2^50], is rounded to an integer by
-/// adding 2^52, where the doubles are the integers, and read off the bits:
-/// no conversion instruction and no branch (written with max or min, the
-/// compiler branched on w > 0, which most points fail at random, and the
-/// mispredictions cost more than the sums).
-GF_CLONES double ghost_densities(const NeighbourGrid& grid, size_t own, double radius, std::vector<double>& rho) {
-  const double inv_r2 = 1 / (radius * radius);
-  constexpr std::int64_t two52 = 0x4330000000000000;  // the bits of 2^52
-  const double *X = grid.coordinate(0), *Y = grid.coordinate(1), *Z = grid.coordinate(2);
-  double rho_max = 0;
-  for (unsigned s = 0; s < grid.size(); ++s) {
-    const unsigned i = grid.index(s);
-    if (i >= own) continue;  // halo copies: their own ranks sum them
-    const double xa = X[s], ya = Y[s], za = Z[s];
-    std::int64_t total = 0;
-    grid.runs_near(grid.sorted(s), radius, [&](unsigned s0, unsigned s1) {
-      for (unsigned k = s0; k < s1; ++k) {
-        const double dx = xa - X[k], dy = ya - Y[k], dz = za - Z[k];
-        const double w = 1 - (dx * dx + dy * dy + dz * dz) * inv_r2;
-        const double v = (w + std::abs(w)) * 0x1p49 + 0x1p52;  // max(0, w) 2^50, exactly
-        std::int64_t bits;
-        std::memcpy(&bits, &v, sizeof bits);
-        total += bits - two52;
-      }
-    });
-    rho[i] = static_cast<double>(total) * 0x1p-50;
-    rho_max = std::max(rho_max, rho[i]);
-  }
-  return rho_max;
-}
-
-}  // namespace
 
 GhostMass::GhostMass(double radius, const Decomposition& dec, Particles& p) : dec_(dec), radius_(radius) {
   attribute_ = p.add("ghost_mass");

@@ -51,6 +51,17 @@ struct P2G {
   double clamp = 0.1;  ///< W_sharp is evaluated at |r| >= clamp h
 };
 
+/// particles::NeighbourGrid as plain arrays (its cell(), origin(),
+/// extent(), starts(), indices() and coordinate()).
+struct Buckets {
+  double cell = 0;
+  int lo[3] = {0, 0, 0}, n[3] = {0, 0, 0};
+  const unsigned* start = nullptr;                   ///< first slot of each bucket, n[0] n[1] n[2] + 1 values
+  const unsigned* index = nullptr;                   ///< point index of each slot
+  const double* x[3] = {nullptr, nullptr, nullptr};  ///< slot positions, per axis
+  size_t points = 0;
+};
+
 /// The device copy of one rank's particles and fields. Every kernel returns
 /// its own time on the device in milliseconds (CUDA events around it; no
 /// transfer included). Throws std::runtime_error where there is no device
@@ -91,6 +102,20 @@ class Resident {
   /// whose diag is nonzero, 0 elsewhere and on the box's outer layer.
   void set_operator(const Layout& cells, const double* diag, const float* const coupling[3]);
   double apply(const double* x, double* y);
+
+  /// A neighbour grid over the rank's points (owned and halo copies), and
+  /// a mass per slot for the sheets' density (Eq. 11; null: none).
+  void set_buckets(const Buckets& buckets, const double* slot_mass = nullptr);
+  /// Eq. 15 (ghost_mass/density.hpp): rho[i] for every point i < own, the
+  /// fixed-point sum (multiples of 2^-50) of W_smooth of `radius` over the
+  /// points of the bucket runs that meet its cube (NeighbourGrid::runs_near).
+  double ghost_density(size_t own, double radius, double* rho);
+  /// Eq. 1-3 and Eq. 11 (sheets/moments.hpp) for every point i < own:
+  /// moments[11 i ...] = ws, rho, m1 (3), m2 (xx yy zz xy xz yz) under
+  /// W_smooth of radius h, and ratio[i] = sigma3 / sigma1 of the covariance
+  /// about the weighted mean (Eq. 4, the closed form for 3 x 3; 1 where ws
+  /// is 0).
+  double sheet_moments(size_t own, double h, double* moments, double* ratio);
 
  private:
   struct Impl;

@@ -228,6 +228,129 @@ __global__ void stencil(Lat l, const double* __restrict__ d, const float* __rest
   y[n] = d[n] * x[n] - s;
 }
 
+struct Grid {
+  double cell;
+  int lo[3], n[3];
+  const unsigned* start;
+  const unsigned* index;
+  const double* x[3];
+};
+
+/// NeighbourGrid::runs_near: f(s0, s1) for each row of buckets along x whose
+/// buckets meet the cube of half-width r around p.
+template <class F>
+__device__ inline void runs_near(const Grid& g, const double p[3], double r, F&& f) {
+  int lo[3], hi[3];
+  for (int a = 0; a < 3; ++a) {
+    lo[a] = max(0, floor_int((p[a] - r) / g.cell) - g.lo[a]);
+    hi[a] = min(g.n[a] - 1, floor_int((p[a] + r) / g.cell) - g.lo[a]);
+  }
+  for (int k = lo[2]; k <= hi[2]; ++k)
+    for (int j = lo[1]; j <= hi[1]; ++j) {
+      const size_t row = static_cast<size_t>(g.n[0]) * (j + static_cast<size_t>(g.n[1]) * k);
+      const unsigned s0 = g.start[row + lo[0]], s1 = g.start[row + hi[0] + 1];
+      if (s0 < s1) f(s0, s1);
+    }
+}
+
+/// ghost_mass::ghost_densities (Eq. 15), one thread per slot: the term
+/// max(0, w) 2^50 rounded to an integer by adding 2^52 and reading the bits,
+/// so the sum is exact and order-free.
+__global__ void ghost_density_kernel(Grid g, size_t points, size_t own, double radius, double* rho) {
+  const size_t s = blockIdx.x * static_cast<size_t>(blockDim.x) + threadIdx.x;
+  if (s >= points) return;
+  const unsigned i = g.index[s];
+  if (i >= own) return;
+  const double inv_r2 = 1 / (radius * radius);
+  const long long two52 = 0x4330000000000000LL;
+  const double xa = g.x[0][s], ya = g.x[1][s], za = g.x[2][s];
+  const double p[3] = {xa, ya, za};
+  long long total = 0;
+  runs_near(g, p, radius, [&](unsigned s0, unsigned s1) {
+    for (unsigned k = s0; k < s1; ++k) {
+      const double dx = xa - g.x[0][k], dy = ya - g.x[1][k], dz = za - g.x[2][k];
+      const double w = 1 - (dx * dx + dy * dy + dz * dz) * inv_r2;
+      const double v = (w + fabs(w)) * 0x1p49 + 0x1p52;
+      total += __double_as_longlong(v) - two52;
+    }
+  });
+  rho[i] = static_cast<double>(total) * 0x1p-50;
+}
+
+/// The extreme eigenvalues of a symmetric 3 x 3 matrix (xx yy zz xy xz yz)
+/// by the closed form (Smith 1961): scaled by its largest entry, shifted by a
+/// third of its trace, the roots of the characteristic cubic from its
+/// trigonometric solution.
+__device__ inline void extreme_eigenvalues(const double c[6], double& lo, double& hi) {
+  double scale = 0;
+  for (int q = 0; q < 6; ++q) scale = fmax(scale, fabs(c[q]));
+  if (scale == 0) {
+    lo = hi = 0;
+    return;
+  }
+  double a00 = c[0] / scale, a11 = c[1] / scale, a22 = c[2] / scale;
+  const double a01 = c[3] / scale, a02 = c[4] / scale, a12 = c[5] / scale;
+  const double shift = (a00 + a11 + a22) / 3;
+  a00 -= shift;
+  a11 -= shift;
+  a22 -= shift;
+  const double c0 = a00 * a11 * a22 + 2 * a01 * a02 * a12 - a00 * a12 * a12 - a11 * a02 * a02 - a22 * a01 * a01;
+  const double c1 = a00 * a11 - a01 * a01 + a00 * a22 - a02 * a02 + a11 * a22 - a12 * a12;
+  const double c2 = a00 + a11 + a22;
+  const double c2_3 = c2 / 3;
+  const double a_3 = fmax((c2 * c2_3 - c1) / 3, 0.0);
+  const double half_b = 0.5 * (c0 + c2_3 * (2 * c2_3 * c2_3 - c1));
+  const double q = fmax(a_3 * a_3 * a_3 - half_b * half_b, 0.0);
+  const double rho = sqrt(a_3), theta = atan2(sqrt(q), half_b) / 3;
+  const double ct = cos(theta), st = sin(theta), s3 = sqrt(3.0);
+  const double r0 = c2_3 - rho * (ct + s3 * st), r1 = c2_3 - rho * (ct - s3 * st), r2 = c2_3 + 2 * rho * ct;
+  lo = (fmin(r0, fmin(r1, r2)) + shift) * scale;
+  hi = (fmax(r0, fmax(r1, r2)) + shift) * scale;
+}
+
+/// sheets::accumulate over the runs near each point (Eq. 1-3, Eq. 11), the
+/// covariance about the weighted mean (Eq. 1-2) and sigma3/sigma1 (Eq. 4).
+__global__ void sheet_moments_kernel(Grid g, const double* __restrict__ mass, size_t points, size_t own, double h,
+                                     double* moments, double* ratio) {
+  const size_t s = blockIdx.x * static_cast<size_t>(blockDim.x) + threadIdx.x;
+  if (s >= points) return;
+  const unsigned i = g.index[s];
+  if (i >= own) return;
+  const double inv_h2 = 1 / (h * h);
+  const double xi = g.x[0][s], yi = g.x[1][s], zi = g.x[2][s];
+  const double p[3] = {xi, yi, zi};
+  double m[11] = {0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0};
+  runs_near(g, p, h, [&](unsigned s0, unsigned s1) {
+    for (unsigned k = s0; k < s1; ++k) {
+      const double dx = g.x[0][k] - xi, dy = g.x[1][k] - yi, dz = g.x[2][k] - zi;
+      const double w = fmax(0.0, 1 - (dx * dx + dy * dy + dz * dz) * inv_h2);  // W_smooth (Eq. 3)
+      m[0] += w;
+      m[1] += (mass ? mass[k] : 0.0) * w;
+      m[2] += w * dx;
+      m[3] += w * dy;
+      m[4] += w * dz;
+      m[5] += w * dx * dx;
+      m[6] += w * dy * dy;
+      m[7] += w * dz * dz;
+      m[8] += w * dx * dy;
+      m[9] += w * dx * dz;
+      m[10] += w * dy * dz;
+    }
+  });
+  for (int q = 0; q < 11; ++q) moments[11 * static_cast<size_t>(i) + q] = m[q];
+  double r = 1;
+  if (m[0] > 0) {
+    const double mean[3] = {m[2] / m[0], m[3] / m[0], m[4] / m[0]};
+    const double c[6] = {m[5] / m[0] - mean[0] * mean[0], m[6] / m[0] - mean[1] * mean[1],
+                         m[7] / m[0] - mean[2] * mean[2], m[8] / m[0] - mean[0] * mean[1],
+                         m[9] / m[0] - mean[0] * mean[2], m[10] / m[0] - mean[1] * mean[2]};
+    double lo, hi;
+    extreme_eigenvalues(c, lo, hi);
+    r = hi > 0 ? fmax(0.0, lo) / hi : 1.0;  // a lone particle is not a sheet
+  }
+  ratio[i] = r;
+}
+
 /// Milliseconds of what `launch` enqueues, by CUDA events.
 template <class F>
 double timed(F&& launch) {
@@ -295,6 +418,22 @@ struct Resident::Impl {
   Layout cells;
   Buffer<double> diag, sx, sy;
   Buffer<float> c[3];
+  Buckets host_buckets;
+  Buffer<unsigned> start, index;
+  Buffer<double> bx[3], bmass, out, out2;
+
+  Grid grid() const {
+    Grid g{};
+    g.cell = host_buckets.cell;
+    for (int a = 0; a < 3; ++a) {
+      g.lo[a] = host_buckets.lo[a];
+      g.n[a] = host_buckets.n[a];
+      g.x[a] = bx[a].p;
+    }
+    g.start = start.p;
+    g.index = index.p;
+    return g;
+  }
 
   Buffer<double>& face(Face which, int a) {
     switch (which) {
@@ -417,6 +556,46 @@ double Resident::apply(const double* x, double* y) {
   const double ms = timed(
       [&] { stencil<<<blocks(s.cells.size()), kBlock>>>(l, s.diag.p, s.c[0].p, s.c[1].p, s.c[2].p, s.sx.p, s.sy.p); });
   s.sy.download(y);
+  return ms;
+}
+
+void Resident::set_buckets(const Buckets& b, const double* slot_mass) {
+  Impl& s = *impl_;
+  s.host_buckets = b;
+  const size_t nb = static_cast<size_t>(b.n[0]) * b.n[1] * b.n[2] + 1;
+  s.start.upload(b.start, b.points ? nb : 0);
+  s.index.upload(b.index, b.points);
+  for (int a = 0; a < 3; ++a) s.bx[a].upload(b.x[a], b.points);
+  if (slot_mass)
+    s.bmass.upload(slot_mass, b.points);
+  else
+    s.bmass.resize(0);
+}
+
+double Resident::ghost_density(size_t own, double radius, double* rho) {
+  Impl& s = *impl_;
+  s.out.resize(own);
+  const size_t pts = s.host_buckets.points;
+  const Grid g = s.grid();
+  const double ms = timed([&] {
+    if (pts) ghost_density_kernel<<<blocks(pts), kBlock>>>(g, pts, own, radius, s.out.p);
+  });
+  s.out.download(rho);
+  return ms;
+}
+
+double Resident::sheet_moments(size_t own, double h, double* moments, double* ratio) {
+  Impl& s = *impl_;
+  s.out.resize(11 * own);
+  s.out2.resize(own);
+  const size_t pts = s.host_buckets.points;
+  const Grid g = s.grid();
+  const double* mass = s.bmass.n ? s.bmass.p : nullptr;
+  const double ms = timed([&] {
+    if (pts) sheet_moments_kernel<<<blocks(pts), kBlock>>>(g, mass, pts, own, h, s.out.p, s.out2.p);
+  });
+  s.out.download(moments);
+  s.out2.download(ratio);
   return ms;
 }
 

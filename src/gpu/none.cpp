@@ -64,4 +64,14 @@ double Resident::apply(const double*, double*) {
   absent();
 }
 
+void Resident::set_buckets(const Buckets&, const double*) {
+  absent();
+}
+double Resident::ghost_density(size_t, double, double*) {
+  absent();
+}
+double Resident::sheet_moments(size_t, double, double*, double*) {
+  absent();
+}
+
 }  // namespace ghostflip::gpu

@@ -97,6 +97,15 @@ class NeighbourGrid {
   Vec3 sorted(unsigned s) const { return {sorted_[0][s], sorted_[1][s], sorted_[2][s]}; }
   /// Coordinate a (0, 1, 2) of all points in slot order (contiguous).
   const double* coordinate(int a) const { return sorted_[a].data(); }
+  /// The lattice as arrays (for a copy on a GPU, src/gpu/gpu.hpp): the
+  /// bucket side, the first bucket's index and the buckets along axis a,
+  /// the first slot of each bucket (buckets() + 1 values, x fastest) and the
+  /// point index of each slot.
+  double cell() const { return h_; }
+  int origin(int a) const { return lo_[a]; }
+  int extent(int a) const { return n_[a]; }
+  const unsigned* starts() const { return start_.data(); }
+  const unsigned* indices() const { return order_.data(); }
   /// The rows of buckets (dj, dk) and their half-width di along x whose cubes
   /// come within r of a bucket's cube; the same for every bucket, so it is
   /// made once per radius.

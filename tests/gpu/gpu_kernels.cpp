@@ -8,6 +8,7 @@
 // device (ctest's SKIP_RETURN_CODE), with the reason. --cpu-only runs the
 // references and the bounds' bookkeeping alone (what this machine can do).
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <cstdint>
@@ -15,12 +16,16 @@
 #include <cstdlib>
 #include <cstring>
 #include <functional>
+#include <memory>
 #include <string>
 #include <vector>
 
+#include "src/ghost_mass/density.hpp"
 #include "src/gpu/gpu.hpp"
 #include "src/grid/mac.hpp"
+#include "src/particles/neighbour_grid.hpp"
 #include "src/particles/particles.hpp"
+#include "src/sheets/moments.hpp"
 #include "src/transfer/kernels.hpp"
 
 namespace {
@@ -30,6 +35,7 @@ using ghostflip::core::Vec3;
 using ghostflip::grid::Field;
 using ghostflip::grid::MacField;
 using ghostflip::grid::Stagger;
+using ghostflip::particles::NeighbourGrid;
 using ghostflip::particles::Particles;
 namespace gpu = ghostflip::gpu;
 namespace transfer = ghostflip::transfer;
@@ -163,6 +169,20 @@ struct Compare {
   }
 };
 
+gpu::Buckets buckets_of(const NeighbourGrid& g) {
+  gpu::Buckets b;
+  b.cell = g.cell();
+  for (int a = 0; a < 3; ++a) {
+    b.lo[a] = g.origin(a);
+    b.n[a] = g.extent(a);
+    b.x[a] = g.coordinate(a);
+  }
+  b.start = g.starts();
+  b.index = g.indices();
+  b.points = g.size();
+  return b;
+}
+
 struct Row {
   std::string kernel;
   size_t particles = 0;
@@ -249,7 +269,7 @@ int main(int argc, char** argv) {
       for (int a = 0; a < 3; ++a) {
         Field mom = face_field(cs.cells, a), w = face_field(cs.cells, a);
         std::vector<double> cpu_t;
-        for (int r = 0; r < (cpu_only ? 1 : std::max(1, repeat / 2)); ++r) {
+        for (int r = 0; r < 1; ++r) {  // one CPU pass: the reference's time, once
           mom.fill(0);
           w.fill(0);
           const double s = now();
@@ -351,7 +371,7 @@ int main(int argc, char** argv) {
       Particles q = cs.p;
       const double flip = 0.95;
       std::vector<double> cpu_t;
-      for (int r = 0; r < (cpu_only ? 1 : std::max(1, repeat / 2)); ++r) {
+      for (int r = 0; r < 1; ++r) {  // one CPU pass: the reference's time, once
         q.velocity = cs.p.velocity;
         const double s = now();
         transfer::grid_to_particles(q, cs.u, cs.u_old, flip, dx);
@@ -378,7 +398,7 @@ int main(int argc, char** argv) {
       const double dt = 0.8 * dx / umax;  // cfl 0.8
       std::vector<Vec3> mid(np), end(np);
       cpu_t.clear();
-      for (int r = 0; r < (cpu_only ? 1 : std::max(1, repeat / 2)); ++r) {
+      for (int r = 0; r < 1; ++r) {  // one CPU pass: the reference's time, once
         const double s = now();
         for (size_t n = 0; n < np; ++n) transfer::rk2_midpoint(cs.u, cs.p.position[n], dt, inv_dx, mid[n], end[n]);
         cpu_t.push_back((now() - s) * 1e3);
@@ -461,7 +481,7 @@ int main(int argc, char** argv) {
             }
       };
       std::vector<double> cpu_t;
-      for (int rr = 0; rr < (cpu_only ? 1 : std::max(1, repeat / 2)); ++rr) {
+      for (int rr = 0; rr < 1; ++rr) {
         const double s = now();
         reference();
         cpu_t.push_back((now() - s) * 1e3);
@@ -481,6 +501,143 @@ int main(int argc, char** argv) {
         Compare cmp;
         for (size_t n = 0; n < d.size(); ++n) cmp.add(gy[n], y.data()[n], 16 * kU * mag.data()[n]);
         c.check(cmp.worst <= 1, "pressure operator: " + cmp.text());
+      }
+      rows.push_back(row);
+    }
+
+    if (cpu_only) continue;  // the neighbour sums check nothing without a device
+    std::vector<const Vec3*> pts;
+    pts.reserve(np);
+    for (const Vec3& x : cs.p.position) pts.push_back(&x);
+    const double d0 = dx / 2;
+
+    // Eq. 15: the ghost density of radius alpha5 d0 (alpha5 = 2 here) on the
+    // stage's buckets two radii wide. Each term is rounded to a multiple of
+    // 2^-50 from w = 1 - r^2/h^2, whose roundings (6, each at most u of a
+    // value <= 3) differ by at most 8 u < 2^-50 between two compilations
+    // (the CPU's AVX2 clone fuses multiply-adds): a term differs by at most
+    // one unit, and rho by K 2^-50 for K terms near or inside the radius;
+    // with the same roundings on both, not at all.
+    {
+      const double radius = 2 * d0;
+      const NeighbourGrid grid(pts, 2 * radius);
+      std::vector<double> rho(np);
+      std::vector<double> cpu_t;
+      for (int r = 0; r < 1; ++r) {  // one CPU pass: the reference's time, once
+        const double s = now();
+        ghostflip::ghost_mass::ghost_densities(grid, np, radius, rho);
+        cpu_t.push_back((now() - s) * 1e3);
+      }
+      Row row{"ghost density (Eq. 15)", np, median(cpu_t), 0, 0};
+      std::vector<double> K(np, 0);
+      double terms = 0;
+      for (size_t n = 0; n < np; ++n) {
+        grid.query(cs.p.position[n], radius * (1 + 1e-6), [&](unsigned, double) { K[n] += 1; });
+        grid.runs_near(cs.p.position[n], radius, [&](unsigned s0, unsigned s1) { terms += s1 - s0; });
+      }
+      row.bytes = 24.0 * np + 24.0 * terms;  // each point once, each visited neighbour's position
+      if (!cpu_only) {
+        g->set_buckets(buckets_of(grid));
+        std::vector<double> gr(np), gt;
+        for (int r = 0; r < repeat; ++r) gt.push_back(g->ghost_density(np, radius, gr.data()));
+        row.gpu_ms = median(gt);
+        Compare cmp;
+        for (size_t n = 0; n < np; ++n) cmp.add(gr[n], rho[n], K[n] * 0x1p-50);
+        c.check(cmp.worst <= 1, "ghost density: " + cmp.text());
+      }
+      rows.push_back(row);
+    }
+
+    // Eq. 1-4 and Eq. 11: the sheet stage's sums under W_smooth of radius
+    // alpha1 d0 (alpha1 = 4, Table 1) on its half-kernel buckets, the
+    // covariance and sigma3/sigma1. Sums: both orders err by at most K u
+    // sum|t| each, and a term's own roundings by at most 8 u |t| where one
+    // side fuses: (2 K + 16) u sum|t|. The ratio: near equal eigenvalues
+    // (the bulk) the closed form takes the root of its discriminant, which
+    // turns the inputs' relative error e into sqrt(e) of sigma1; with e
+    // below 1e-13 here, 64 sqrt(u) = 6.7e-7 bounds it, and the thin flag
+    // (ratio < alpha2 = 0.2) agrees wherever the CPU's ratio is further than
+    // that from alpha2.
+    {
+      const double h = 4 * d0, inv_h2 = 1 / (h * h);
+      const NeighbourGrid grid(pts, h / 2);
+      const size_t slots = grid.size();
+      std::vector<double> smass(slots);
+      for (unsigned s = 0; s < slots; ++s) smass[s] = cs.mass[grid.index(s)];
+      const double *X = grid.coordinate(0), *Y = grid.coordinate(1), *Z = grid.coordinate(2);
+      std::vector<ghostflip::sheets::Moments> mo(np);
+      std::vector<double> ratio(np);
+      std::vector<double> cpu_t;
+      for (int r = 0; r < 1; ++r) {  // one CPU pass: the reference's time, once
+        const double s = now();
+        for (unsigned q = 0; q < slots; ++q) {
+          const unsigned i = grid.index(q);
+          ghostflip::sheets::Moments m;
+          const Vec3 xi = grid.sorted(q);
+          grid.runs_near(xi, h, [&](unsigned s0, unsigned s1) {
+            ghostflip::sheets::accumulate(m, X + s0, Y + s0, Z + s0, smass.data() + s0, s1 - s0, xi, inv_h2);
+          });
+          mo[i] = m;
+          ratio[i] = ghostflip::sheets::stretch_ratio(m);
+        }
+        cpu_t.push_back((now() - s) * 1e3);
+      }
+      Row row{"sheet covariance (Eq. 1-4)", np, median(cpu_t), 0, 0};
+      // sum |t| of each of the 11 sums, and the terms per point.
+      std::vector<std::array<double, 11>> mag(np);
+      std::vector<double> K(np, 0);
+      double terms = 0;
+      for (unsigned q = 0; q < slots; ++q) {
+        const unsigned i = grid.index(q);
+        const Vec3 xi = grid.sorted(q);
+        std::array<double, 11> a{};
+        grid.runs_near(xi, h, [&](unsigned s0, unsigned s1) {
+          for (unsigned k = s0; k < s1; ++k) {
+            const double ddx = std::abs(X[k] - xi.x), ddy = std::abs(Y[k] - xi.y), ddz = std::abs(Z[k] - xi.z);
+            const double w = std::max(0.0, 1 - (ddx * ddx + ddy * ddy + ddz * ddz) * inv_h2);
+            const double t[11] = {w,
+                                  smass[k] * w,
+                                  w * ddx,
+                                  w * ddy,
+                                  w * ddz,
+                                  w * ddx * ddx,
+                                  w * ddy * ddy,
+                                  w * ddz * ddz,
+                                  w * ddx * ddy,
+                                  w * ddx * ddz,
+                                  w * ddy * ddz};
+            for (int e = 0; e < 11; ++e) a[e] += t[e];
+          }
+          K[i] += s1 - s0;
+        });
+        terms += K[i];
+        mag[i] = a;
+      }
+      row.bytes = 32.0 * np + 32.0 * terms;  // each visited neighbour's position and mass
+      if (!cpu_only) {
+        g->set_buckets(buckets_of(grid), smass.data());
+        std::vector<double> gm(11 * np), gr(np), gt;
+        for (int r = 0; r < repeat; ++r) gt.push_back(g->sheet_moments(np, h, gm.data(), gr.data()));
+        row.gpu_ms = median(gt);
+        Compare sums, rat;
+        size_t flags_differ = 0, decided = 0;
+        const double ratio_bound = 64 * std::sqrt(kU), alpha2 = 0.2;
+        for (size_t n = 0; n < np; ++n) {
+          const ghostflip::sheets::Moments& m = mo[n];
+          const double cpu[11] = {m.ws,    m.rho,   m.m1[0], m.m1[1], m.m1[2], m.m2[0],
+                                  m.m2[1], m.m2[2], m.m2[3], m.m2[4], m.m2[5]};
+          for (int e = 0; e < 11; ++e) sums.add(gm[11 * n + e], cpu[e], (2 * K[n] + 16) * kU * mag[n][e]);
+          rat.add(gr[n], ratio[n], ratio_bound);
+          if (std::abs(ratio[n] - alpha2) > ratio_bound) {
+            ++decided;
+            flags_differ += (gr[n] < alpha2) != (ratio[n] < alpha2);
+          }
+        }
+        c.check(sums.worst <= 1, "sheet sums (Eq. 1-3, 11): " + sums.text());
+        c.check(rat.worst <= 1, "sigma3/sigma1 (Eq. 4): " + rat.text());
+        c.check(flags_differ == 0, "thin flags (ratio < 0.2) agree at all " + std::to_string(decided) +
+                                       " particles not within the bound of alpha2 (" + std::to_string(flags_differ) +
+                                       " differ)");
       }
       rows.push_back(row);
     }
