@@ -110,7 +110,9 @@ add_executable(gpu_kernels gpu/gpu_kernels.cpp ${PROJECT_SOURCE_DIR}/src/transfe
 target_include_directories(gpu_kernels PRIVATE ${PROJECT_SOURCE_DIR})
 target_compile_options(gpu_kernels PRIVATE -Wall -Wextra -Wshadow -fopenmp-simd)
 target_link_libraries(gpu_kernels PRIVATE gf_gpu Eigen3::Eigen)
-target_link_options(gpu_kernels PRIVATE -static-libstdc++ -static-libgcc)
+# The C++ library linked in; libgcc_s stays shared (every Linux has it, and
+# its static unwinder would ask for glibc 2.35): the program needs glibc 2.34.
+target_link_options(gpu_kernels PRIVATE -static-libstdc++)
 add_test(NAME gpu_kernels COMMAND gpu_kernels --sizes 1 --repeat 3)
 set_tests_properties(gpu_kernels PROPERTIES LABELS "unit" SKIP_RETURN_CODE 77 TIMEOUT 300)
 # The same program without a device: the P2G bounds against the CPU's

@@ -7,6 +7,8 @@
 // Exit 0: every check within its bound; 1: a check failed; 77: no CUDA
 // device (ctest's SKIP_RETURN_CODE), with the reason. --cpu-only runs the
 // references and the bounds' bookkeeping alone (what this machine can do).
+#include <sys/random.h>
+
 #include <algorithm>
 #include <array>
 #include <chrono>
@@ -27,6 +29,17 @@
 #include "src/particles/particles.hpp"
 #include "src/sheets/moments.hpp"
 #include "src/transfer/kernels.hpp"
+
+// The C++ library linked into this program asks for arc4random (glibc
+// 2.36) for std::random_device, which the program never uses; defined here
+// on getrandom (glibc 2.25), the program needs glibc 2.34 at most (Ubuntu
+// 22.04, RHEL 9), where a GPU machine may stand.
+extern "C" std::uint32_t arc4random() noexcept {
+  std::uint32_t v = 0;
+  while (getrandom(&v, sizeof v, 0) != static_cast<ssize_t>(sizeof v)) {
+  }
+  return v;
+}
 
 namespace {
 
