@@ -196,6 +196,13 @@ gpu::Buckets buckets_of(const NeighbourGrid& g) {
   return b;
 }
 
+/// The host <-> device copies a phase-by-phase port would make per substep.
+struct Transfer {
+  size_t particles = 0;
+  double bytes = 0, ms = 0;
+  std::vector<double> samples;
+};
+
 struct Row {
   std::string kernel;
   size_t particles = 0;
@@ -242,6 +249,7 @@ int main(int argc, char** argv) {
                 dev.multiprocessors, dev.memory_gib, dev.peak_gbs);
   Checks c;
   std::vector<Row> rows;
+  std::vector<Transfer> transfers;
   for (int size : sizes) {
     Case cs;
     // 2^17 cells per million (2^20) particles: 64 x 64 x 32, then doubled along z, y, x.
@@ -437,6 +445,33 @@ int main(int argc, char** argv) {
         c.check(cmp.worst <= 1, "advection (midpoints and ends): " + cmp.text());
       }
       rows.push_back(adv);
+
+      // What porting the phases one by one would move each substep, the
+      // CPU work between them staying (docs/gpu.md, "What remains"): the
+      // particles up before P2G, the two sums down after it, u and u_old up
+      // before G2P, the velocities and positions down after the advection.
+      if (!cpu_only) {
+        Transfer t;
+        t.particles = np;
+        const size_t faces = cs.u[0].size() + cs.u[1].size() + cs.u[2].size();
+        std::vector<double> x(3 * np), v(3 * np), f(cs.u[0].size());
+        t.bytes = 56.0 * np + 48.0 * np + 8.0 * 4 * faces;
+        for (int r = 0; r < repeat; ++r) {
+          const double s = now();
+          g->set_particles(np, &cs.p.position[0].x, &cs.p.velocity[0].x, cs.mass.data());
+          for (int a = 0; a < 3; ++a) {
+            f.resize(cs.u[a].size());
+            g->get_face(gpu::Resident::Face::Momentum, a, f.data());
+            g->get_face(gpu::Resident::Face::Weight, a, f.data());
+            g->set_face(gpu::Resident::Face::U, a, cs.u[a].data());
+            g->set_face(gpu::Resident::Face::UOld, a, cs.u_old[a].data());
+          }
+          g->get_particles(x.data(), v.data());
+          t.samples.push_back((now() - s) * 1e3);
+        }
+        t.ms = median(t.samples);
+        transfers.push_back(t);
+      }
     }
 
     // The pressure operator on the cells: the block's cells unknown (diag 6
@@ -665,6 +700,17 @@ int main(int argc, char** argv) {
     std::printf("| %s | %zu | %.1f | %.3f | %.0fx | %.0f | %.0f%% |\n", r.kernel.c_str(), r.particles, r.cpu_ms,
                 r.gpu_ms, r.gpu_ms > 0 ? r.cpu_ms / r.gpu_ms : 0.0, gbs,
                 dev.peak_gbs > 0 ? 100 * gbs / dev.peak_gbs : 0.0);
+  }
+  for (const Transfer& t : transfers) {
+    double kernels = 0;
+    for (const Row& r : rows)
+      if (r.particles == t.particles && (r.kernel.rfind("P2G trilinear", 0) == 0 || r.kernel.rfind("G2P", 0) == 0 ||
+                                         r.kernel.rfind("advection", 0) == 0))
+        kernels += r.gpu_ms;
+    std::printf(
+        "\n%zu particles, a phase-by-phase port (P2G, G2P, advection on the GPU, the rest on the CPU): the copies "
+        "per substep move %.0f MB in %.2f ms (%.1f GB/s), against %.3f ms of those kernels\n",
+        t.particles, t.bytes / 1e6, t.ms, t.bytes / (t.ms * 1e-3) / 1e9, kernels);
   }
   std::printf("\n%d checks passed, %d failed\n", c.passed, c.failed);
   return c.failed ? 1 : 0;
