@@ -96,6 +96,10 @@ target_link_libraries(ghostflip PRIVATE "-Wl,--whole-archive" gf_core gf_config 
                                         "-Wl,--no-whole-archive" gf_app ghostflip_warnings)
 set_target_properties(ghostflip PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR} ENABLE_EXPORTS ON)
 add_dependencies(ghostflip ghostflip_vtk)
+# cmake --install BUILD [--prefix P]: P/bin/ghostflip and the module in
+# P/lib/ghostflip/, where the executable also looks for it (core/module.cpp).
+install(TARGETS ghostflip RUNTIME DESTINATION bin)
+install(TARGETS ghostflip_vtk LIBRARY DESTINATION lib/ghostflip)
 
 # Everything, for the tests: the VTK module's objects linked in.
 add_library(ghostflip_all INTERFACE)

@@ -2,7 +2,8 @@
 no VTK library, so a run without the surface effect never maps one; the
 module beside it does, and a surface run loads it. Without the module a
 plain run still runs, and a surface run stops with exit status 2, a message
-naming the module, and nothing written."""
+naming the module, and nothing written. Installed by cmake --install, the
+executable finds the module in lib/ghostflip/."""
 import os
 import shutil
 import subprocess
@@ -56,4 +57,17 @@ c.check(r.returncode == 0, f"with the module a surface run runs (exit {r.returnc
 pieces = sorted(os.listdir(os.path.join(out, "surface"))) if os.path.isdir(os.path.join(out, "surface")) else []
 c.check(len(pieces) >= 2 and all(os.path.getsize(os.path.join(out, "surface", p)) > 0 for p in pieces),
         f"and writes every rank's mesh pieces ({len(pieces)} files)")
+
+# Installed (cmake --install): bin/ghostflip finds lib/ghostflip/ghostflip_vtk.so.
+prefix = os.path.join(work, "prefix")
+build = os.path.dirname(os.path.realpath(args.ghostflip))
+r = subprocess.run(["cmake", "--install", build, "--prefix", prefix], capture_output=True, text=True)
+c.check(r.returncode == 0 and os.path.exists(os.path.join(prefix, "lib", "ghostflip", "ghostflip_vtk.so")),
+        f"cmake --install puts the module in lib/ghostflip ({r.stderr[-200:]!r})")
+installed = type(args)(**vars(args))
+installed.ghostflip = os.path.join(prefix, "bin", os.path.basename(args.ghostflip))
+out = os.path.join(work, "surface_installed")
+r = gftest.run(installed, 1, scene, small + ['effects=["surface"]', f"output.folder={out}"], check=False)
+c.check(r.returncode == 0 and os.path.isdir(os.path.join(out, "surface")),
+        f"the installed executable runs a surface run (exit {r.returncode}: {r.stderr[-300:]!r})")
 c.finish()
