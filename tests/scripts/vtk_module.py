@@ -51,6 +51,25 @@ c.check("ghostflip_vtk.so" in r.stderr and 'effect "surface"' in r.stderr,
 c.check(r.stderr.count("needs the module") == 1, "the message is printed once")
 c.check(not os.path.exists(out) or not os.listdir(out), "nothing written")
 
+# One rank with the module, one without (a node missing the file): every
+# rank stops with exit 2, none waits for the other.
+out = os.path.join(work, "surface_one_rank_missing")
+with_module = os.path.join(work, "bin_with")
+os.makedirs(with_module)
+shutil.copy2(args.ghostflip, with_module)
+shutil.copy2(module, with_module)
+common = [scene] + small + ['effects=["surface"]', f"output.folder={out}"]
+cmd = [args.mpiexec, "--oversubscribe", "-n", "1", os.path.join(with_module, os.path.basename(args.ghostflip))] + common
+cmd += [":", "-n", "1", alone.ghostflip] + common
+env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
+try:
+    r = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=120)
+    c.check(r.returncode == 2, f"one rank without the module: exit 2 (got {r.returncode}: {r.stderr.strip()[:240]!r})")
+    c.check("ghostflip_vtk.so" in r.stderr, "and the message names the module")
+except subprocess.TimeoutExpired:
+    c.check(False, "one rank without the module: the run stops (it hung for 120 s)")
+c.check(not os.path.exists(out) or not os.listdir(out), "nothing written")
+
 out = os.path.join(work, "surface")
 r = gftest.run(args, 2, scene, small + ['effects=["surface"]', f"output.folder={out}"], check=False)
 c.check(r.returncode == 0, f"with the module a surface run runs (exit {r.returncode}: {r.stderr[-300:]!r})")
