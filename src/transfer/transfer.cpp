@@ -8,11 +8,7 @@
 namespace ghostflip::transfer {
 
 using core::Box3i;
-using core::floor_int;
-using core::Vec3;
 using grid::Field;
-using grid::sample_offset;
-using grid::Stagger;
 
 void particles_to_grid(const Particles& p, const std::vector<double>& mass, const P2GKernel& kernel,
                        const Decomposition& dec, MacField& u, MacField& weight) {
