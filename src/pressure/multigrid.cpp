@@ -36,7 +36,10 @@ void for_runs(const std::vector<R>& runs, bool border, decomposition::HaloExchan
 }  // namespace
 
 Multigrid::Multigrid(const Decomposition& dec, FineOperator fine, CoarseGrids& coarse, const MultigridOptions& options)
-    : opt_(options), fine_open_(std::move(fine.open)), fine_role_(std::move(fine.role)) {
+    : opt_(options),
+      fine_open_(std::move(fine.open)),
+      fine_fraction_(std::move(fine.fraction)),
+      fine_role_(std::move(fine.role)) {
   levels_.reserve(static_cast<size_t>(opt_.max_levels));
   Level& l0 = levels_.emplace_back();
   l0.dec = &dec;
@@ -81,9 +84,12 @@ Multigrid::Multigrid(const Decomposition& dec, FineOperator fine, CoarseGrids& c
   }
   // The fine faces' coefficients were needed for level 1 only.
   fine_open_ = nullptr;
+  fine_fraction_ = {};
   fine_role_ = {};
-  for (Level& l : levels_)
+  for (Level& l : levels_) {
     for (Field& o : l.open) o = {};
+    l.frac = {};
+  }
 }
 
 Multigrid::~Multigrid() = default;
@@ -91,6 +97,12 @@ Multigrid::~Multigrid() = default;
 CellRole Multigrid::role(const Level& l, int level, int i, int j, int k) const {
   if (level == 0) return static_cast<CellRole>(fine_role_(i, j, k));
   return static_cast<CellRole>(static_cast<int>(l.role(i, j, k)));
+}
+
+double Multigrid::fraction(const Level& l, int level, int i, int j, int k) const {
+  if (level > 0) return l.frac(i, j, k);
+  if (fine_fraction_.size() > 0) return fine_fraction_(i, j, k) / kFractionScale;
+  return role(l, level, i, j, k) == CellRole::Unknown ? 1.0 : 0.0;
 }
 
 template <class P>
@@ -143,18 +155,27 @@ void Multigrid::build_coarse(int level) {
   const Box3i gh = cd.ghosted(Stagger::Cell);
   const Index3& n = cd.geometry().cells;
   c.role = cd.make_field(Stagger::Cell, 0.0);
+  c.frac = cd.make_field(Stagger::Cell, 0.0);
   for (Field& o : c.open) o = cd.make_field(Stagger::Cell, 0.0);
-  // Roles, air first, and the mean of the 4 fine faces over each coarse
-  // face, over 4 (the class comment says why); the children are owned by
-  // this rank on the fine level.
+  // Roles and liquid fractions from the children's (the class comment), and
+  // the mean of the 4 fine faces over each coarse face, over 4; the
+  // children are owned by this rank on the fine level.
   for_each(own, [&](int I, int J, int K) {
-    bool air = false, unknown = false;
+    bool unknown = false;
+    int counted = 0;
+    double sum = 0;
     for (int o = 0; o < 8; ++o) {
-      const CellRole r = role(f, level - 1, 2 * I + (o & 1), 2 * J + ((o >> 1) & 1), 2 * K + (o >> 2));
-      air = air || r == CellRole::Air;
+      const int i = 2 * I + (o & 1), j = 2 * J + ((o >> 1) & 1), k = 2 * K + (o >> 2);
+      const CellRole r = role(f, level - 1, i, j, k);
+      if (r == CellRole::None) continue;
       unknown = unknown || r == CellRole::Unknown;
+      sum += fraction(f, level - 1, i, j, k);
+      ++counted;
     }
-    c.role(I, J, K) = static_cast<double>(air ? CellRole::Air : (unknown ? CellRole::Unknown : CellRole::None));
+    const double frac = counted > 0 ? sum / counted : 0.0;
+    c.frac(I, J, K) = frac;
+    c.role(I, J, K) =
+        static_cast<double>(unknown && frac > 0.5 ? CellRole::Unknown : (counted > 0 ? CellRole::Air : CellRole::None));
     for (int a = 0; a < 3; ++a) {
       const int b1 = (a + 1) % 3, b2 = (a + 2) % 3;
       double s = 0;
@@ -168,6 +189,7 @@ void Multigrid::build_coarse(int level) {
     }
   });
   cd.fill_halo(c.role, 1);
+  cd.fill_halo(c.frac, 1);
   for (Field& o : c.open) cd.fill_halo(o, 1);
   c.d = cd.make_field(Stagger::Cell, 0.0);
   // The coarse operator is any fixed SPD approximation: its couplings in float.
@@ -187,13 +209,22 @@ void Multigrid::build_coarse(int level) {
   for_each(own, [&](int i, int j, int k) {
     if (r(i, j, k) != CellRole::Unknown) return;
     const Index3 p{i, j, k};
+    // A face to air: the ghost fluid's c / theta, theta the liquid beyond
+    // this cell's centre across the face (class comment).
+    auto face = [&](const Index3& nb, double open) {
+      const CellRole rn = r(nb[0], nb[1], nb[2]);
+      if (rn == CellRole::Unknown) return open;
+      if (rn == CellRole::None) return 0.0;
+      const double theta = c.frac(i, j, k) - 0.5 + c.frac(nb[0], nb[1], nb[2]);
+      return open / std::clamp(theta, opt_.theta_min, 1.0);
+    };
     double d = 0;
     for (int a = 0; a < 3; ++a) {
       Index3 lo = p, hi = p;
       lo[a] -= 1;
       hi[a] += 1;
-      if (lo[a] >= 0 && r(lo[0], lo[1], lo[2]) != CellRole::None) d += c.open[a](i, j, k);
-      if (hi[a] < n[a] && r(hi[0], hi[1], hi[2]) != CellRole::None) d += c.open[a](hi[0], hi[1], hi[2]);
+      if (lo[a] >= 0) d += face(lo, c.open[a](i, j, k));
+      if (hi[a] < n[a]) d += face(hi, c.open[a](hi[0], hi[1], hi[2]));
     }
     c.d(i, j, k) = d;  // 0: a pocket sealed from its neighbours, left out of the lists
   });
@@ -436,14 +467,14 @@ void Multigrid::prolong_from(const Level& coarse, Level& fine, int level) const 
 
 void Multigrid::build_replica(const Decomposition& grid, CoarseGrids& below) {
   // Every rank sends, for each owned cell in for_each order: its linear
-  // index in the whole grid, role, diagonal, 3 couplings and 3 face
-  // coefficients. The listed unknowns among them come in run order, the
+  // index in the whole grid, role, diagonal, 3 couplings, 3 face
+  // coefficients and the liquid fraction. The listed unknowns among them come in run order, the
   // order of the right-hand side gathered each cycle.
   const int level = levels() - 1;
   const Level& l = levels_.back();
   const Index3& n = grid.geometry().cells;
   const Box3i own = l.dec->owned(Stagger::Cell);
-  constexpr int kWords = 9;
+  constexpr int kWords = 10;
   std::vector<char> mine;
   mine.reserve(static_cast<size_t>(own.volume()) * kWords * sizeof(double));
   auto put = [&](double v) {
@@ -457,12 +488,14 @@ void Multigrid::build_replica(const Decomposition& grid, CoarseGrids& below) {
     put(l.d.data()[m]);
     for (int a = 0; a < 3; ++a) put(l.float_c ? l.cf[a].data()[m] : l.c[a].data()[m]);
     for (int a = 0; a < 3; ++a) put(level == 0 ? fine_open_(a, i, j, k) : l.open[a].data()[m]);
+    put(fraction(l, level, i, j, k));
   });
   const std::vector<char> all = l.dec->allgather(mine);
   FineOperator op;
   op.diag = grid.make_field(Stagger::Cell, 0.0);
   for (Field& c : op.coupling) c = grid.make_field(Stagger::Cell, 0.0);
   op.role = grid.make_field<char>(Stagger::Cell, 0);
+  op.fraction = grid.make_field<unsigned char>(Stagger::Cell, 0);
   auto open = std::make_shared<std::array<Field, 3>>();
   for (Field& o : *open) o = grid.make_field(Stagger::Cell, 0.0);
   const size_t count = all.size() / (kWords * sizeof(double));
@@ -479,6 +512,7 @@ void Multigrid::build_replica(const Decomposition& grid, CoarseGrids& below) {
     op.diag.data()[m] = v[2];
     for (int a = 0; a < 3; ++a) op.coupling[a].data()[m] = v[3 + a];
     for (int a = 0; a < 3; ++a) (*open)[a].data()[m] = v[6 + a];
+    op.fraction.data()[m] = static_cast<unsigned char>(std::lround(v[9] * kFractionScale));
     if (r == CellRole::Unknown && v[2] > 0) replica_cells_.push_back(m);  // a listed unknown (list_cells)
   }
   op.open = [open](int a, int i, int j, int k) { return (*open)[a](i, j, k); };

@@ -34,7 +34,13 @@ struct MultigridOptions {
   /// every rank, and the cycle goes on below it there, on each rank alike,
   /// without messages (0: only the coarsest is gathered).
   int gather_cells = 4096;
+  /// The smallest ghost-fluid fraction of a coarse face to air (the fine
+  /// level's -pressure_theta_min).
+  double theta_min = 1e-2;
 };
+
+/// FineOperator::fraction's unit: 1 / 255.
+inline constexpr double kFractionScale = 255;
 
 /// The fine level: the system A x = b over the unknown cells, A x = d x -
 /// sum over faces of c x_neighbour, in the cell layout of `dec`.
@@ -50,6 +56,13 @@ struct FineOperator {
   /// read on owned faces only while the levels are built).
   std::function<double(int, int, int, int)> open;
   grid::BasicField<char> role;  ///< CellRole of each owned cell
+  /// The liquid fraction of each owned cell along the free surface's
+  /// normal, in 255ths (kFractionScale; a byte per cell, the levels need no
+  /// finer): 1 for an unknown whose faces to air all have theta >= 1/2,
+  /// 1/2 + theta below; 1/2 - d/dx for air d from the surface (for the
+  /// coarse levels' free surface, Multigrid's class comment; empty: 1 for an
+  /// unknown, 0 otherwise).
+  grid::BasicField<unsigned char> fraction;
 };
 
 /// Not collective unless said. Levels are built once per system (the liquid
@@ -61,12 +74,20 @@ struct FineOperator {
 class Multigrid {
  public:
   /// Collective: builds the coarse levels (their decompositions and
-  /// operators). Coarse cells take the role of their 8 children with the air
-  /// first (McAdams et al.: a coarse cell with any Dirichlet child is
-  /// Dirichlet, else an unknown if any child is one), so the coarse free
-  /// surface never lies outside the fine one; a coarse face's coefficient
-  /// is the mean of its 4 fine faces' over 4, the Galerkin scaling of a
-  /// Laplacian with twice the spacing (R A P ~ A_2h / 4 for A ~ -h^2 div grad).
+  /// operators). The free surface is coarsened by its liquid fraction: a
+  /// coarse cell's fraction F is the mean of its children's (solids left
+  /// out); it is an unknown where F > 1/2 and a child is one, else air where
+  /// a child is air or an unknown, else none. A coarse face from an unknown
+  /// to air takes the ghost-fluid fraction theta = F_unknown - 1/2 + F_air
+  /// (the liquid beyond the unknown's centre along the face's normal, in
+  /// coarse cells; clamped to [theta_min, 1]), so the coarse surface stays
+  /// where the fine one is, to a fraction of a coarse cell. (McAdams et
+  /// al.'s rule, a coarse cell with any air child is air and its faces to
+  /// air have theta 1, moves the coarse surface inward by up to a fine cell
+  /// per level: the iterations then grew 1.58x from 32^3 to 128^3,
+  /// docs/performance.md.) A coarse face's coefficient is the mean of its 4
+  /// fine faces' over 4, the Galerkin scaling of a Laplacian with twice the
+  /// spacing (R A P ~ A_2h / 4 for A ~ -h^2 div grad).
   /// coarse: the coarse levels' decompositions, [l] for level l + 1 (null:
   /// the grid does not halve further); made here where missing and reused
   /// by the next system on the same grid.
@@ -125,12 +146,15 @@ class Multigrid {
     std::array<grid::BasicField<float>, 3> cf;  ///< the couplings, where float_c
     bool float_c = false;
     Field role;  ///< CellRole as a double (halo exchanged); coarse levels only
+    Field frac;  ///< the liquid fraction (halo exchanged); coarse levels only, while they are built
     Field x, b;
     std::vector<Run> runs;  ///< owned unknown cells
     long long cells = 0;    ///< owned unknown cells
   };
   /// The role of cell (i,j,k) of level l (owned or ghost).
   CellRole role(const Level& l, int level, int i, int j, int k) const;
+  /// The liquid fraction of cell (i,j,k) of level l (FineOperator::fraction).
+  double fraction(const Level& l, int level, int i, int j, int k) const;
   void build_coarse(int level);
   /// Splits the runs of level - 1 where Run::regular changes.
   void mark_regular(int level);
@@ -165,6 +189,7 @@ class Multigrid {
 
   MultigridOptions opt_;
   std::function<double(int, int, int, int)> fine_open_;
+  grid::BasicField<unsigned char> fine_fraction_;
   grid::BasicField<char> fine_role_;
   std::vector<Level> levels_;
   /// The last distributed level and all below it on every rank: their

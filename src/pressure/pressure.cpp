@@ -114,12 +114,14 @@ PetscErrorCode shell_vcycle(PC pc, Vec r, Vec z) {
 /// One row of A for an unknown cell (i,j,k): calls neighbour(nb, c_f) for
 /// each open face to another unknown (A_ij = -c_f) and returns A_ii = sum_f
 /// c_f (+ c_f / theta to air), c_f = w_f (/ rho_f with a density); faces to
-/// air are counted in *surface_faces where given. The one definition of
-/// the operator, for the assembled matrix and the matrix-free stencil.
+/// air are counted in *surface_faces where given, and the least theta of
+/// them goes into *theta_least where given (left as it is without faces to
+/// air). The one definition of the operator, for the assembled matrix and
+/// the matrix-free stencil.
 template <class F>
 double stencil_row(const grid::BasicField<char>& unknown, const Field& phi, const FaceWeights& w,
                    const MacField* density, const grid::GridGeometry& g, double theta_min, int i, int j, int k,
-                   long long* surface_faces, F&& neighbour) {
+                   long long* surface_faces, F&& neighbour, double* theta_least = nullptr) {
   double diag = 0;
   for_faces(i, j, k, [&](int a, const Index3& f, const Index3& nb, double) {
     double wf = w(a, f[0], f[1], f[2]);
@@ -131,8 +133,10 @@ double stencil_row(const grid::BasicField<char>& unknown, const Field& phi, cons
       diag += wf;
       neighbour(nb, wf);
     } else {
-      diag += wf / theta(phi(nb[0], nb[1], nb[2]), g.dx, theta_min);
+      const double th = theta(phi(nb[0], nb[1], nb[2]), g.dx, theta_min);
+      diag += wf / th;
       if (surface_faces) ++*surface_faces;
+      if (theta_least) *theta_least = std::min(*theta_least, th);
     }
   });
   return diag;
@@ -444,6 +448,12 @@ void PressureSolver::build_matrix_free(System& sys, const Field& phi, const Face
   else
     for (auto& c : f.coupling_f) c = dec_.make_field<float>(Stagger::Cell, 0.0f);
   f.role = dec_.make_field<char>(Stagger::Cell, 0);
+  // The liquid fraction along the surface's normal (FineOperator::fraction):
+  // an unknown's from its faces' ghost-fluid theta, air's from its distance.
+  f.fraction = dec_.make_field<unsigned char>(Stagger::Cell, 0);
+  auto fraction = [](double v) {
+    return static_cast<unsigned char>(std::lround(std::clamp(v, 0.0, 1.0) * kFractionScale));
+  };
   for_each(gh, [&](int i, int j, int k) {
     if (!sys.unknown(i, j, k)) return;
     for (int a = 0; a < 3; ++a) {
@@ -471,11 +481,15 @@ void PressureSolver::build_matrix_free(System& sys, const Field& phi, const Face
       for_faces(i, j, k,
                 [&](int a, const Index3& fc, const Index3&, double) { open = open || w(a, fc[0], fc[1], fc[2]) > 0; });
       f.role(i, j, k) = static_cast<char>(phi(i, j, k) >= 0 && open ? CellRole::Air : CellRole::None);
+      f.fraction(i, j, k) = fraction(0.5 - phi(i, j, k) / dec_.geometry().dx);
       return;
     }
     f.role(i, j, k) = static_cast<char>(CellRole::Unknown);
-    f.diag(i, j, k) = stencil_row(sys.unknown, phi, w, density, dec_.geometry(), theta_min_, i, j, k,
-                                  &sys.surface_faces, [](const Index3&, double) {});
+    double theta_least = 1;
+    f.diag(i, j, k) = stencil_row(
+        sys.unknown, phi, w, density, dec_.geometry(), theta_min_, i, j, k, &sys.surface_faces,
+        [](const Index3&, double) {}, &theta_least);
+    f.fraction(i, j, k) = fraction(0.5 + theta_least);
     bb[r] = rhs(i, j, k);
     xx[r++] = q(i, j, k);  // warm start from the last solve
   });
@@ -483,7 +497,9 @@ void PressureSolver::build_matrix_free(System& sys, const Field& phi, const Face
   GF_PETSC(VecRestoreArray(sys.x, &xx));
   if (built) built();  // before the levels: the build's peak of memory is theirs
   f.open = coef;
-  sys.mg = std::make_unique<Multigrid>(dec_, std::move(f), mg_grids_, mg_options_);
+  MultigridOptions opt = mg_options_;
+  opt.theta_min = theta_min_;
+  sys.mg = std::make_unique<Multigrid>(dec_, std::move(f), mg_grids_, opt);
   if (sys.mg->rows() != sys.local) throw std::logic_error("multigrid rows differ from the pressure rows");
   GF_PETSC(MatCreateShell(comm, sys.local, sys.local, sys.rows, sys.rows, sys.mg.get(), sys.A.out()));
   GF_PETSC(MatShellSetOperation(sys.A, MATOP_MULT, reinterpret_cast<void (*)(void)>(shell_mult)));

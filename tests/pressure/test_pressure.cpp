@@ -102,13 +102,13 @@ TEST_P(Pressure, FreeSurfaceDivergenceAtSolverTolerance) {
 }
 
 namespace {
-/// A tank of n^3 cells for the matrix-free multigrid: liquid below y = 0.6,
-/// air above (the ghost-fluid surface at 0.6 through theta, cut between
-/// cell centres), a solid cube of cells (closed faces, no role) in the
+/// A tank of n^3 cells for the matrix-free multigrid: liquid below y = h
+/// cells (0.6 n unless given), air above (the ghost-fluid surface at h
+/// through theta), a solid cube of cells (closed faces, no role) in the
 /// liquid, walls around the box. Returns the fine operator of -dx^2 div grad
-/// as the pressure solver builds it.
-FineOperator tank_operator(const Decomposition& dec, int n) {
-  const double h = 0.6 * n;  // surface height in cells
+/// as the pressure solver builds it, with the cells' liquid fractions.
+FineOperator tank_operator(const Decomposition& dec, int n, double h = -1) {
+  if (h < 0) h = 0.6 * n;  // surface height in cells
   auto solid = [&](int i, int j, int k) {
     return i >= n / 4 && i < n / 2 && j >= n / 8 && j < n / 4 && k >= n / 4 && k < n / 2;
   };
@@ -154,6 +154,14 @@ FineOperator tank_operator(const Decomposition& dec, int n) {
     f.diag(i, j, k) = d;
   });
   f.open = open;
+  // As the pressure solver gives them: an unknown 1/2 + theta of its face to
+  // air (at most 1), air 1/2 - its centre's height over the surface.
+  f.fraction = dec.make_field<unsigned char>(Stagger::Cell, 0);
+  for_each(dec.owned(Stagger::Cell), [&](int i, int j, int k) {
+    const double v = j + 0.5 < h ? std::min(1.0, 0.5 + std::max(0.01, 1.0 - (j + 1.5 - h)))
+                                 : std::clamp(0.5 - (j + 0.5 - h), 0.0, 1.0);
+    f.fraction(i, j, k) = static_cast<unsigned char>(std::lround(v * kFractionScale));
+  });
   return f;
 }
 
@@ -214,6 +222,58 @@ TEST(Multigrid, VCycleIsASymmetricPositiveMap) {
     EXPECT_LT(std::abs(buv - ubv), 1e-10 * scale);
     EXPECT_GT(buu, 0.0);
   }
+}
+
+TEST(Multigrid, VCycleContractsWhereverTheSurfaceCutsTheCoarseCells) {
+  // The V-cycle alone as an iteration, e <- e - B A e, on the tank with its
+  // surface moved through two fine cells in quarter steps, so that it cuts
+  // the cells of every coarse level at different depths. A coarse free
+  // surface that does not lie where the fine one is spoils the coarse
+  // correction near it, and the rate then depends on the height. Here the
+  // slowest mode is the solid cube's, 0.186 per cycle at every height
+  // (red-black V(2,2) reaches about 0.1 on the Poisson problem in a box,
+  // Trottenberg, Oosterlee & Schueller, Multigrid, 2001, ch. 2), so the
+  // rate may vary by 10% over the heights (the rate measured over four
+  // cycles scatters by under 1%) and stay under 0.25. Where a coarse cell
+  // with an air child was air and its faces to air had theta 1, the rate
+  // went from 0.186 to 0.52 as the surface rose through a coarse cell.
+  const int n = 32;
+  GridGeometry g{{n, n, n}, 1.0 / n};
+  Decomposition dec(g, 2);
+  double worst = 0, best = 1;
+  for (int q = 0; q < 8; ++q) {
+    const double h = 0.6 * n + 0.25 * q;
+    Multigrid::CoarseGrids grids;
+    Multigrid mg(dec, tank_operator(dec, n, h), grids);
+    const long long rows = mg.rows();
+    std::vector<double> e(rows), ae(rows), bae(rows);
+    long long r = 0;
+    for_each(dec.owned(Stagger::Cell), [&](int i, int j, int k) {
+      if (j + 0.5 < h && !(i >= n / 4 && i < n / 2 && j >= n / 8 && j < n / 4 && k >= n / 4 && k < n / 2))
+        e[r++] = pattern(i, j, k, 4);
+    });
+    ASSERT_EQ(r, rows);
+    auto norm = [&] {
+      double s = 0;
+      for (double v : e) s += v * v;
+      return std::sqrt(dec.sum(s));
+    };
+    // Four cycles first, so that the rate is the slowest mode's, then four
+    // measured.
+    double before = 0;
+    for (int c = 0; c < 8; ++c) {
+      if (c == 4) before = norm();
+      mg.apply(e.data(), ae.data());
+      mg.precondition(ae.data(), bae.data());
+      for (long long m = 0; m < rows; ++m) e[m] -= bae[m];
+    }
+    const double factor = std::pow(norm() / before, 0.25);
+    std::printf("figure: surface at %.2f cells: %.3f per V-cycle\n", h, factor);
+    worst = std::max(worst, factor);
+    best = std::min(best, factor);
+  }
+  EXPECT_LT(worst, 1.1 * best);
+  EXPECT_LT(worst, 0.25);
 }
 
 TEST(Multigrid, IterationsStayFlatFromCoarseToFineGrids) {
