@@ -14,6 +14,105 @@ using core::Vec3;
 using grid::for_each;
 using grid::Stagger;
 
+namespace {
+/// Air pockets inside the liquid are liquid: a connected set of air cells
+/// beside the liquid (distance under 1.5 dx) that no path of such cells
+/// joins to air farther from it. As air such a pocket is a Dirichlet point
+/// p = 0 inside the liquid, which neither the liquid (whose pressure there
+/// is hydrostatic) nor enclosed air (which would hold the liquid's
+/// pressure) has. At the floor of the dam break at 64^3 tunnels of one or
+/// two cells along the depth open between particle columns from 0.2 s (3
+/// pockets of 4-11 cells at 0.23 s, 54 of 1-25 at 0.3 s), each pulling
+/// the liquid into it, and the pressure's iterations rose with them
+/// (docs/performance.md, "Pressure preconditioners"). A pocket that holds a
+/// cell a cell or more from the liquid (a bubble that the grid resolves)
+/// stays air. Cells across a face closed by a solid (`weights`, may be
+/// null) or a wall are not joined. The pockets are the fixed point of a
+/// flood fill from the far air, each rank's over its ghosted box, the
+/// ghosts exchanged until no rank finds more: the same on any rank count.
+/// Halo filled (collective).
+void close_pockets(const Decomposition& dec, const solids::FaceWeights* weights, Field& phi) {
+  const double dx = dec.geometry().dx, far = 1.5 * dx;
+  const core::Index3& cells = dec.geometry().cells;
+  Box3i box = dec.ghosted(Stagger::Cell);
+  for (int a = 0; a < 3; ++a) {
+    box.lo[a] = std::max(box.lo[a], 0);
+    box.hi[a] = std::min(box.hi[a], cells[a]);
+  }
+  const Box3i owned = dec.owned(Stagger::Cell);
+  Field open = dec.make_field(Stagger::Cell, 0.0);  // 1: air joined to the far air (or far itself)
+  std::vector<core::Index3> near;                   // the air beside the liquid, in the box
+  // A cell whose faces a solid closes, all six, is no pocket: it has no
+  // pressure and its liquid neighbours see the solid (a film on a solid's
+  // face kept such cells inside the solid and was held back by them).
+  // (The last ghost layer's high faces lie beyond the face fields: read as
+  // closed, which leaves such a cell out of this rank's fill, and its owner
+  // decides it.)
+  auto sealed = [&](int i, int j, int k) {
+    if (!weights) return false;
+    for (int a = 0; a < 3; ++a) {
+      core::Index3 hi{i, j, k};
+      hi[a] += 1;
+      if ((*weights)(a, i, j, k) > 0) return false;
+      if (hi[a] < box.hi[a] && (*weights)(a, hi[0], hi[1], hi[2]) > 0) return false;
+    }
+    return true;
+  };
+  for_each(box, [&](int i, int j, int k) {
+    const double p = phi(i, j, k);
+    if (p >= far)
+      open(i, j, k) = 1;
+    else if (p >= 0 && !sealed(i, j, k))
+      near.push_back({i, j, k});
+  });
+  auto joined = [&](const core::Index3& c, int a, int side, core::Index3& n) {
+    n = c;
+    n[a] += side;
+    if (n[a] < box.lo[a] || n[a] >= box.hi[a]) return false;  // a wall, or beyond the ghosts
+    if (!weights) return true;
+    core::Index3 f = c;
+    if (side > 0) f[a] += 1;
+    return (*weights)(a, f[0], f[1], f[2]) > 0;
+  };
+  std::vector<core::Index3> queue;
+  for (;;) {
+    long long found = 0;
+    auto reach = [&](const core::Index3& c) {
+      open(c[0], c[1], c[2]) = 1;
+      queue.push_back(c);
+      if (owned.contains(c[0], c[1], c[2])) ++found;
+    };
+    for (const core::Index3& c : near) {
+      if (open(c[0], c[1], c[2]) > 0) continue;
+      core::Index3 n;
+      for (int a = 0; a < 3 && open(c[0], c[1], c[2]) == 0; ++a)
+        for (const int side : {-1, 1})
+          if (joined(c, a, side, n) && open(n[0], n[1], n[2]) > 0) {
+            reach(c);
+            break;
+          }
+    }
+    while (!queue.empty()) {
+      const core::Index3 c = queue.back();
+      queue.pop_back();
+      core::Index3 n;
+      for (int a = 0; a < 3; ++a)
+        for (const int side : {-1, 1})
+          if (joined(c, a, side, n) && open(n[0], n[1], n[2]) == 0 && phi(n[0], n[1], n[2]) >= 0) reach(n);
+    }
+    if (dec.sum(found) == 0) break;
+    dec.fill_halo(open, 1);
+  }
+  long long closed = 0;
+  for (const core::Index3& c : near)
+    if (owned.contains(c[0], c[1], c[2]) && open(c[0], c[1], c[2]) == 0) {
+      phi(c[0], c[1], c[2]) = -0.5 * dx;
+      ++closed;
+    }
+  if (dec.sum(closed) > 0) dec.fill_halo(phi);
+}
+}  // namespace
+
 void liquid_distance(const Particles& own, const Particles& halo, const DistanceRadii& radii, const Decomposition& dec,
                      const solids::FaceWeights* weights, Field& phi) {
   const double dx = dec.geometry().dx;
@@ -151,6 +250,8 @@ void liquid_distance(const Particles& own, const Particles& halo, const Distance
     phi(i, j, k) = std::clamp(std::sqrt(best2) - radii.r_nearest, 0.0, 1.5 * dx);
   });
   dec.fill_halo(phi);
+  if (dec.halo() < 2) throw std::logic_error("liquid_distance: needs a halo of at least 2 cells");
+  close_pockets(dec, weights, phi);
   // A liquid cell at a bulk surface whose centre lies above it (its
   // particles fill only its lower part) is air with its distance: the ghost
   // fluid can place a surface only between a liquid cell's centre and an
@@ -170,7 +271,6 @@ void liquid_distance(const Particles& own, const Particles& halo, const Distance
   // liquid's side of a solid is extend_into_solids' business). Decided on
   // the classification of the first pass, read from the filled halo, so
   // the result does not depend on the ranks.
-  if (dec.halo() < 2) throw std::logic_error("liquid_distance: needs a halo of at least 2 cells");
   auto state = [&](int ii, int jj, int kk) {  // 1 liquid, 0 air, -1 beyond a wall
     if (ii < 0 || jj < 0 || kk < 0 || ii >= cells[0] || jj >= cells[1] || kk >= cells[2]) return -1;
     return phi(ii, jj, kk) < 0 ? 1 : 0;

@@ -8,6 +8,7 @@
 #include <random>
 #include <string>
 
+#include "src/flip/liquid.hpp"
 #include "src/pressure/pressure.hpp"
 #include "src/sim/simulation.hpp"
 #include "tests/common/namespaces.hpp"
@@ -633,6 +634,53 @@ TEST(FreeSurface, SurfaceBetweenFacesConvergesAtFirstOrder) {
   std::printf("figure: 2 per axis, surface half a cell above a face: height error %+.4f dx\n", half);
   EXPECT_LT(std::abs(half), 0.03);
   PetscOptionsClearValue(nullptr, "-pressure_ksp_rtol");
+}
+
+TEST(FreeSurface, AirPocketsInsideTheLiquidAreLiquid) {
+  // A still tank 12 cells deep (24^3 cells, a lattice without jitter) with
+  // particles taken out of: an L-shaped tunnel one cell high along the
+  // floor, across the whole depth and half the width (it crosses every
+  // rank's boundary on 2 and 4 ranks); one cell in the bulk; a 3x3x3
+  // bubble; a chimney of 3 cells under the surface, open to the air above.
+  // The tunnel and the cell are pockets (every cell beside the liquid, no
+  // path to air farther from it): liquid, not Dirichlet points p = 0 inside
+  // the liquid. The bubble's centre cell lies a cell from the liquid, so
+  // the bubble is air the grid resolves and stays air, and so does the
+  // chimney, which joins the air above. Without the pass the tunnel and the
+  // cell are air (tried).
+  const int n = 24;
+  const Scene s =
+      test::scene_from_text(test::box_scene_text("pockets", n, "[1.0, 0.5, 1.0]", "effects = []"), {"flip.jitter=0"});
+  Decomposition dec(s.grid, Registry::standard().halo(s));
+  Simulation sim(s, dec);
+  FluidState& st = sim.state();
+  const double dx = s.grid.dx;
+  auto tunnel = [&](int i, int j, int k) { return j == 0 && ((i == 5) || (k == 12 && i >= 5 && i < 18)); };
+  auto hole = [&](int i, int j, int k) { return i == 17 && j == 6 && k == 7; };
+  auto bubble = [&](int i, int j, int k) { return i >= 8 && i <= 10 && j >= 5 && j <= 7 && k >= 16 && k <= 18; };
+  auto chimney = [&](int i, int j, int k) { return i == 20 && j >= 9 && k == 20; };
+  std::vector<char> keep(st.particles.size(), 1);
+  for (size_t p = 0; p < keep.size(); ++p) {
+    const Vec3& x = st.particles.position[p];
+    const int i = floor_int(x[0] / dx), j = floor_int(x[1] / dx), k = floor_int(x[2] / dx);
+    keep[p] = !(tunnel(i, j, k) || hole(i, j, k) || bubble(i, j, k) || chimney(i, j, k));
+  }
+  st.particles.compact(keep);
+  const DistanceRadii radii = distance_radii(s.flip, s.constants.d0);
+  const Particles halo = dec.gather_halo_particles(st.particles, std::max({dx, radii.R, radii.R_far}));
+  liquid_distance(st.particles, halo, radii, dec, &st.weights, st.phi);
+  long long wrong = 0, pockets = 0;
+  for_each(dec.owned(Stagger::Cell), [&](int i, int j, int k) {
+    const bool liquid = st.phi(i, j, k) < 0;
+    if (tunnel(i, j, k) || hole(i, j, k)) {
+      ++pockets;
+      if (!liquid) ++wrong;
+    } else if (bubble(i, j, k) || chimney(i, j, k)) {
+      if (liquid) ++wrong;
+    }
+  });
+  EXPECT_EQ(dec.sum(pockets), 24 + 12 + 1);  // the tunnel's two legs and the one cell
+  EXPECT_EQ(dec.sum(wrong), 0);
 }
 
 TEST(FreeSurface, GhostDensityScalesTheHydrostaticPressure) {
