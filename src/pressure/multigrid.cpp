@@ -101,7 +101,7 @@ CellRole Multigrid::role(const Level& l, int level, int i, int j, int k) const {
 
 double Multigrid::fraction(const Level& l, int level, int i, int j, int k) const {
   if (level > 0) return l.frac(i, j, k);
-  if (fine_fraction_.size() > 0) return fine_fraction_(i, j, k) / kFractionScale;
+  if (fine_fraction_.size() > 0) return fine_fraction_(i, j, k) * (1 / kFractionScale);
   return role(l, level, i, j, k) == CellRole::Unknown ? 1.0 : 0.0;
 }
 
@@ -188,9 +188,13 @@ void Multigrid::build_coarse(int level) {
       c.open[a](I, J, K) = s / 16;
     }
   });
-  cd.fill_halo(c.role, 1);
-  cd.fill_halo(c.frac, 1);
-  for (Field& o : c.open) cd.fill_halo(o, 1);
+  {
+    // The five exchanges in flight together: one neighbour latency, not five.
+    decomposition::HaloExchange h[5] = {cd.begin_fill_halo(c.role, 1), cd.begin_fill_halo(c.frac, 1),
+                                        cd.begin_fill_halo(c.open[0], 1), cd.begin_fill_halo(c.open[1], 1),
+                                        cd.begin_fill_halo(c.open[2], 1)};
+    for (decomposition::HaloExchange& x : h) x.finish();
+  }
   c.d = cd.make_field(Stagger::Cell, 0.0);
   // The coarse operator is any fixed SPD approximation: its couplings in float.
   c.float_c = true;
@@ -372,6 +376,15 @@ void for_each_child(const L& coarse, const R& run, F&& f) {
 void Multigrid::mark_regular(int level) {
   Level& f = levels_[static_cast<size_t>(level - 1)];
   const Level& c = levels_[static_cast<size_t>(level)];
+  // Without a solid among the coarse cells every fine cell is regular (the
+  // walls are mirrored, not solids): the common case, told from the coarse
+  // cells alone instead of asking corners() at every fine unknown.
+  bool solid = false;
+  for_each(c.x.ghosted(), [&](int i, int j, int k) { solid = solid || role(c, level, i, j, k) == CellRole::None; });
+  if (!solid) {
+    for (Run& run : f.runs) run.regular = true;
+    return;
+  }
   long long idx[8];
   double w[8];
   std::vector<Run> split;

@@ -451,9 +451,7 @@ void PressureSolver::build_matrix_free(System& sys, const Field& phi, const Face
   // The liquid fraction along the surface's normal (FineOperator::fraction):
   // an unknown's from its faces' ghost-fluid theta, air's from its distance.
   f.fraction = dec_.make_field<unsigned char>(Stagger::Cell, 0);
-  auto fraction = [](double v) {
-    return static_cast<unsigned char>(std::lround(std::clamp(v, 0.0, 1.0) * kFractionScale));
-  };
+  auto fraction = [](double v) { return static_cast<unsigned char>(std::clamp(v, 0.0, 1.0) * kFractionScale + 0.5); };
   for_each(gh, [&](int i, int j, int k) {
     if (!sys.unknown(i, j, k)) return;
     for (int a = 0; a < 3; ++a) {
@@ -481,7 +479,8 @@ void PressureSolver::build_matrix_free(System& sys, const Field& phi, const Face
       for_faces(i, j, k,
                 [&](int a, const Index3& fc, const Index3&, double) { open = open || w(a, fc[0], fc[1], fc[2]) > 0; });
       f.role(i, j, k) = static_cast<char>(phi(i, j, k) >= 0 && open ? CellRole::Air : CellRole::None);
-      f.fraction(i, j, k) = fraction(0.5 - phi(i, j, k) / dec_.geometry().dx);
+      const double d = phi(i, j, k), dx = dec_.geometry().dx;
+      if (d < 0.5 * dx) f.fraction(i, j, k) = fraction(0.5 - d / dx);  // else 0, as made
       return;
     }
     f.role(i, j, k) = static_cast<char>(CellRole::Unknown);
