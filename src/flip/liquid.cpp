@@ -22,7 +22,7 @@ namespace {
 /// is hydrostatic) nor enclosed air (which would hold the liquid's
 /// pressure) has. At the floor of the dam break at 64^3 tunnels of one or
 /// two cells along the depth open between particle columns from 0.2 s (3
-/// pockets of 4-11 cells at 0.23 s, 54 of 1-25 at 0.3 s), each pulling
+/// pockets of 4-11 cells at 0.23 s, 54-55 of 1-25 at 0.3 s in two runs), each pulling
 /// the liquid into it, and the pressure's iterations rose with them
 /// (docs/performance.md, "Pressure preconditioners"). A pocket that holds a
 /// cell a cell or more from the liquid (a bubble that the grid resolves)

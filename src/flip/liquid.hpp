@@ -22,6 +22,9 @@ using particles::Particles;
 /// of its air faces and one cell beyond, no face cut by a solid in
 /// `weights`, which may be null) whose centre has a positive distance is
 /// air with that distance, so that the surface can lie below a cell centre.
+/// Before that, air pockets inside the liquid (air cells beside it that no
+/// path of such cells joins to air farther from it) are made liquid
+/// (liquid.cpp, close_pockets).
 /// The halo particles must cover max(dx, R, R_far) around the owned region; the
 /// field halo must be 2 cells or more. Halos filled. Collective.
 void liquid_distance(const Particles& own, const Particles& halo, const DistanceRadii& radii, const Decomposition& dec,
