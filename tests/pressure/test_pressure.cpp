@@ -110,10 +110,14 @@ namespace {
 /// as the pressure solver builds it, with the cells' liquid fractions.
 FineOperator tank_operator(const Decomposition& dec, int n, double h = -1) {
   if (h < 0) h = 0.6 * n;  // surface height in cells
-  auto solid = [&](int i, int j, int k) {
+  // By value: `open` below keeps copies of these two, and the multigrid
+  // calls it after this function has returned (by reference they read a
+  // dead n: under the sanitizers' build every face read 0 and the coarse
+  // levels came out empty).
+  auto solid = [=](int i, int j, int k) {
     return i >= n / 4 && i < n / 2 && j >= n / 8 && j < n / 4 && k >= n / 4 && k < n / 2;
   };
-  auto in = [&](int i, int j, int k) { return i >= 0 && i < n && j >= 0 && j < n && k >= 0 && k < n; };
+  auto in = [=](int i, int j, int k) { return i >= 0 && i < n && j >= 0 && j < n && k >= 0 && k < n; };
   auto role = [&](int i, int j, int k) {
     if (solid(i, j, k)) return CellRole::None;
     return j + 0.5 < h ? CellRole::Unknown : CellRole::Air;
