@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cstring>
+#include <stdexcept>
 #include <utility>
 
 namespace ghostflip::pressure {
@@ -40,6 +41,8 @@ Multigrid::Multigrid(const Decomposition& dec, FineOperator fine, CoarseGrids& c
       fine_open_(std::move(fine.open)),
       fine_fraction_(std::move(fine.fraction)),
       fine_role_(std::move(fine.role)) {
+  if (fine_fraction_.size() != fine_role_.size())
+    throw std::logic_error("multigrid: the fine level needs its liquid fractions (FineOperator::fraction)");
   levels_.reserve(static_cast<size_t>(opt_.max_levels));
   Level& l0 = levels_.emplace_back();
   l0.dec = &dec;
@@ -101,8 +104,7 @@ CellRole Multigrid::role(const Level& l, int level, int i, int j, int k) const {
 
 double Multigrid::fraction(const Level& l, int level, int i, int j, int k) const {
   if (level > 0) return l.frac(i, j, k);
-  if (fine_fraction_.size() > 0) return fine_fraction_(i, j, k) * (1 / kFractionScale);
-  return role(l, level, i, j, k) == CellRole::Unknown ? 1.0 : 0.0;
+  return fine_fraction_(i, j, k) * (1 / kFractionScale);
 }
 
 template <class P>

@@ -60,8 +60,7 @@ struct FineOperator {
   /// normal, in 255ths (kFractionScale; a byte per cell, the levels need no
   /// finer): 1 for an unknown whose faces to air all have theta >= 1/2,
   /// 1/2 + theta below; 1/2 - d/dx for air d from the surface (for the
-  /// coarse levels' free surface, Multigrid's class comment; empty: 1 for an
-  /// unknown, 0 otherwise).
+  /// coarse levels' free surface, Multigrid's class comment; required).
   grid::BasicField<unsigned char> fraction;
 };
 

@@ -197,6 +197,7 @@ PressureSolver::PressureSolver(const Decomposition& dec, const std::string& pref
     throw core::InputError("option -" + prefix_ + "theta_min: expected a number in (0, 1], got " +
                            std::to_string(theta_min));
   theta_min_ = theta_min;
+  mg_options_.theta_min = theta_min_;  // the coarse levels' faces to air clamp alike
   // Block Jacobi (the default before the matrix-free multigrid) takes ICC(0)
   // in each block unless -pressure_sub_pc_type says otherwise: set through
   // the options database so that -pressure_sub_pc_type and friends still
@@ -496,9 +497,7 @@ void PressureSolver::build_matrix_free(System& sys, const Field& phi, const Face
   GF_PETSC(VecRestoreArray(sys.x, &xx));
   if (built) built();  // before the levels: the build's peak of memory is theirs
   f.open = coef;
-  MultigridOptions opt = mg_options_;
-  opt.theta_min = theta_min_;
-  sys.mg = std::make_unique<Multigrid>(dec_, std::move(f), mg_grids_, opt);
+  sys.mg = std::make_unique<Multigrid>(dec_, std::move(f), mg_grids_, mg_options_);
   if (sys.mg->rows() != sys.local) throw std::logic_error("multigrid rows differ from the pressure rows");
   GF_PETSC(MatCreateShell(comm, sys.local, sys.local, sys.rows, sys.rows, sys.mg.get(), sys.A.out()));
   GF_PETSC(MatShellSetOperation(sys.A, MATOP_MULT, reinterpret_cast<void (*)(void)>(shell_mult)));
