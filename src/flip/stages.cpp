@@ -141,10 +141,11 @@ void ToParticlesStage::run(FluidState& s) {
 void AdvectionStage::run(FluidState& s) {
   Phase ph(advect_);
   // Particles end outside the solids where those are at the end of the
-  // substep. The time step keeps a solid's motion below one cell per
-  // substep (MovingSolidsStage::max_dt), so a particle the solid sweeps over
-  // is within half of a two-cell wall of the side it came from, and is
-  // pushed out there: no particle tunnels through a moving wall.
+  // substep. The time step keeps a solid's motion within half its
+  // thickness per substep, or a cell (MovingSolidsStage::max_dt), so a
+  // particle the solid sweeps over ends inside it, and goes back along its
+  // path in the solid's frame to the side it came from: no particle tunnels
+  // through a moving wall.
   const double dx = s.constants.grid.dx, inv_dx = 1.0 / dx, margin = 1e-3 * dx;
   // Sub-steps that keep each within cfl cells of the grid's speed bound.
   const double cells = grid_cfl(s);
@@ -253,8 +254,9 @@ MovingSolidsStage::MovingSolidsStage(FluidState& s, double cfl) : cfl_(cfl) {
 }
 
 double MovingSolidsStage::max_dt(const FluidState& s) const {
-  const double speed = s.solids.max_speed();
-  return speed > 0 ? std::min(cfl_, 1.0) * s.constants.grid.dx / speed : std::numeric_limits<double>::infinity();
+  const double speed = s.solids.max_speed(), dx = s.constants.grid.dx;
+  const double cells = std::min(cfl_, std::max(1.0, 0.5 * s.solids.thinnest_moving() / dx));
+  return speed > 0 ? cells * dx / speed : std::numeric_limits<double>::infinity();
 }
 
 void MovingSolidsStage::run(FluidState& s) {

@@ -152,8 +152,12 @@ class MigrationStage : public stage::Stage {
 /// projection). Allocates the solid face velocities.
 class MovingSolidsStage : public stage::Stage {
  public:
-  /// cfl: a solid moves at most min(cfl, 1) cells per substep (max_dt), so a
-  /// particle it sweeps over is pushed back to the side it came from.
+  /// cfl: a solid moves at most min(cfl, max(1, T / 2)) cells per substep
+  /// (max_dt), T the thinnest moving solid's thickness in cells, so a
+  /// particle it sweeps over ends inside it and is pushed back to the side
+  /// it came from (a particle carried through more than T would come out
+  /// on the far side). One cell at the least: a solid two cells thick or
+  /// thinner keeps the bound of earlier builds.
   MovingSolidsStage(FluidState& s, double cfl);
   std::string name() const override { return "moving_solids"; }
   std::string describe() const override { return "moving solids"; }

@@ -77,39 +77,32 @@ void Particles::compact(const std::vector<char>& keep) {
   for (auto& e : extra_) compact_array(e.values, keep);
 }
 
+namespace {
+/// a[n] = old a[order[n]], gathered into a new array of a's capacity (the
+/// slack of migration's reserve stays).
+template <class T>
+void permute_array(std::vector<T>& a, const std::vector<unsigned>& order) {
+  std::vector<T> out;
+  out.reserve(a.capacity());
+  for (const unsigned from : order) out.push_back(a[from]);
+  a.swap(out);
+}
+}  // namespace
+
 void Particles::permute(const std::vector<unsigned>& order) {
-  // In place, cycle by cycle: new index n takes old index order[n]. Each
-  // particle record is moved once; the only extra memory is one bit per
-  // particle and one packed record (no second copy of the arrays, which
-  // would be the memory peak of a step).
-  const size_t n = order.size();
-  std::vector<bool> done(n, false);
-  std::vector<char> saved(packed_bytes());
-  auto move = [&](size_t to, size_t from) {
-    position[to] = position[from];
-    velocity[to] = velocity[from];
-    mass[to] = mass[from];
-    id[to] = id[from];
-    for (auto& e : extra_) e.values[to] = e.values[from];
-  };
-  for (size_t start = 0; start < n; ++start) {
-    if (done[start] || order[start] == start) {
-      done[start] = true;
-      continue;
-    }
-    pack(start, saved.data());
-    size_t to = start;
-    for (;;) {
-      const size_t from = order[to];
-      done[to] = true;
-      if (from == start) {
-        unpack(to, saved.data());
-        break;
-      }
-      move(to, from);
-      to = from;
-    }
-  }
+  // One array at a time, each gathered in order: the reads follow the old
+  // order closely (a sort after a substep moves particles by a few cells),
+  // so both streams run at memory speed. The only extra memory is one
+  // array, the positions' 24 bytes per particle, not a copy of every
+  // record. In place, cycle by cycle, a stable sort's permutation (nearly
+  // every index shifted by a little) made each cycle stride through all the
+  // arrays: a cache miss per array per particle, 7-16% of the paper-size
+  // stirring box's run on its two ranks (docs/performance.md).
+  permute_array(position, order);
+  permute_array(velocity, order);
+  permute_array(mass, order);
+  permute_array(id, order);
+  for (auto& e : extra_) permute_array(e.values, order);
 }
 
 void Particles::pack(size_t i, char* out) const {

@@ -63,8 +63,8 @@ class Particles {
   void push_back(const Vec3& x, const Vec3& v, double m, std::int64_t pid);
   /// Keeps the particles for which keep[i] is true, in order.
   void compact(const std::vector<char>& keep);
-  /// Reorders in place so that new index n holds old index order[n]
-  /// (order must be a permutation).
+  /// Reorders so that new index n holds old index order[n] (order must be a
+  /// permutation), one attribute array at a time; capacities are kept.
   void permute(const std::vector<unsigned>& order);
 
   /// Bytes of one packed particle (for migration and halo buffers).

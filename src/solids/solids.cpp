@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 namespace ghostflip::solids {
 
@@ -106,7 +107,20 @@ void SolidGeometry::set_time(double t) {
   // particle, per face corner) then only applies it.
   t_ = moving_ ? t : 0.0;
   now_.clear();
-  for (const auto& b : boxes_) now_.push_back(motion(b, t_));
+  bounds_now_.clear();
+  for (const auto& b : boxes_) {
+    now_.push_back(motion(b, t_));
+    Vec3 lo{1e300, 1e300, 1e300}, hi{-1e300, -1e300, -1e300};
+    for (int c = 0; c < 8; ++c) {
+      const Vec3 x =
+          from_body(b, now_.back(), {(c & 1) ? b.hi.x : b.lo.x, (c & 2) ? b.hi.y : b.lo.y, (c & 4) ? b.hi.z : b.lo.z});
+      for (int a = 0; a < 3; ++a) {
+        lo[a] = std::min(lo[a], x[a]);
+        hi[a] = std::max(hi[a], x[a]);
+      }
+    }
+    bounds_now_.emplace_back(lo, hi);
+  }
 }
 
 namespace {
@@ -243,6 +257,7 @@ bool SolidGeometry::project_out_moving(Vec3& x1, const Vec3& x0, double t0, doub
   // came from, whatever the solid's speed, thickness or round-off near its
   // medial plane, where the distance gradient is undefined.
   for (size_t i = 0; i < boxes_.size(); ++i) {
+    if (outside_bounds(i, x1, margin)) continue;  // farther than the margin from the box
     const SolidBox& b = boxes_[i];
     const Motion& m1 = now_[i];
     const Vec3 xb1 = to_body(b, m1, x1);
@@ -315,6 +330,17 @@ Vec3 SolidGeometry::velocity(const Vec3& x) const {
     }
   }
   return v;
+}
+
+double SolidGeometry::thinnest_moving() const {
+  double t = std::numeric_limits<double>::infinity();
+  if (!moving_) return t;
+  for (const auto& b : boxes_)
+    if (dot(b.velocity, b.velocity) > 0 || dot(b.angular_velocity, b.angular_velocity) > 0 || b.keyframes.size() > 1)
+      t = std::min({t, b.hi.x - b.lo.x, b.hi.y - b.lo.y, b.hi.z - b.lo.z});
+  for (const auto& s : spheres_)
+    if (dot(s.velocity, s.velocity) > 0) t = std::min(t, 2 * s.radius);
+  return t;
 }
 
 double SolidGeometry::max_speed() const {
@@ -393,6 +419,14 @@ Vec3 SolidGeometry::gradient(const Vec3& x) const {
 }
 
 bool SolidGeometry::project_out(Vec3& x, double margin) const {
+  // Most particles are clear of every wall and of every solid's bounds:
+  // then distance(x) >= margin, as the loop would find.
+  bool clear = true;
+  for (int a = 0; a < 3 && clear; ++a) clear = x[a] >= margin && size_[a] - x[a] >= margin;
+  for (size_t i = 0; i < boxes_.size() && clear; ++i) clear = outside_bounds(i, x, margin);
+  for (size_t i = 0; i < spheres_.size() && clear; ++i)
+    clear = norm(x - centre(spheres_[i], t_)) - spheres_[i].radius >= margin;
+  if (clear) return true;
   for (int it = 0; it < 4; ++it) {
     const double d = distance(x);
     if (d >= margin) return true;

@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <array>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "decomposition/decomposition.hpp"
@@ -126,6 +127,10 @@ class SolidGeometry {
   Vec3 velocity(const Vec3& x) const;
   /// Largest speed of any point of any solid (for the time step).
   double max_speed() const;
+  /// The thickness of the thinnest moving solid (m): a box's smallest
+  /// extent, a sphere's diameter; infinity where nothing moves. How far a
+  /// solid may move in a substep without a particle passing through it.
+  double thinnest_moving() const;
   /// A box holding every solid where it is at time() (lo > hi without solids).
   void bounds(Vec3& lo, Vec3& hi) const;
   /// The grid nodes (index i at i dx) spanning bounds(), grown by `grow`
@@ -175,6 +180,15 @@ class SolidGeometry {
   bool moving_ = false;
   double t_ = 0;
   std::vector<Motion> now_;  ///< each box's motion at t_
+  /// Each box's axis-aligned bounds at t_: a point more than a margin
+  /// outside them is more than the margin from the box, which settles most
+  /// particles' push-out tests without the box's frame.
+  std::vector<std::pair<Vec3, Vec3>> bounds_now_;
+  bool outside_bounds(size_t i, const Vec3& x, double margin) const {
+    const auto& [lo, hi] = bounds_now_[i];
+    return x.x < lo.x - margin || x.y < lo.y - margin || x.z < lo.z - margin || x.x > hi.x + margin ||
+           x.y > hi.y + margin || x.z > hi.z + margin;
+  }
 };
 
 /// Open fraction of each MAC face (1 = fully fluid, 0 = closed), for the

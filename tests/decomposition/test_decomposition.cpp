@@ -198,6 +198,43 @@ TEST(Decomposition, MigrationKeepsParticlesAndOwnership) {
   EXPECT_EQ(dec.sum(idsq), e_sq);
 }
 
+TEST(Particles, PermuteMovesEveryAttributeAndKeepsTheCapacity) {
+  // A stable sort's kind of permutation (every index shifted by a few, as
+  // after a substep) and a random one: new index n holds old order[n] in
+  // every array, the stages' own attributes included, and the reserve that
+  // migration keeps as slack is still there.
+  std::mt19937_64 rng(5);
+  for (const bool shifted : {true, false}) {
+    Particles p;
+    const size_t n = 1000;
+    p.reserve(n + n / 20);
+    for (size_t q = 0; q < n; ++q)
+      p.push_back({q + 0.1, q + 0.2, q + 0.3}, {q + 0.4, q + 0.5, q + 0.6}, q + 0.7, static_cast<std::int64_t>(q));
+    const particles::Attribute tag = p.add("tag"), other = p.add("other", particles::Output::Hidden);
+    for (size_t q = 0; q < n; ++q) {
+      p[tag][q] = q + 0.8;
+      p[other][q] = q + 0.9;
+    }
+    std::vector<unsigned> order(n);
+    for (size_t q = 0; q < n; ++q) order[q] = static_cast<unsigned>(shifted ? (q + 7) % n : q);
+    if (!shifted) std::shuffle(order.begin(), order.end(), rng);
+    const size_t capacity = p.position.capacity();
+    p.permute(order);
+    ASSERT_EQ(p.size(), n);
+    long long wrong = 0;
+    for (size_t q = 0; q < n; ++q) {
+      const double o = order[q];
+      wrong += p.position[q].x != o + 0.1 || p.position[q].y != o + 0.2 || p.position[q].z != o + 0.3;
+      wrong += p.velocity[q].x != o + 0.4 || p.velocity[q].y != o + 0.5 || p.velocity[q].z != o + 0.6;
+      wrong += p.mass[q] != o + 0.7 || p.id[q] != static_cast<std::int64_t>(order[q]);
+      wrong += p[tag][q] != o + 0.8 || p[other][q] != o + 0.9;
+    }
+    EXPECT_EQ(wrong, 0);
+    EXPECT_GE(p.position.capacity(), capacity);
+    EXPECT_GE(p.id.capacity(), capacity);
+  }
+}
+
 TEST(Decomposition, HaloParticlesAreTheNeighboursWithinRadius) {
   Decomposition dec(geometry(), 2);
   const double radius = 1.5 * geometry().dx;

@@ -83,30 +83,38 @@ Vec3 body_frame(const Vec3& x, const Vec3& pivot, const Vec3& w, double t) {
 }
 }  // namespace
 
-TEST(MovingSolids, ThinFastPaddleLeaksNothing) {
-  // A paddle two cells thick (24^3 cells) turning at two revolutions per
-  // second about the vertical axis in a 0.3 m pool: tip speed 3.8 m/s. After
-  // every substep no particle may be inside it, and no particle that was
-  // beside its blade (away from the tips and the top) may have changed sides
-  // of it: nothing tunnels through the moving wall. Half a revolution.
-  const double dx = 1.0 / 24, w = 4 * M_PI;
+namespace {
+/// A paddle `thick` cells thick (n^3 cells) turning at two revolutions per
+/// second about the vertical axis in a 0.3 m pool: tip speed 3.8 m/s, for
+/// half a revolution. After every substep no particle may be inside it,
+/// and no particle that was beside its blade (away from the tips and the
+/// top) may have changed sides of it: nothing tunnels through the moving
+/// wall. The blade's largest move in a substep, and its thickness as the
+/// scene's text writes it (6 decimals), in cells.
+struct PaddleRun {
+  double move, thickness;
+};
+PaddleRun paddle_run(int n, int thick, const std::vector<std::string>& overrides) {
+  const double dx = 1.0 / n, w = 4 * M_PI, half = 0.5 * thick * dx;
   const Vec3 pivot{0.5, 0.3, 0.5}, omega{0, w, 0};
   const Scene s = test::scene_from_text(
-      test::box_scene_text("paddle", 24, "[1.0, 0.3, 1.0]", "effects = [\"moving_solids\"]",
-                           "[[solid.box]]\nmin = [0.2, 0.0, " + std::to_string(0.5 - dx) + "]\nmax = [0.8, 0.6, " +
-                               std::to_string(0.5 + dx) + "]\nangular_velocity = [0.0, " + std::to_string(w) +
-                               ", 0.0]\npivot = [0.5, 0.3, 0.5]\n"));
+      test::box_scene_text("paddle", n, "[1.0, 0.3, 1.0]", "effects = [\"moving_solids\"]",
+                           "[[solid.box]]\nmin = [0.2, 0.0, " + std::to_string(0.5 - half) + "]\nmax = [0.8, 0.6, " +
+                               std::to_string(0.5 + half) + "]\nangular_velocity = [0.0, " + std::to_string(w) +
+                               ", 0.0]\npivot = [0.5, 0.3, 0.5]\n"),
+      overrides);
   Decomposition dec(s.grid, Registry::standard().halo(s));
   Simulation sim(s, dec);
   SolidGeometry paddle(s.solids, s.grid, s.has("moving_solids"));
-  // Its fastest points are the tip's edges, 0.3 m out and dx off the axis
-  // (w and dx as the scene's text writes them: 6 decimals); the corners
-  // 0.3 m above and below the pivot move no faster.
+  // Its fastest points are the tip's edges, 0.3 m out and half the
+  // thickness off the axis (w and the faces as the scene's text writes
+  // them: 6 decimals); the corners 0.3 m above and below the pivot move no
+  // faster.
   auto written = [](double v) { return std::stod(std::to_string(v)); };
-  EXPECT_NEAR(paddle.max_speed(), written(w) * std::hypot(0.3, 0.5 - written(0.5 - dx)), 1e-12);
+  EXPECT_NEAR(paddle.max_speed(), written(w) * std::hypot(0.3, 0.5 - written(0.5 - half)), 1e-12);
   auto side = [&](const Vec3& x, double t) {  // -1/+1 beside the blade, 0 elsewhere
     const Vec3 b = body_frame(x, pivot, omega, t);
-    const bool blade = std::abs(b.x - 0.5) < 0.3 - 2 * dx && b.y < 0.55 && std::abs(b.z - 0.5) < 3 * dx;
+    const bool blade = std::abs(b.x - 0.5) < 0.3 - 2 * dx && b.y < 0.55 && std::abs(b.z - 0.5) < half + 2 * dx;
     return blade ? (b.z > 0.5 ? 1 : -1) : 0;
   };
   long long inside = 0, crossed = 0, checked = 0;
@@ -117,8 +125,6 @@ TEST(MovingSolids, ThinFastPaddleLeaksNothing) {
     for (size_t i = 0; i < p.size(); ++i)
       if (const int sd = side(p.position[i], sim.time()); sd != 0) before[p.id[i]] = sd;
     const double dt = sim.stable_dt();
-    // The blade's fastest point moves at most one cell per substep (what
-    // keeps a two-cell wall from being jumped).
     worst_move = std::max(worst_move, paddle.max_speed() * dt / dx);
     sim.step(dt);
     paddle.set_time(sim.time());
@@ -134,7 +140,28 @@ TEST(MovingSolids, ThinFastPaddleLeaksNothing) {
   EXPECT_EQ(dec.sum(inside), 0);
   EXPECT_EQ(dec.sum(crossed), 0);
   EXPECT_GT(dec.sum(checked), 10000);  // many particles beside the blade, every substep
-  EXPECT_LE(worst_move, 1 + 1e-12);    // cells per substep, to round-off of dt = dx / speed
+  return {worst_move, (written(0.5 + half) - written(0.5 - half)) / dx};
+}
+}  // namespace
+
+TEST(MovingSolids, ThinFastPaddleLeaksNothing) {
+  // Two cells thick at 24^3, cfl 3 and no max_dt: the blade's fastest point
+  // moves at most one cell per substep (a particle it passes over is then
+  // within it; the text's faces make it 1 + 8e-6 cells), to round-off of
+  // dt = cells dx / speed.
+  const PaddleRun r = paddle_run(24, 2, {"time.cfl=3", "time.max_dt=1"});
+  EXPECT_NEAR(r.thickness, 2, 1e-4);
+  EXPECT_NEAR(r.move, std::max(1.0, r.thickness / 2), 1e-12);
+}
+
+TEST(MovingSolids, ThickFastPaddleMovesHalfItsThicknessAndLeaksNothing) {
+  // Eight cells thick at 32^3, cfl 3 and no max_dt: the blade may move
+  // min(cfl, 8 / 2) = 3 cells per substep (its bound, reached while the
+  // liquid is slower than it: dt = 3 dx / speed); with one cell, as the
+  // thin blade's, it would take three times the substeps. Nothing tunnels.
+  const PaddleRun r = paddle_run(32, 8, {"time.cfl=3", "time.max_dt=1"});
+  EXPECT_NEAR(r.thickness, 8, 1e-4);
+  EXPECT_NEAR(r.move, 3.0, 1e-12);
 }
 
 TEST(MovingSolids, PaddleStartingFromRestThrowsNoJets) {
