@@ -1,5 +1,6 @@
 #include "src/particles/particles.hpp"
 
+#include <algorithm>
 #include <cstring>
 #include <stdexcept>
 
@@ -78,31 +79,43 @@ void Particles::compact(const std::vector<char>& keep) {
 }
 
 namespace {
-/// a[n] = old a[order[n]], gathered into a new array of a's capacity (the
-/// slack of migration's reserve stays).
+/// a[n] = old a[order[n]]: gathered into scratch, then copied back, so a
+/// keeps its allocation (and migration's slack) and the only extra memory is
+/// scratch, 8 bytes per particle.
 template <class T>
-void permute_array(std::vector<T>& a, const std::vector<unsigned>& order) {
-  std::vector<T> out;
-  out.reserve(a.capacity());
-  for (const unsigned from : order) out.push_back(a[from]);
-  a.swap(out);
+void permute_array(std::vector<T>& a, const std::vector<unsigned>& order, std::vector<T>& scratch) {
+  scratch.resize(order.size());
+  for (size_t n = 0; n < order.size(); ++n) scratch[n] = a[order[n]];
+  std::copy(scratch.begin(), scratch.end(), a.begin());
+}
+/// The same for a vector field, one component at a time through the same
+/// 8-byte scratch (three passes over the records instead of a second array
+/// of 24 bytes per particle, which made the sort the job's memory peak).
+void permute_components(std::vector<Vec3>& a, const std::vector<unsigned>& order, std::vector<double>& scratch) {
+  scratch.resize(order.size());
+  for (int c = 0; c < 3; ++c) {
+    for (size_t n = 0; n < order.size(); ++n) scratch[n] = a[order[n]][c];
+    for (size_t n = 0; n < order.size(); ++n) a[n][c] = scratch[n];
+  }
 }
 }  // namespace
 
 void Particles::permute(const std::vector<unsigned>& order) {
-  // One array at a time, each gathered in order: the reads follow the old
-  // order closely (a sort after a substep moves particles by a few cells),
-  // so both streams run at memory speed. The only extra memory is one
-  // array, the positions' 24 bytes per particle, not a copy of every
-  // record. In place, cycle by cycle, a stable sort's permutation (nearly
-  // every index shifted by a little) made each cycle stride through all the
-  // arrays: a cache miss per array per particle, 7-16% of the paper-size
-  // stirring box's run on its two ranks (docs/performance.md).
-  permute_array(position, order);
-  permute_array(velocity, order);
-  permute_array(mass, order);
-  permute_array(id, order);
-  for (auto& e : extra_) permute_array(e.values, order);
+  // One array (or component) at a time, each gathered in order: the reads
+  // follow the old order closely (a sort after a substep moves particles by
+  // a few cells), so the streams run at memory speed. In place, cycle by
+  // cycle, a stable sort's permutation (nearly every index shifted by a
+  // little) made each cycle stride through all the arrays: a cache miss
+  // per array per particle, 7-16% of the paper-size stirring box's run on
+  // its two ranks (docs/performance.md).
+  std::vector<double> scratch;
+  permute_components(position, order, scratch);
+  permute_components(velocity, order, scratch);
+  permute_array(mass, order, scratch);
+  for (auto& e : extra_) permute_array(e.values, order, scratch);
+  std::vector<double>().swap(scratch);
+  std::vector<std::int64_t> ids;
+  permute_array(id, order, ids);
 }
 
 void Particles::pack(size_t i, char* out) const {

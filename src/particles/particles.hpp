@@ -64,7 +64,8 @@ class Particles {
   /// Keeps the particles for which keep[i] is true, in order.
   void compact(const std::vector<char>& keep);
   /// Reorders so that new index n holds old index order[n] (order must be a
-  /// permutation), one attribute array at a time; capacities are kept.
+  /// permutation), one array (a vector's component) at a time through an
+  /// 8-byte scratch per particle; the arrays keep their allocations.
   void permute(const std::vector<unsigned>& order);
 
   /// Bytes of one packed particle (for migration and halo buffers).

@@ -380,10 +380,9 @@ void SolidGeometry::bounds(Vec3& lo, Vec3& hi) const {
       hi[a] = std::max(hi[a], x[a]);
     }
   };
-  for (size_t i = 0; i < boxes_.size(); ++i) {
-    const SolidBox& b = boxes_[i];
-    for (int c = 0; c < 8; ++c)
-      grow(from_body(b, now_[i], {(c & 1) ? b.hi.x : b.lo.x, (c & 2) ? b.hi.y : b.lo.y, (c & 4) ? b.hi.z : b.lo.z}));
+  for (const auto& [blo, bhi] : bounds_now_) {
+    grow(blo);
+    grow(bhi);
   }
   for (const auto& s : spheres_) {
     const Vec3 c = centre(s, t_), r{s.radius, s.radius, s.radius};
