@@ -17,6 +17,19 @@ namespace {
 // particles at 18 m/s from a 1.9 m/s paddle within 4 ms).
 constexpr const char* kRampHelp =
     "time over which velocity and angular_velocity grow smoothly from 0 (smoothstep, s; 0: at full speed from t = 0)";
+
+/// Whether a solid moves: the loader's list of moving solids and the
+/// time step's thinnest moving solid ask the same question.
+bool moves(const SolidBox& b) {
+  return norm(b.velocity) > 0 || norm(b.angular_velocity) > 0 || b.keyframes.size() > 1;
+}
+bool moves(const SolidSphere& s) {
+  return norm(s.velocity) > 0;
+}
+/// Corner c (bits x, y, z: 0 lo, 1 hi) of box b in its body frame.
+Vec3 corner(const SolidBox& b, int c) {
+  return {(c & 1) ? b.hi.x : b.lo.x, (c & 2) ? b.hi.y : b.lo.y, (c & 4) ? b.hi.z : b.lo.z};
+}
 }  // namespace
 
 double ramp_factor(double t, double T) {
@@ -77,7 +90,7 @@ SolidParams parse_solids(const config::Table& root) {
     const bool driven = norm(sb.velocity) > 0 || norm(sb.angular_velocity) > 0;
     b.require(sb.keyframes.empty() || !driven, "keyframes", "either keyframes or velocity/angular_velocity, not both");
     b.require(sb.keyframes.empty() || sb.ramp == 0, "ramp", "0 with keyframes (they give the speeds themselves)");
-    if (driven || sb.keyframes.size() > 1) out.moving.push_back(b.name());
+    if (moves(sb)) out.moving.push_back(b.name());
     out.boxes.push_back(sb);
   }
   for (const config::Table& b : solid->tables("sphere", "a solid sphere; it moves only with \"moving_solids\"")) {
@@ -86,7 +99,7 @@ SolidParams parse_solids(const config::Table& root) {
     ss.radius = b.number("radius", std::nullopt, config::positive(1e6), "radius (m)");
     ss.velocity = b.vec3("velocity", zero, "translation velocity (m/s)", speed);
     ss.ramp = b.number("ramp", 0.0, {0, 1e6}, kRampHelp);
-    if (norm(ss.velocity) > 0) out.moving.push_back(b.name());
+    if (moves(ss)) out.moving.push_back(b.name());
     out.spheres.push_back(ss);
   }
   return out;
@@ -112,8 +125,7 @@ void SolidGeometry::set_time(double t) {
     now_.push_back(motion(b, t_));
     Vec3 lo{1e300, 1e300, 1e300}, hi{-1e300, -1e300, -1e300};
     for (int c = 0; c < 8; ++c) {
-      const Vec3 x =
-          from_body(b, now_.back(), {(c & 1) ? b.hi.x : b.lo.x, (c & 2) ? b.hi.y : b.lo.y, (c & 4) ? b.hi.z : b.lo.z});
+      const Vec3 x = from_body(b, now_.back(), corner(b, c));
       for (int a = 0; a < 3; ++a) {
         lo[a] = std::min(lo[a], x[a]);
         hi[a] = std::max(hi[a], x[a]);
@@ -336,10 +348,9 @@ double SolidGeometry::thinnest_moving() const {
   double t = std::numeric_limits<double>::infinity();
   if (!moving_) return t;
   for (const auto& b : boxes_)
-    if (dot(b.velocity, b.velocity) > 0 || dot(b.angular_velocity, b.angular_velocity) > 0 || b.keyframes.size() > 1)
-      t = std::min({t, b.hi.x - b.lo.x, b.hi.y - b.lo.y, b.hi.z - b.lo.z});
+    if (moves(b)) t = std::min({t, b.hi.x - b.lo.x, b.hi.y - b.lo.y, b.hi.z - b.lo.z});
   for (const auto& s : spheres_)
-    if (dot(s.velocity, s.velocity) > 0) t = std::min(t, 2 * s.radius);
+    if (moves(s)) t = std::min(t, 2 * s.radius);
   return t;
 }
 
@@ -355,9 +366,9 @@ double SolidGeometry::max_speed() const {
     // from its pivot, take 1.4x the substeps it needs).
     double r = 0, spin = 0;  // farthest corner from the pivot; the fastest corner's turning speed
     for (int c = 0; c < 8; ++c) {
-      const Vec3 corner{(c & 1) ? b.hi.x : b.lo.x, (c & 2) ? b.hi.y : b.lo.y, (c & 4) ? b.hi.z : b.lo.z};
-      r = std::max(r, norm(corner - b.pivot));
-      spin = std::max(spin, norm(cross(b.angular_velocity, corner - b.pivot)));
+      const Vec3 x = corner(b, c);
+      r = std::max(r, norm(x - b.pivot));
+      spin = std::max(spin, norm(cross(b.angular_velocity, x - b.pivot)));
     }
     vmax = std::max(vmax, norm(b.velocity) + spin);
     for (size_t i = 1; i < b.keyframes.size(); ++i) {  // the fastest keyframe segment
