@@ -216,6 +216,9 @@ HaloExchange Decomposition::begin_layers(Field& f, int width, bool add, bool fac
 }
 
 void Decomposition::migrate(Particles& p) const {
+  // One rank owns every cell: nothing can leave it, and the owner of each
+  // particle's cell need not be looked up.
+  if (size_ == 1) return;
   const size_t rec = p.packed_bytes();
   const int n = static_cast<int>(neighbours_.size());
   std::vector<std::vector<char>> send(n);

@@ -134,6 +134,7 @@ std::string ToParticlesStage::describe() const {
 }
 
 void ToParticlesStage::run(FluidState& s) {
+  if (fused_) return;
   Phase ph(g2p_);
   transfer::grid_to_particles(s.particles, s.u, s.u_old, substep_ratio(s.dt), s.constants.grid.dx);
 }
@@ -169,17 +170,22 @@ void AdvectionStage::run(FluidState& s) {
     for (int a = 0; a < 3; ++a) outran += x[a] < lo[a] || x[a] > hi[a];
   };
   particles::Particles& p = s.particles;
+  const double flip = g2p_ ? g2p_->substep_ratio(s.dt) : 0;
   // Each sub-step ends outside the solids as they stand at its end: a
   // sub-step that ended inside a wall would sample the wall's velocity and
   // the next could carry the particle through to its far side.
   for (int k = 0; k < sub; ++k) {
     const double t0 = s.time + k * dt;
     if (s.solids.moving()) s.solids.set_time(k + 1 == sub ? s.time + s.dt : t0 + dt);
+    const bool with_g2p = g2p_ && k == 0;
     for (size_t n = 0; n < p.size(); ++n) {
       const Vec3 x0 = p.position[n];
       // RK2 (midpoint) through the grid velocity.
       Vec3 xm, x1;
-      transfer::rk2_midpoint(s.u, x0, dt, inv_dx, xm, x1);
+      if (with_g2p)
+        transfer::g2p_rk2_midpoint(s.u, s.u_old, flip, x0, dt, inv_dx, p.velocity[n], xm, x1);
+      else
+        transfer::rk2_midpoint(s.u, x0, dt, inv_dx, xm, x1);
       check(xm);
       check(x1);
       // Never end inside a solid or outside the domain: else the last valid
@@ -234,11 +240,16 @@ void sort_by_cell(particles::Particles& p, const Decomposition& dec) {
     for (int a = 0; a < 3; ++a) c[a] = std::clamp(c[a], own.lo[a], own.hi[a] - 1);
     return (c[0] - own.lo[0]) + own.extent(0) * ((c[1] - own.lo[1]) + own.extent(1) * (c[2] - own.lo[2]));
   };
+  // Each particle's cell once (4 bytes per particle, freed before the
+  // permutation, whose 8-byte scratch is the larger).
+  std::vector<unsigned> keys(np);
   std::vector<unsigned> start(static_cast<size_t>(own.volume()) + 1, 0);
-  for (size_t i = 0; i < np; ++i) ++start[key(i) + 1];
+  for (size_t i = 0; i < np; ++i) ++start[(keys[i] = static_cast<unsigned>(key(i))) + 1];
   for (size_t c = 1; c < start.size(); ++c) start[c] += start[c - 1];
   std::vector<unsigned> order(np);
-  for (size_t i = 0; i < np; ++i) order[start[key(i)]++] = static_cast<unsigned>(i);
+  for (size_t i = 0; i < np; ++i) order[start[keys[i]]++] = static_cast<unsigned>(i);
+  std::vector<unsigned>().swap(keys);
+  std::vector<unsigned>().swap(start);
   p.permute(order);
 }
 }  // namespace

@@ -87,10 +87,15 @@ class ToParticlesStage : public stage::Stage {
   double substep_ratio(double dt) const { return flip_ >= 1 ? 1.0 : std::pow(flip_, dt / ratio_time_); }
   std::string name() const override { return "g2p"; }
   std::string describe() const override;
+  /// Does nothing where the advection that follows does the blend
+  /// (AdvectionStage::fuse).
   void run(FluidState& s) override;
+  bool fused() const { return fused_; }
 
  private:
+  friend class AdvectionStage;
   double flip_, ratio_time_;
+  bool fused_ = false;
   core::Event g2p_{"gfG2P"};
 };
 
@@ -115,8 +120,19 @@ class AdvectionStage : public stage::Stage {
   static int halo_cells(double cfl) { return reach_cells(cfl) + 2; }
   static int reach_cells(double cfl) { return static_cast<int>(std::ceil(2 * cfl)); }
   std::string name() const override { return "advection"; }
-  std::string describe() const override { return "RK2 advect"; }
+  std::string describe() const override { return g2p_ ? "RK2 advect (one pass with G2P)" : "RK2 advect"; }
   void run(FluidState& s) override;
+  /// Takes over the G2P stage that runs right before it (nothing between
+  /// them moves a particle or changes a velocity field): the first RK2
+  /// sub-step samples u at the particle's position, where G2P samples u and
+  /// u_old, so one pass does both with the same stencils (three of the
+  /// advection's six per particle saved), and the particles end bit for
+  /// bit where the two stages one after the other leave them. Its time
+  /// counts under gfAdvect; gfG2P then does not run.
+  void fuse(ToParticlesStage& g2p) {
+    g2p.fused_ = true;
+    g2p_ = &g2p;
+  }
   std::vector<stage::Column> columns() const override;
   std::vector<double> values(const FluidState& s) override;
   void carry(stage::Carry& c, FluidState&) override {
@@ -129,6 +145,7 @@ class AdvectionStage : public stage::Stage {
   /// since the last values() (collective: every rank computes it).
   double grid_cfl(const FluidState& s) const;
   double cfl_;
+  const ToParticlesStage* g2p_ = nullptr;  ///< fused G2P, or none
   double frame_cfl_ = 0;
   long long frame_subcycles_ = 0;
   core::Event advect_{"gfAdvect"};

@@ -45,6 +45,12 @@ Simulation::Simulation(const scene::Scene& scene, const Decomposition& dec, cons
   // Substep stages first, per-frame ones after, each group in registry order.
   std::stable_partition(stages_.begin(), stages_.end(),
                         [](const auto& s) { return s->when() == stage::Stage::When::Substep; });
+  // G2P right before the advection: one pass does both (AdvectionStage::fuse).
+  for (size_t i = 0; i + 1 < stages_.size(); ++i) {
+    auto* g2p = dynamic_cast<flip::ToParticlesStage*>(stages_[i].get());
+    auto* advection = dynamic_cast<flip::AdvectionStage*>(stages_[i + 1].get());
+    if (g2p && advection) advection->fuse(*g2p);
+  }
   for (const auto& s : stages_) s->connect(state_);
   // Frame 0 shows the liquid cells too.
   if (auto* liquid = find<flip::LiquidStage>()) liquid->run(state_);

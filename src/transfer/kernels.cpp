@@ -88,7 +88,7 @@ void grid_to_particles(Particles& p, const MacField& u, const MacField& u_old, d
   for (size_t n = 0; n < p.size(); ++n) {
     Vec3 un, uo;
     grid::interpolate_pair(u, u_old, p.position[n], inv_dx, un, uo);
-    p.velocity[n] = flip_ratio * (p.velocity[n] + un - uo) + (1 - flip_ratio) * un;
+    p.velocity[n] = flip_blend(p.velocity[n], un, uo, flip_ratio);
   }
 }
 

@@ -43,6 +43,11 @@ void deposit_trilinear(const Particles& p, size_t n0, size_t n1, const std::vect
 void deposit_sharp(const Particles& p, size_t n0, size_t n1, const std::vector<double>& mass, int a, double dx,
                    const P2GKernel& k, grid::Field& mom, grid::Field& wsum);
 
+/// The FLIP/PIC blend of G2P at one particle: v = flip*(v + u - u_old) + (1-flip)*u.
+inline core::Vec3 flip_blend(const core::Vec3& v, const core::Vec3& u, const core::Vec3& u_old, double flip_ratio) {
+  return flip_ratio * (v + u - u_old) + (1 - flip_ratio) * u;
+}
+
 /// G2P with FLIP/PIC blend: v = flip*(v + u(x) - u_old(x)) + (1-flip)*u(x). Not collective.
 void grid_to_particles(Particles& p, const MacField& u, const MacField& u_old, double flip_ratio, double dx);
 
@@ -51,6 +56,18 @@ void grid_to_particles(Particles& p, const MacField& u, const MacField& u_old, d
 inline void rk2_midpoint(const MacField& u, const core::Vec3& x0, double dt, double inv_dx, core::Vec3& xm,
                          core::Vec3& x1) {
   xm = x0 + (0.5 * dt) * interpolate(u, x0, inv_dx);
+  x1 = x0 + dt * interpolate(u, xm, inv_dx);
+}
+
+/// G2P's blend of v and rk2_midpoint in one: u(x0), which both need, from
+/// one stencil per axis (interpolate_pair's u and u_old). The same values,
+/// bit for bit, as grid_to_particles and then rk2_midpoint.
+inline void g2p_rk2_midpoint(const MacField& u, const MacField& u_old, double flip_ratio, const core::Vec3& x0,
+                             double dt, double inv_dx, core::Vec3& v, core::Vec3& xm, core::Vec3& x1) {
+  core::Vec3 un, uo;
+  grid::interpolate_pair(u, u_old, x0, inv_dx, un, uo);
+  v = flip_blend(v, un, uo, flip_ratio);
+  xm = x0 + (0.5 * dt) * un;
   x1 = x0 + dt * interpolate(u, xm, inv_dx);
 }
 

@@ -67,42 +67,41 @@ void extrapolate(MacField& u, int layers, const Decomposition& dec) {
     const Box3i& g = f.ghosted();
     const long long st[3] = {f.stride(0), f.stride(1), f.stride(2)};
     double* d = f.data();
-    std::vector<char> valid(f.size());
-    for (size_t n = 0; n < f.size(); ++n) valid[n] = !std::isnan(d[n]);
-    // Neighbour n +/- stride along c exists when the index stays in the box
-    // (the position found with two divisions per visited face).
-    const long long ex = g.extent(0), ey = g.extent(1), ez = g.extent(2);
-    auto for_neighbours = [&](long long n, auto&& fn) {
-      const long long i = n % ex, r = n / ex, j = r % ey, k = r / ey;
-      if (i > 0) fn(n - st[0]);
-      if (i + 1 < ex) fn(n + st[0]);
-      if (j > 0) fn(n - st[1]);
-      if (j + 1 < ey) fn(n + st[1]);
-      if (k > 0) fn(n - st[2]);
-      if (k + 1 < ez) fn(n + st[2]);
-    };
-    std::vector<long long> front;
-    std::vector<char> queued(f.size(), 0);
+    // One byte per face: valid, queued, and which box faces it lies on
+    // (the neighbours that do not exist), so that a visited face's
+    // neighbours need no division of its index.
+    enum : unsigned char { kValid = 1, kQueued = 2, kLo = 4 };  // kLo << 2a: low side of axis a; << 2a + 1: high
+    std::vector<unsigned char> state(f.size());
+    const int nx = g.extent(0), ny = g.extent(1), nz = g.extent(2);
     {
       long long n = 0;
-      const int nx = g.extent(0), ny = g.extent(1), nz = g.extent(2);
       for (int k = 0; k < nz; ++k)
-        for (int j = 0; j < ny; ++j)
-          for (int i = 0; i < nx; ++i, ++n) {
-            if (!valid[n]) continue;
-            auto push = [&](long long m) {
-              if (!valid[m] && !queued[m]) {
-                queued[m] = 1;
-                front.push_back(m);
-              }
-            };
-            if (i > 0) push(n - 1);
-            if (i + 1 < nx) push(n + 1);
-            if (j > 0) push(n - st[1]);
-            if (j + 1 < ny) push(n + st[1]);
-            if (k > 0) push(n - st[2]);
-            if (k + 1 < nz) push(n + st[2]);
-          }
+        for (int j = 0; j < ny; ++j) {
+          const unsigned char side = (j == 0 ? kLo << 2 : 0) | (j + 1 == ny ? kLo << 3 : 0) | (k == 0 ? kLo << 4 : 0) |
+                                     (k + 1 == nz ? kLo << 5 : 0);
+          for (int i = 0; i < nx; ++i, ++n)
+            state[n] = side | (i == 0 ? kLo : 0) | (i + 1 == nx ? kLo << 1 : 0) | (std::isnan(d[n]) ? 0 : kValid);
+        }
+    }
+    auto for_neighbours = [&](long long n, auto&& fn) {
+      const unsigned char s = state[n];
+      if (!(s & kLo)) fn(n - st[0]);
+      if (!(s & kLo << 1)) fn(n + st[0]);
+      if (!(s & kLo << 2)) fn(n - st[1]);
+      if (!(s & kLo << 3)) fn(n + st[1]);
+      if (!(s & kLo << 4)) fn(n - st[2]);
+      if (!(s & kLo << 5)) fn(n + st[2]);
+    };
+    auto open = [&](long long m) { return !(state[m] & (kValid | kQueued)); };
+    std::vector<long long> front;
+    for (long long n = 0; n < static_cast<long long>(f.size()); ++n) {
+      if (!(state[n] & kValid)) continue;
+      for_neighbours(n, [&](long long m) {
+        if (open(m)) {
+          state[m] |= kQueued;
+          front.push_back(m);
+        }
+      });
     }
     std::vector<std::pair<long long, double>> updates;
     for (int layer = 0; layer < layers && !front.empty(); ++layer) {
@@ -112,7 +111,7 @@ void extrapolate(MacField& u, int layers, const Decomposition& dec) {
         double sum = 0;
         int cnt = 0;
         for_neighbours(n, [&](long long m) {
-          if (valid[m]) {
+          if (state[m] & kValid) {
             sum += d[m];
             ++cnt;
           }
@@ -122,19 +121,19 @@ void extrapolate(MacField& u, int layers, const Decomposition& dec) {
       std::vector<long long> next;
       for (const auto& [n, v] : updates) {
         d[n] = v;
-        valid[n] = 1;
+        state[n] |= kValid;
       }
       for (const auto& [n, v] : updates)
         for_neighbours(n, [&](long long m) {
-          if (!valid[m] && !queued[m]) {
-            queued[m] = 1;
+          if (open(m)) {
+            state[m] |= kQueued;
             next.push_back(m);
           }
         });
       front.swap(next);
     }
     for (size_t n = 0; n < f.size(); ++n)
-      if (!valid[n]) d[n] = 0;
+      if (!(state[n] & kValid)) d[n] = 0;
     halo[a] = dec.begin_fill_halo(f, dec.halo());
   }
   for (auto& h : halo) h.finish();

@@ -143,3 +143,47 @@ TEST(TimeStep, AParticleOutrunningTheGhostCellsIsAnErrorOnEveryRank) {
   }
   EXPECT_EQ(threw, split);
 }
+
+namespace {
+/// A stage that does nothing: between G2P and the advection it keeps them
+/// apart (two passes), as the pipeline ran them before they were fused.
+class Nothing : public stage::Stage {
+ public:
+  std::string name() const override { return "test_nothing"; }
+  std::string describe() const override { return "nothing"; }
+  void run(FluidState&) override {}
+};
+}  // namespace
+
+TEST(TimeStep, G2PInTheAdvectionsPassMovesEveryParticleAsTheTwoPassesDo) {
+  // The advection does G2P's blend in its first RK2 sub-step, from the same
+  // stencils (AdvectionStage::fuse): the same arithmetic, so the particles
+  // must end bit for bit where G2P and then the advection leave them. cfl 5
+  // (max_dt 1) to the impact on the far wall, where the advection splits
+  // substeps, so the sub-steps after the fused one are compared too (32^3:
+  // two ranks' pieces hold cfl 5's halo).
+  const Scene s = test::scene_from_text(test::box_scene_text("fused", 32, "[0.25, 0.5, 1.0]", "effects = []"),
+                                        {"time.cfl=5", "time.max_dt=1"});
+  sim::Entry between;
+  between.spec.name = "test_nothing";
+  between.make = [](const Scene&, FluidState&) { return std::make_unique<Nothing>(); };
+  const Registry apart = Registry::standard().with(between, "g2p");
+  Decomposition dec(s.grid, Registry::standard().halo(s));
+  Simulation fused(s, dec), two(s, dec, apart);
+  ASSERT_TRUE(fused.find<flip::ToParticlesStage>()->fused());
+  ASSERT_FALSE(two.find<flip::ToParticlesStage>()->fused());
+  double subcycles = 0;
+  while (fused.time() < 0.5) {
+    const double dt = fused.stable_dt();
+    fused.step(dt);
+    two.step(dt);
+    subcycles += fused.find<flip::AdvectionStage>()->values(fused.state())[1];
+  }
+  EXPECT_GT(subcycles, 0);
+  const particles::Particles &a = fused.state().particles, &b = two.state().particles;
+  ASSERT_EQ(a.size(), b.size());
+  long long differ = 0;
+  for (size_t n = 0; n < a.size(); ++n)
+    for (int c = 0; c < 3; ++c) differ += a.position[n][c] != b.position[n][c] || a.velocity[n][c] != b.velocity[n][c];
+  EXPECT_EQ(differ, 0) << "of " << a.size() << " particles";
+}
