@@ -176,6 +176,7 @@ void liquid_distance(const Particles& own, const Particles& halo, const Distance
   // leans away from it and the surface sinks there.
   auto averaged = [&](int i, int j, int k, double R, double& sw) {
     const int reach = ring_of(R);
+    const double R2 = R * R;
     const Vec3 c{(i + 0.5) * dx, (j + 0.5) * dx, (k + 0.5) * dx};
     sw = 0;
     Vec3 sx{};
@@ -198,7 +199,12 @@ void liquid_distance(const Particles& own, const Particles& halo, const Distance
             for (int a = 0; a < 3; ++a)
               if (flip[a]) x[a] = (flip[a] < 0 ? 0.0 : 2 * size[a]) - x[a];
             const Vec3 d = x - c;
-            const double s2 = dot(d, d) / (R * R);
+            // Most of the 27 cells' particles lie beyond R: rejected before
+            // the division (the same test, but for round-off at s = 1, where
+            // the weight is 0 anyway).
+            const double r2 = dot(d, d);
+            if (r2 >= R2) continue;
+            const double s2 = r2 / R2;
             if (s2 >= 1) continue;
             const double w = (1 - s2) * (1 - s2) * (1 - s2);
             sw += w;

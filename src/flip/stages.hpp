@@ -3,6 +3,7 @@
 // step 6 and the transfer around it): the liquid region, P2G, gravity, (the
 // projection: pressure/projection.hpp), G2P, advection, migration; and the
 // effect moving_solids, which places the solids at the start of a substep.
+#include <algorithm>
 #include <cmath>
 #include <string>
 
@@ -42,6 +43,21 @@ class LiquidStage : public stage::Stage {
 class ToGridStage : public stage::Stage {
  public:
   ToGridStage(const transfer::P2GKernel& kernel, double alpha5, int layers);
+  /// The faces of extrapolation P2G needs, of the `layers` the projection's
+  /// needs. Until the projection the grid is read only on the faces of
+  /// liquid cells (the divergence) and of the particles' trilinear stencils
+  /// (G2P's u_old), and the projection replaces every face not beside a
+  /// liquid cell with its own extrapolation. With the trilinear kernel a
+  /// particle deposits on every face of its stencil, and so on both faces
+  /// of its cell along the face's axis; a liquid cell without particles (an
+  /// air pocket closed, a solid-centred cell) lies across a face from one
+  /// with particles (or from such a cell), so two faces reach all of them:
+  /// the run is the same bit for bit as with all `layers`, at under half
+  /// the extrapolation (5 faces at cfl 3). W_sharp reaches less than a
+  /// cell (alpha5 d0) and keeps them all.
+  static int p2g_layers(const transfer::P2GKernel& kernel, int layers) {
+    return kernel.kind == transfer::Kernel::Trilinear ? std::min(layers, 2) : layers;
+  }
   /// Ghost cells it needs: W_sharp reaches h from a particle, plus its cell (none for trilinear).
   static int halo_cells(const transfer::P2GKernel& k, double dx) {
     return k.kind == transfer::Kernel::Sharp ? static_cast<int>(std::ceil(k.h / dx)) + 1 : 0;

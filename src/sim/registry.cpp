@@ -149,7 +149,9 @@ std::vector<Entry> standard_entries() {
   v.push_back(core_stage(
       "p2g",
       [](const scene::Scene& s, stage::FluidState& st) {
-        return std::make_unique<flip::ToGridStage>(p2g_kernel(s), s.flip.sharp_radius, extrapolation_layers(s, st));
+        return std::make_unique<flip::ToGridStage>(
+            p2g_kernel(s), s.flip.sharp_radius,
+            flip::ToGridStage::p2g_layers(p2g_kernel(s), extrapolation_layers(s, st)));
       },
       [](const scene::Scene& s) { return flip::ToGridStage::halo_cells(p2g_kernel(s), s.grid.dx); }));
   v.push_back(core_stage(

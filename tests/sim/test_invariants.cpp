@@ -7,6 +7,7 @@
 #include <cmath>
 #include <map>
 
+#include "src/flip/stages.hpp"
 #include "src/sim/simulation.hpp"
 #include "tests/common/namespaces.hpp"
 #include "tests/common/test_scene.hpp"
@@ -54,6 +55,64 @@ void run_and_check(const Scene& s, int steps, double mass_rtol = 8 * 2.2e-16) {
   EXPECT_GT(sim.stats().kinetic_energy, 0);
 }
 }  // namespace
+
+namespace {
+/// P2G's extrapolation as it was: as many faces as the projection's.
+class FullP2G : public stage::Stage {
+ public:
+  FullP2G(const Scene& s, const Decomposition& dec)
+      : p2g_({s.flip.kernel, s.flip.sharp_radius * s.constants.d0, s.flip.sharp_clamp}, s.flip.sharp_radius,
+             // registry.cpp's extrapolation_layers: cfl cells and the stencil, within the halo
+             std::min(dec.halo(), static_cast<int>(std::ceil(s.time.cfl)) + 2)) {}
+  std::string name() const override { return "test_full_p2g"; }
+  std::string describe() const override { return "P2G again, every layer"; }
+  void connect(FluidState& s) override { p2g_.connect(s); }
+  void run(FluidState& s) override { p2g_.run(s); }
+
+ private:
+  flip::ToGridStage p2g_;
+};
+
+/// Runs s to t_end with the pipeline's P2G and with P2G redone right after
+/// it extrapolating every layer; the number of particles whose position or
+/// velocity differ at all.
+long long differ_from_full_p2g_extrapolation(const Scene& s, double t_end) {
+  Decomposition dec(s.grid, Registry::standard().halo(s));
+  sim::Entry full;
+  full.spec.name = "test_full_p2g";
+  full.make = [&dec](const Scene& sc, FluidState&) { return std::make_unique<FullP2G>(sc, dec); };
+  Simulation capped(s, dec), all(s, dec, Registry::standard().with(full, "p2g"));
+  while (capped.time() < t_end) {
+    const double dt = capped.stable_dt();
+    capped.step(dt);
+    all.step(dt);
+  }
+  const Particles &a = capped.particles(), &b = all.particles();
+  if (a.size() != b.size()) return dec.sum(static_cast<long long>(a.size()));
+  long long differ = 0;
+  for (size_t n = 0; n < a.size(); ++n)
+    for (int c = 0; c < 3; ++c) differ += a.position[n][c] != b.position[n][c] || a.velocity[n][c] != b.velocity[n][c];
+  return dec.sum(differ);
+}
+}  // namespace
+
+TEST(Invariants, TwoFacesOfP2GExtrapolationRunAsAllOfThem) {
+  // ToGridStage::p2g_layers: with the trilinear kernel P2G extrapolates
+  // two faces, not the projection's cfl + 2, because nothing reads the
+  // others before the projection replaces them. Bit for bit the same
+  // particles, then: static solids (cells centred in them are liquid), a
+  // moving paddle, and the dam break at cfl 3 (5 faces) through its
+  // impact, where air pockets close.
+  EXPECT_EQ(differ_from_full_p2g_extrapolation(test::scene_from_text(kDamBreakWithSolids), 0.3), 0);
+  const Scene paddle =
+      test::scene_from_text(test::box_scene_text("paddle", 32, "[1.0, 0.2, 1.0]", "effects = [\"moving_solids\"]",
+                                                 "[[solid.box]]\nmin = [0.2, 0.0, 0.45]\nmax = [0.8, 0.6, 0.55]\n"
+                                                 "angular_velocity = [0.0, 6.0, 0.0]\npivot = [0.5, 0.3, 0.5]\n"));
+  EXPECT_EQ(differ_from_full_p2g_extrapolation(paddle, 0.15), 0);
+  const Scene cfl3 = test::scene_from_text(test::box_scene_text("cfl3", 32, "[0.25, 0.5, 1.0]", "effects = []"),
+                                           {"time.cfl=3", "time.max_dt=1"});
+  EXPECT_EQ(differ_from_full_p2g_extrapolation(cfl3, 0.5), 0);
+}
 
 TEST(Invariants, DamBreakWithSolidsTrilinear) {
   const Scene s = test::scene_from_text(kDamBreakWithSolids);
