@@ -13,18 +13,15 @@
 
 namespace ghostflip::sim {
 
-namespace {
-
-/// The P2G kernel of a scene's [flip] table.
 transfer::P2GKernel p2g_kernel(const scene::Scene& s) {
   return {s.flip.kernel, s.flip.sharp_radius * s.constants.d0, s.flip.sharp_clamp};
 }
 
-/// Faces of extrapolation into the air: a particle moves at most cfl cells
-/// in a substep and interpolation reaches one more; the halo bounds it.
 int extrapolation_layers(const scene::Scene& s, const stage::FluidState& st) {
   return std::min(st.dec.halo(), static_cast<int>(std::ceil(s.time.cfl)) + 2);
 }
+
+namespace {
 
 Entry core_stage(std::string name,
                  std::function<std::unique_ptr<stage::Stage>(const scene::Scene&, stage::FluidState&)> make,

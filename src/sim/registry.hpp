@@ -11,6 +11,7 @@
 
 #include "src/scene/scene.hpp"
 #include "src/stage/stage.hpp"
+#include "src/transfer/kernels.hpp"
 
 namespace ghostflip::sim {
 
@@ -45,6 +46,13 @@ class Registry {
  private:
   std::vector<Entry> entries_;
 };
+
+/// The P2G kernel of a scene's [flip] table.
+transfer::P2GKernel p2g_kernel(const scene::Scene& s);
+/// Faces of the projection's extrapolation into the air: a particle moves
+/// at most cfl cells in a substep and interpolation reaches one more; the
+/// halo bounds it (P2G's own: flip::ToGridStage::p2g_layers).
+int extrapolation_layers(const scene::Scene& s, const stage::FluidState& st);
 
 /// Reads a scene with the standard registry's effects.
 scene::Scene load_scene(const std::string& file, const std::vector<std::string>& overrides,

@@ -60,10 +60,8 @@ namespace {
 /// P2G's extrapolation as it was: as many faces as the projection's.
 class FullP2G : public stage::Stage {
  public:
-  FullP2G(const Scene& s, const Decomposition& dec)
-      : p2g_({s.flip.kernel, s.flip.sharp_radius * s.constants.d0, s.flip.sharp_clamp}, s.flip.sharp_radius,
-             // registry.cpp's extrapolation_layers: cfl cells and the stencil, within the halo
-             std::min(dec.halo(), static_cast<int>(std::ceil(s.time.cfl)) + 2)) {}
+  FullP2G(const Scene& s, const FluidState& st)
+      : p2g_(sim::p2g_kernel(s), s.flip.sharp_radius, sim::extrapolation_layers(s, st)) {}
   std::string name() const override { return "test_full_p2g"; }
   std::string describe() const override { return "P2G again, every layer"; }
   void connect(FluidState& s) override { p2g_.connect(s); }
@@ -80,7 +78,7 @@ long long differ_from_full_p2g_extrapolation(const Scene& s, double t_end) {
   Decomposition dec(s.grid, Registry::standard().halo(s));
   sim::Entry full;
   full.spec.name = "test_full_p2g";
-  full.make = [&dec](const Scene& sc, FluidState&) { return std::make_unique<FullP2G>(sc, dec); };
+  full.make = [](const Scene& sc, FluidState& st) { return std::make_unique<FullP2G>(sc, st); };
   Simulation capped(s, dec), all(s, dec, Registry::standard().with(full, "p2g"));
   while (capped.time() < t_end) {
     const double dt = capped.stable_dt();
