@@ -1,7 +1,6 @@
 #include "src/ghost_mass/density.hpp"
 
 #include <algorithm>
-#include <cmath>
 #include <cstdint>
 #include <cstring>
 
@@ -11,27 +10,82 @@ namespace ghostflip::ghost_mass {
 
 using particles::NeighbourGrid;
 
+namespace {
+// Four lanes (GCC vector extensions: AVX2 on the x86-64-v3 and v4 clones,
+// two SSE2 halves on the baseline). A run's length is arbitrary, so whole
+// vectors are loaded past its end (the grid pads its coordinates) and the
+// lanes beyond it are masked: a vectorised loop's scalar remainder cost more
+// than the sums on runs of a few points.
+constexpr unsigned kLanes = 4;
+typedef double Vd __attribute__((vector_size(8 * kLanes)));
+typedef std::int64_t Vi __attribute__((vector_size(8 * kLanes)));
+static_assert(kLanes <= NeighbourGrid::kPad, "a vector loaded at a run's last point stays inside the padding");
+
+// Unaligned loads and bit casts by memcpy, through references: a function
+// returning a vector would change the ABI between the clones.
+template <class V, class T>
+inline void load(V& v, const T* p) {
+  std::memcpy(&v, p, sizeof v);
+}
+template <class To, class From>
+inline void bit_cast(To& to, const From& from) {
+  static_assert(sizeof(To) == sizeof(From));
+  std::memcpy(&to, &from, sizeof to);
+}
+}  // namespace
+
 GF_CLONES double ghost_densities(const NeighbourGrid& grid, size_t own, double radius, std::vector<double>& rho) {
   const double inv_r2 = 1 / (radius * radius);
-  constexpr std::int64_t two52 = 0x4330000000000000;  // the bits of 2^52
   const double *X = grid.coordinate(0), *Y = grid.coordinate(1), *Z = grid.coordinate(2);
-  double rho_max = 0;
-  for (unsigned s = 0; s < grid.size(); ++s) {
-    const unsigned i = grid.index(s);
-    if (i >= own) continue;  // halo copies: their own ranks sum them
-    const double xa = X[s], ya = Y[s], za = Z[s];
-    std::int64_t total = 0;
+  const unsigned n = static_cast<unsigned>(grid.size());
+  const Vd one = Vd{} + 1, scale = Vd{} + inv_r2, half_unit = Vd{} + 0x1p49, round = Vd{} + 0x1p52;
+  const Vi two52 = Vi{} + 0x4330000000000000;  // the bits of 2^52
+  const Vi magnitude = Vi{} + 0x7fffffffffffffff;
+  Vi lane;
+  for (unsigned l = 0; l < kLanes; ++l) lane[l] = l;
+  // Each pair once, from its lower slot, into both sums (see density.hpp);
+  // halo slots take part, as a pair of an owned and a halo point may be met
+  // from the halo side. The sums are integers: the same whichever side adds.
+  std::vector<std::int64_t> total(n + kLanes, 0);
+  std::int64_t* const out = total.data();
+  for (unsigned s = 0; s < n; ++s) {
+    const Vd xa = Vd{} + X[s], ya = Vd{} + Y[s], za = Vd{} + Z[s];
+    Vi acc = {};
     grid.runs_near(grid.sorted(s), radius, [&](unsigned s0, unsigned s1) {
-      for (unsigned k = s0; k < s1; ++k) {
-        const double dx = xa - X[k], dy = ya - Y[k], dz = za - Z[k];
-        const double w = 1 - (dx * dx + dy * dy + dz * dz) * inv_r2;
-        const double v = (w + std::abs(w)) * 0x1p49 + 0x1p52;  // max(0, w) 2^50, exactly
-        std::int64_t bits;
-        std::memcpy(&bits, &v, sizeof bits);
-        total += bits - two52;
+      const Vi end = Vi{} + static_cast<std::int64_t>(s1);
+      for (unsigned b = std::max(s0, s + 1); b < s1; b += kLanes) {
+        Vd x, y, z;
+        load(x, X + b);
+        load(y, Y + b);
+        load(z, Z + b);
+        const Vd dx = xa - x, dy = ya - y, dz = za - z;
+        const Vd w = one - (dx * dx + dy * dy + dz * dz) * scale;
+        Vi w_bits;
+        bit_cast(w_bits, w);
+        Vd abs_w;
+        bit_cast(abs_w, w_bits & magnitude);
+        // max(0, w) 2^50 = (w + |w|) 2^49 (exact: doubling and halving
+        // are), rounded to an integer by adding 2^52 and read off the bits.
+        const Vd v = (w + abs_w) * half_unit + round;
+        Vi v_bits;
+        bit_cast(v_bits, v);
+        const Vi term = (v_bits - two52) & (lane + static_cast<std::int64_t>(b) < end);
+        acc += term;
+        Vi sum;
+        load(sum, out + b);
+        sum += term;
+        std::memcpy(out + b, &sum, sizeof sum);
       }
     });
-    rho[i] = static_cast<double>(total) * 0x1p-50;
+    std::int64_t own_sum = std::int64_t{1} << 50;  // the point's own term: w = 1
+    for (unsigned l = 0; l < kLanes; ++l) own_sum += acc[l];
+    total[s] += own_sum;
+  }
+  double rho_max = 0;
+  for (unsigned s = 0; s < n; ++s) {
+    const unsigned i = grid.index(s);
+    if (i >= own) continue;  // halo copies: their own ranks sum them
+    rho[i] = static_cast<double>(total[s]) * 0x1p-50;
     rho_max = std::max(rho_max, rho[i]);
   }
   return rho_max;

@@ -14,11 +14,15 @@ namespace ghostflip::ghost_mass {
 /// (by index); returns the largest.
 ///
 /// The grid's buckets are two radii wide, so the cube around a particle
-/// meets 2 buckets per axis: each particle sums in place over the 4 runs of
-/// 2 buckets (rows along x) that hold its reach, about 64 points at the
-/// seeded spacing (one gathered neighbourhood of 27 buckets per bucket took
-/// 216 per particle and 4x the time; buckets of one radius, 27 points in 9
-/// runs, took as long as these and 8x the buckets' memory).
+/// meets 2 buckets per axis: the 4 runs of 2 buckets (rows along x) that
+/// hold its reach, about 64 points at the seeded spacing (one gathered
+/// neighbourhood of 27 buckets per bucket took 216 per particle and 4x the
+/// time; buckets of one radius, 27 points in 9 runs, took as long as these
+/// and 8x the buckets' memory). The term is symmetric (the same squares from
+/// either end), so each pair is evaluated once, from its lower slot, and
+/// added to both sums: half the terms, the same bits (1.4x faster with the
+/// masked four-lane loop; buckets sorted by x to trim the runs, or finer
+/// along x, were slower).
 ///
 /// Each term is W_smooth in fixed point (multiples of 2^-50), 0 at and
 /// beyond the radius; the integer sum does not depend on the order. With

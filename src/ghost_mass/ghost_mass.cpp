@@ -59,9 +59,10 @@ double GhostMass::pass(Particles& p) {
   constexpr int bits = 52, low = 30;
   std::vector<long long> scaled(p.size());
   long long words[2] = {0, 0};
+  const double to_bits = std::ldexp(1.0, bits);  // a power of two: the product is exact, as ldexp is
   for (size_t i = 0; i < p.size(); ++i) {
     // NOLINTNEXTLINE(bugprone-incorrect-roundings): the value is >= 0, so + 1/2 and truncation round to nearest
-    scaled[i] = rho_max > 0 ? static_cast<long long>(std::ldexp(rho_[i] / rho_max, bits) + 0.5) : 0;
+    scaled[i] = rho_max > 0 ? static_cast<long long>(rho_[i] / rho_max * to_bits + 0.5) : 0;
     words[0] += scaled[i] >> low;
     words[1] += scaled[i] & ((1LL << low) - 1);
   }

@@ -24,19 +24,17 @@ class NeighbourGrid {
  public:
   NeighbourGrid(const std::vector<const Vec3*>& points, double cell) : h_(cell) {
     if (points.empty()) return;
-    int lo[3], hi[3];
-    for (int a = 0; a < 3; ++a) {
-      lo[a] = hi[a] = floor_int((*points[0])[a] / h_);
-    }
+    // The extreme coordinates give the extreme buckets: x / h and the floor
+    // are monotonic, so one division per axis instead of one per point.
+    Vec3 lo = *points[0], hi = lo;
     for (const Vec3* p : points)
       for (int a = 0; a < 3; ++a) {
-        const int c = floor_int((*p)[a] / h_);
-        lo[a] = std::min(lo[a], c);
-        hi[a] = std::max(hi[a], c);
+        lo[a] = std::min(lo[a], (*p)[a]);
+        hi[a] = std::max(hi[a], (*p)[a]);
       }
     for (int a = 0; a < 3; ++a) {
-      lo_[a] = lo[a];
-      n_[a] = hi[a] - lo[a] + 1;
+      lo_[a] = floor_int(lo[a] / h_);
+      n_[a] = floor_int(hi[a] / h_) - lo_[a] + 1;
     }
     start_.assign(static_cast<size_t>(n_[0]) * n_[1] * n_[2] + 1, 0);
     std::vector<unsigned> b(points.size());
@@ -50,7 +48,7 @@ class NeighbourGrid {
       std::vector<unsigned> fill(start_.begin(), start_.end() - 1);
       for (size_t i = 0; i < points.size(); ++i) order_[fill[b[i]]++] = static_cast<unsigned>(i);
     }
-    for (int a = 0; a < 3; ++a) sorted_[a].resize(points.size());
+    for (int a = 0; a < 3; ++a) sorted_[a].assign(points.size() + kPad, 0.0);
     for (size_t s = 0; s < order_.size(); ++s)
       for (int a = 0; a < 3; ++a) sorted_[a][s] = (*points[order_[s]])[a];
   }
@@ -95,8 +93,11 @@ class NeighbourGrid {
   unsigned end(size_t c) const { return start_[c + 1]; }
   unsigned index(unsigned s) const { return order_[s]; }
   Vec3 sorted(unsigned s) const { return {sorted_[0][s], sorted_[1][s], sorted_[2][s]}; }
-  /// Coordinate a (0, 1, 2) of all points in slot order (contiguous).
+  /// Coordinate a (0, 1, 2) of all points in slot order (contiguous),
+  /// followed by kPad zeros: a kernel may load whole SIMD vectors past a
+  /// run's end and mask the lanes beyond it.
   const double* coordinate(int a) const { return sorted_[a].data(); }
+  static constexpr unsigned kPad = 8;
   /// The lattice as arrays (for a copy on a GPU, src/gpu/gpu.hpp): the
   /// bucket side, the first bucket's index and the buckets along axis a,
   /// the first slot of each bucket (buckets() + 1 values, x fastest) and the

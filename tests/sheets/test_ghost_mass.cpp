@@ -12,8 +12,10 @@
 #include <map>
 #include <memory>
 #include <numeric>
+#include <random>
 #include <string>
 
+#include "src/ghost_mass/density.hpp"
 #include "src/ghost_mass/ghost_mass.hpp"
 #include "src/sheets/sheets.hpp"
 #include "src/sim/simulation.hpp"
@@ -87,6 +89,44 @@ TEST(GhostMass, HandComputedEq15To19) {
   EXPECT_NEAR(r.max, 25.0 / 8, 4e-15);
   const auto m = by_id(p, p.mass, dec);
   for (std::int64_t id = 0; id < 4; ++id) EXPECT_EQ(m.at(id), static_cast<double>(id + 1));  // stored mass untouched
+}
+
+TEST(GhostMass, Eq15SumsEveryPairWithinTheRadiusOnce) {
+  // ghost_densities evaluates each pair once, from its lower slot, in
+  // four-lane vectors masked past a run's end: against the sum over all
+  // pairs, on a random cloud two buckets wide along x (so that a run ends
+  // at a row's end, where the next slots are the next row's first points,
+  // as near as a bucket in y) with 1 in 8 points standing for halo copies.
+  const double r = 1.0 / 64;
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> ux(0, 4 * r), uyz(0, 12 * r);
+  std::vector<Vec3> x(3000);
+  for (Vec3& q : x) q = {ux(rng), uyz(rng), uyz(rng)};
+  x[1] = x[0];  // a coincident pair: w = 1 both ways
+  std::vector<const Vec3*> pts;
+  for (const Vec3& q : x) pts.push_back(&q);
+  const size_t own = x.size() - x.size() / 8;
+  const particles::NeighbourGrid grid(pts, 2 * r);
+  std::vector<double> rho(x.size(), -1);
+  const double rho_max = ghostflip::ghost_mass::ghost_densities(grid, own, r, rho);
+  double want_max = 0;
+  for (size_t i = 0; i < own; ++i) {
+    double sum = 0;
+    int terms = 0;  // the terms near or inside the radius
+    for (const Vec3& q : x) {
+      const double w = 1 - dot(q - x[i], q - x[i]) / (r * r);
+      sum += std::round(std::max(0.0, w) * 0x1p50) * 0x1p-50;
+      terms += w > -1e-12;
+    }
+    // Each term is max(0, w) rounded to a multiple of 2^-50; w's own
+    // roundings here and in the kernel (fused multiply-adds in its AVX2
+    // clone) differ by a few units of 2^-53, so a term by at most one unit
+    // of 2^-50, and the sum by one per term.
+    EXPECT_NEAR(rho[i], sum, terms * 0x1p-50) << i;
+    want_max = std::max(want_max, rho[i]);
+  }
+  EXPECT_EQ(rho_max, want_max);
+  for (size_t i = own; i < x.size(); ++i) EXPECT_EQ(rho[i], -1) << "halo copy " << i << " written";
 }
 
 namespace {
