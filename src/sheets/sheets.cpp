@@ -186,8 +186,8 @@ std::vector<unsigned char> SheetStage::interior_cells(const Neighbours& nb, Box3
   box = dec_.owned(Stagger::Cell);
   // Only the cells within R of a point matter: a particle's cell reads the
   // cells within R of it, and the cells the erosion clears, those within R
-  // of the box's sides, then hold no particle. (The stirring box's pool
-  // fills a sixth of the box's height.)
+  // of the box's sides, then hold no particle. (At 0.5 s the stirring box's
+  // particles reach 69 of its 180 cells' height.)
   Vec3 lo{1e300, 1e300, 1e300}, hi{-1e300, -1e300, -1e300};
   for (const Vec3* x : nb.pts.pos)
     for (int a = 0; a < 3; ++a) {
