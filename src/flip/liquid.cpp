@@ -124,10 +124,34 @@ void liquid_distance(const Particles& own, const Particles& halo, const Distance
   auto ring_of = [&](double radius) { return std::max(1, static_cast<int>(std::ceil(radius / dx - 0.5))); };
   const int ring = ring_of(std::max(radii.R, radii.R_far));
   // Cells of the owned box grown by the ring, bucketed by a counting sort.
-  Box3i box = owned;
-  for (int a = 0; a < 3; ++a) {
-    box.lo[a] -= ring;
-    box.hi[a] += ring;
+  // Only the cells within a cell of a particle can be liquid or bound it
+  // (`work`), and they read the buckets within the ring of them: both boxes
+  // are cut to the particles' extent grown by as much, which leaves every
+  // distance as it was (at 0.5 s the stirring box's particles reach 69 of
+  // its 180 cells' height).
+  Box3i box = owned, work = owned;
+  {
+    Vec3 lo{1e300, 1e300, 1e300}, hi{-1e300, -1e300, -1e300};
+    for (const Particles* ps : {&own, &halo})
+      for (const Vec3& x : ps->position)
+        for (int a = 0; a < 3; ++a) {
+          lo[a] = std::min(lo[a], x[a]);
+          hi[a] = std::max(hi[a], x[a]);
+        }
+    const bool none = own.size() + halo.size() == 0;
+    for (int a = 0; a < 3; ++a) {
+      box.lo[a] -= ring;
+      box.hi[a] += ring;
+      if (none) {
+        work.hi[a] = work.lo[a];  // no liquid: every distance stays 1.5 dx
+        continue;
+      }
+      const int clo = floor_int(lo[a] / dx), chi = floor_int(hi[a] / dx);
+      box.lo[a] = std::max(box.lo[a], clo - ring - 1);
+      box.hi[a] = std::max(box.lo[a], std::min(box.hi[a], chi + ring + 2));
+      work.lo[a] = std::max(work.lo[a], clo - 1);
+      work.hi[a] = std::max(work.lo[a], std::min(work.hi[a], chi + 2));
+    }
   }
   const int nx = box.extent(0), ny = box.extent(1);
   auto bucket_of = [&](const Vec3& x) -> long long {
@@ -214,7 +238,7 @@ void liquid_distance(const Particles& own, const Particles& halo, const Distance
     return sw > 0 ? core::norm((1 / sw) * sx) : 0.0;
   };
   phi.fill(1.5 * dx);
-  for_each(owned, [&](int i, int j, int k) {
+  for_each(work, [&](int i, int j, int k) {
     const long long self = bucket(i, j, k);
     if (start[self + 1] > start[self]) {  // a cell holding a particle is liquid
       phi(i, j, k) = -0.5 * dx;
@@ -282,7 +306,7 @@ void liquid_distance(const Particles& own, const Particles& halo, const Distance
     return phi(ii, jj, kk) < 0 ? 1 : 0;
   };
   std::vector<std::pair<core::Index3, double>> to_air;
-  for_each(owned, [&](int i, int j, int k) {
+  for_each(work, [&](int i, int j, int k) {
     if (phi(i, j, k) >= 0) return;
     bool bulk_face = false, bulk = true;
     for (int a = 0; a < 3 && bulk; ++a)
