@@ -1,5 +1,6 @@
 #pragma once
 // Small fixed-size value types shared by every module.
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <cstdint>
@@ -71,6 +72,38 @@ struct Box3i {
   bool contains(int i, int j, int k) const {
     return i >= lo[0] && i < hi[0] && j >= lo[1] && j < hi[1] && k >= lo[2] && k < hi[2];
   }
+  bool empty() const { return extent(0) <= 0 || extent(1) <= 0 || extent(2) <= 0; }
+  /// m more indices on every side; an empty box stays empty.
+  Box3i grown(int m) const {
+    if (empty()) return *this;
+    Box3i b = *this;
+    for (int a = 0; a < 3; ++a) {
+      b.lo[a] -= m;
+      b.hi[a] += m;
+    }
+    return b;
+  }
+  /// The indices in both boxes (empty, with hi = lo, where they do not meet).
+  Box3i clipped_to(const Box3i& o) const {
+    Box3i b;
+    for (int a = 0; a < 3; ++a) {
+      b.lo[a] = std::max(lo[a], o.lo[a]);
+      b.hi[a] = std::max(b.lo[a], std::min(hi[a], o.hi[a]));
+    }
+    return b;
+  }
 };
+
+/// The cells of side dx (anchored at the origin) that hold the points of
+/// the coordinate extent [lo, hi]; empty when lo > hi (no points).
+inline Box3i cells_spanning(const Vec3& lo, const Vec3& hi, double dx) {
+  Box3i b;
+  if (lo.x > hi.x || lo.y > hi.y || lo.z > hi.z) return b;
+  for (int a = 0; a < 3; ++a) {
+    b.lo[a] = floor_int(lo[a] / dx);
+    b.hi[a] = floor_int(hi[a] / dx) + 1;
+  }
+  return b;
+}
 
 }  // namespace ghostflip::core

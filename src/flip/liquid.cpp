@@ -129,30 +129,16 @@ void liquid_distance(const Particles& own, const Particles& halo, const Distance
   // are cut to the particles' extent grown by as much, which leaves every
   // distance as it was (at 0.5 s the stirring box's particles reach 69 of
   // its 180 cells' height).
-  Box3i box = owned, work = owned;
-  {
-    Vec3 lo{1e300, 1e300, 1e300}, hi{-1e300, -1e300, -1e300};
-    for (const Particles* ps : {&own, &halo})
-      for (const Vec3& x : ps->position)
-        for (int a = 0; a < 3; ++a) {
-          lo[a] = std::min(lo[a], x[a]);
-          hi[a] = std::max(hi[a], x[a]);
-        }
-    const bool none = own.size() + halo.size() == 0;
-    for (int a = 0; a < 3; ++a) {
-      box.lo[a] -= ring;
-      box.hi[a] += ring;
-      if (none) {
-        work.hi[a] = work.lo[a];  // no liquid: every distance stays 1.5 dx
-        continue;
+  Vec3 lo{1e300, 1e300, 1e300}, hi{-1e300, -1e300, -1e300};
+  for (const Particles* ps : {&own, &halo})
+    for (const Vec3& x : ps->position)
+      for (int a = 0; a < 3; ++a) {
+        lo[a] = std::min(lo[a], x[a]);
+        hi[a] = std::max(hi[a], x[a]);
       }
-      const int clo = floor_int(lo[a] / dx), chi = floor_int(hi[a] / dx);
-      box.lo[a] = std::max(box.lo[a], clo - ring - 1);
-      box.hi[a] = std::max(box.lo[a], std::min(box.hi[a], chi + ring + 2));
-      work.lo[a] = std::max(work.lo[a], clo - 1);
-      work.hi[a] = std::max(work.lo[a], std::min(work.hi[a], chi + 2));
-    }
-  }
+  const Box3i spanned = core::cells_spanning(lo, hi, dx);  // empty without particles: every distance 1.5 dx
+  const Box3i box = owned.grown(ring).clipped_to(spanned.grown(ring + 1));
+  const Box3i work = owned.clipped_to(spanned.grown(1));
   const int nx = box.extent(0), ny = box.extent(1);
   auto bucket_of = [&](const Vec3& x) -> long long {
     int c[3];

@@ -21,8 +21,9 @@ namespace ghostflip::ghost_mass {
 /// and 8x the buckets' memory). The term is symmetric (the same squares from
 /// either end), so each pair is evaluated once, from its lower slot, and
 /// added to both sums: half the terms, the same bits (1.4x faster with the
-/// masked four-lane loop; buckets sorted by x to trim the runs, or finer
-/// along x, were slower).
+/// masked four-lane loop; buckets sorted by x to trim the runs were slower,
+/// buckets of one radius along x 1.08x faster but not cubes,
+/// docs/ghost-mass.md).
 ///
 /// Each term is W_smooth in fixed point (multiples of 2^-50), 0 at and
 /// beyond the radius; the integer sum does not depend on the order. With

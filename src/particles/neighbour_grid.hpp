@@ -23,18 +23,19 @@ using core::Vec3;
 class NeighbourGrid {
  public:
   NeighbourGrid(const std::vector<const Vec3*>& points, double cell) : h_(cell) {
+    for (int a = 0; a < 3; ++a) sorted_[a].assign(points.size() + kPad, 0.0);
     if (points.empty()) return;
     // The extreme coordinates give the extreme buckets: x / h and the floor
     // are monotonic, so one division per axis instead of one per point.
-    Vec3 lo = *points[0], hi = lo;
+    lower_ = upper_ = *points[0];
     for (const Vec3* p : points)
       for (int a = 0; a < 3; ++a) {
-        lo[a] = std::min(lo[a], (*p)[a]);
-        hi[a] = std::max(hi[a], (*p)[a]);
+        lower_[a] = std::min(lower_[a], (*p)[a]);
+        upper_[a] = std::max(upper_[a], (*p)[a]);
       }
     for (int a = 0; a < 3; ++a) {
-      lo_[a] = floor_int(lo[a] / h_);
-      n_[a] = floor_int(hi[a] / h_) - lo_[a] + 1;
+      lo_[a] = floor_int(lower_[a] / h_);
+      n_[a] = floor_int(upper_[a] / h_) - lo_[a] + 1;
     }
     start_.assign(static_cast<size_t>(n_[0]) * n_[1] * n_[2] + 1, 0);
     std::vector<unsigned> b(points.size());
@@ -48,7 +49,6 @@ class NeighbourGrid {
       std::vector<unsigned> fill(start_.begin(), start_.end() - 1);
       for (size_t i = 0; i < points.size(); ++i) order_[fill[b[i]]++] = static_cast<unsigned>(i);
     }
-    for (int a = 0; a < 3; ++a) sorted_[a].assign(points.size() + kPad, 0.0);
     for (size_t s = 0; s < order_.size(); ++s)
       for (int a = 0; a < 3; ++a) sorted_[a][s] = (*points[order_[s]])[a];
   }
@@ -98,6 +98,10 @@ class NeighbourGrid {
   /// run's end and mask the lanes beyond it.
   const double* coordinate(int a) const { return sorted_[a].data(); }
   static constexpr unsigned kPad = 8;
+  /// The smallest and largest coordinates of the points per axis (lower >
+  /// upper when there are none: core::cells_spanning is then empty).
+  const Vec3& lower() const { return lower_; }
+  const Vec3& upper() const { return upper_; }
   /// The lattice as arrays (for a copy on a GPU, src/gpu/gpu.hpp): the
   /// bucket side, the first bucket's index and the buckets along axis a,
   /// the first slot of each bucket (buckets() + 1 values, x fastest) and the
@@ -182,6 +186,7 @@ class NeighbourGrid {
   }
   double h_;
   int lo_[3] = {0, 0, 0}, n_[3] = {0, 0, 0};
+  Vec3 lower_{1e300, 1e300, 1e300}, upper_{-1e300, -1e300, -1e300};
   std::vector<unsigned> start_, order_;
   std::vector<double> sorted_[3];  // positions in slot order, one array per axis
 };

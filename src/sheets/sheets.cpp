@@ -183,27 +183,13 @@ std::vector<unsigned char> SheetStage::interior_cells(const Neighbours& nb, Box3
   // R cells, axis by axis: a cell stays when the 2R+1 cells centred on it
   // along each axis all hold a particle.
   const int R = static_cast<int>(std::ceil(prm_.alpha1 * d0_ / dx_));
-  box = dec_.owned(Stagger::Cell);
   // Only the cells within R of a point matter: a particle's cell reads the
   // cells within R of it, and the cells the erosion clears, those within R
   // of the box's sides, then hold no particle. (At 0.5 s the stirring box's
   // particles reach 69 of its 180 cells' height.)
-  Vec3 lo{1e300, 1e300, 1e300}, hi{-1e300, -1e300, -1e300};
-  for (const Vec3* x : nb.pts.pos)
-    for (int a = 0; a < 3; ++a) {
-      lo[a] = std::min(lo[a], (*x)[a]);
-      hi[a] = std::max(hi[a], (*x)[a]);
-    }
-  for (int a = 0; a < 3; ++a) {
-    box.lo[a] -= R;
-    box.hi[a] += R;
-    if (nb.pts.size() == 0) {
-      box.hi[a] = box.lo[a];
-    } else {
-      box.lo[a] = std::max(box.lo[a], floor_int(lo[a] / dx_) - R);
-      box.hi[a] = std::max(box.lo[a], std::min(box.hi[a], floor_int(hi[a] / dx_) + R + 1));
-    }
-  }
+  box = dec_.owned(Stagger::Cell)
+            .grown(R)
+            .clipped_to(core::cells_spanning(nb.grid.lower(), nb.grid.upper(), dx_).grown(R));
   const long long ext[3] = {box.extent(0), box.extent(1), box.extent(2)};
   const long long stride[3] = {1, ext[0], ext[0] * ext[1]};
   std::vector<unsigned char> interior(static_cast<size_t>(box.volume()), 0);
