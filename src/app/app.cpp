@@ -33,9 +33,10 @@ const char* const kUsage =
     "                   a bare word is a string). Put them before the PETSc options.\n"
     "  --help, -h       this text;  --help-scene  every scene key\n"
     "  --restart F      go on from checkpoint F (or the newest in folder F) on any rank count:\n"
-    "                   the scene is the checkpoint's; only time.end, time.max_steps and\n"
-    "                   output.checkpoint_* may be overridden. Same rank count: the same\n"
-    "                   results, bit for bit, as the run that was not stopped.\n"
+    "                   the scene is the checkpoint's; only time.end, time.max_steps,\n"
+    "                   time.substep_cfl and output.checkpoint_* may be overridden. Same\n"
+    "                   rank count and keys: the same results, bit for bit, as the run\n"
+    "                   that was not stopped.\n"
     "  checkpoints      output.checkpoint_every=N writes one every N frames; SIGTERM, SIGINT\n"
     "                   or SIGUSR1 finish the substep, write one and stop (exit 4)\n"
     "  PETSc options    e.g. -pressure_ksp_type cg -pressure_pc_type mfmg|gamg|hypre|mg|bjacobi|jacobi\n"
@@ -108,13 +109,16 @@ void print_start(const scene::Scene& scene, const decomposition::Decomposition& 
                  const std::string& pipeline) {
   const grid::GridGeometry& g = scene.grid;
   const core::Index3& pg = dec.process_grid();
+  char substep[64] = "";
+  if (scene.time.substep_cfl > scene.time.cfl)
+    std::snprintf(substep, sizeof substep, " (the fastest particle %.3g)", scene.time.substep_cfl);
   std::printf(
       "ghostflip: scene %s (%s)\n  grid %dx%dx%d, dx %.5g m, %d ranks as %dx%dx%d, halo %d\n"
-      "  %lld particles, mass %.6g kg, end %.4g s at %.4g fps, cfl %.3g, max_dt %.4g s\n"
+      "  %lld particles, mass %.6g kg, end %.4g s at %.4g fps, cfl %.3g%s, max_dt %.4g s\n"
       "  pipeline: seed -> %s\n  output: %s\n",
       scene.name.c_str(), scene.file.c_str(), g.cells[0], g.cells[1], g.cells[2], g.dx, dec.size(), pg[0], pg[1], pg[2],
-      dec.halo(), st.particles, st.total_mass, scene.time.end, scene.time.fps, scene.time.cfl, scene.time.max_dt,
-      pipeline.c_str(), scene.output.folder.c_str());
+      dec.halo(), st.particles, st.total_mass, scene.time.end, scene.time.fps, scene.time.cfl, substep,
+      scene.time.max_dt, pipeline.c_str(), scene.output.folder.c_str());
   std::fflush(stdout);
 }
 }  // namespace
@@ -141,15 +145,21 @@ const char* signal_name(int sig) {
   return sig == SIGTERM ? "SIGTERM" : sig == SIGINT ? "SIGINT" : sig == SIGUSR1 ? "SIGUSR1" : "a signal";
 }
 
-/// The keys a restart may change: when to stop and when to checkpoint.
-/// Everything else shapes the state the checkpoint holds.
+/// The keys a restart may change: when to stop and when to checkpoint, and
+/// time.substep_cfl (the fastest particle's bound, which the state does not
+/// depend on: a run stopped by "lower time.substep_cfl" goes on from its
+/// last checkpoint with a lower one). Everything else shapes the state the
+/// checkpoint holds.
 void check_restart_overrides(const std::string& file, const std::vector<std::string>& overrides) {
   for (const std::string& o : overrides) {
     const std::string key = o.substr(0, o.find('='));
-    if (key == "time.end" || key == "time.max_steps" || key.rfind("output.checkpoint_", 0) == 0) continue;
+    if (key == "time.end" || key == "time.max_steps" || key == "time.substep_cfl" ||
+        key.rfind("output.checkpoint_", 0) == 0)
+      continue;
     throw core::InputError(file + ": key '" + key +
                            "' cannot change on a restart (the checkpoint's state was computed with the scene it "
-                           "stores); a restart may override time.end, time.max_steps and output.checkpoint_*");
+                           "stores); a restart may override time.end, time.max_steps, time.substep_cfl and "
+                           "output.checkpoint_*");
   }
 }
 

@@ -148,10 +148,12 @@ void AdvectionStage::run(FluidState& s) {
   // path in the solid's frame to the side it came from: no particle tunnels
   // through a moving wall.
   const double dx = s.constants.grid.dx, inv_dx = 1.0 / dx, margin = 1e-3 * dx;
-  // Sub-steps that keep each within cfl cells of the grid's speed bound.
   const double cells = grid_cfl(s);
   frame_cfl_ = std::max(frame_cfl_, cells);
-  const int sub = std::max(1, static_cast<int>(std::ceil(cells / cfl_ - 1e-12)));
+  // Sub-steps that keep each within cfl cells of the grid's speed bound,
+  // for every particle; or, with a larger substep_cfl, each particle's own.
+  const bool each = substep_cfl_ > cfl_;
+  const int sub = each ? 1 : std::max(1, static_cast<int>(std::ceil(cells / cfl_ - 1e-12)));
   frame_subcycles_ += sub - 1;
   const double dt = s.dt / sub;
   // Where this rank's ghost cells still hold every sample of the trilinear
@@ -165,44 +167,130 @@ void AdvectionStage::run(FluidState& s) {
     lo[a] = own.lo[a] > 0 ? own.lo[a] * dx - reach : -1e300;
     hi[a] = own.hi[a] < s.constants.grid.cells[a] ? own.hi[a] * dx + reach : 1e300;
   }
-  long long outran = 0;  // particles that left the ghost cells (reported collectively below)
+  long long counts[2] = {0, 0};  // particle samples that left the ghost cells; particles that sub-cycled
   auto check = [&](const Vec3& x) {
-    for (int a = 0; a < 3; ++a) outran += x[a] < lo[a] || x[a] > hi[a];
+    for (int a = 0; a < 3; ++a) counts[0] += x[a] < lo[a] || x[a] > hi[a];
+  };
+  // An RK2 step from x0 (at t0) through xm to x1: both samples checked, and
+  // never ending inside a solid or outside the domain: else the last valid
+  // position (out of where a moving solid has gone, along its path).
+  auto land = [&](const Vec3& x0, const Vec3& xm, Vec3 x1, double t0) {
+    check(xm);
+    check(x1);
+    if (!s.solids.project_out_moving(x1, x0, t0, margin)) {
+      x1 = x0;
+      s.solids.project_out_moving(x1, x0, t0, margin);
+    }
+    return x1;
+  };
+  // The longest move (squared, m^2): how close the substep came to the
+  // ghost cells' reach (stats.csv's max_move).
+  double move2 = 0;
+  auto moved = [&](const Vec3& from, const Vec3& to) {
+    const Vec3 d = to - from;
+    move2 = std::max(move2, dot(d, d));
   };
   particles::Particles& p = s.particles;
-  const double flip = g2p_ ? g2p_->substep_ratio(s.dt) : 0;
-  // Each sub-step ends outside the solids as they stand at its end: a
-  // sub-step that ended inside a wall would sample the wall's velocity and
-  // the next could carry the particle through to its far side.
-  for (int k = 0; k < sub; ++k) {
-    const double t0 = s.time + k * dt;
-    if (s.solids.moving()) s.solids.set_time(k + 1 == sub ? s.time + s.dt : t0 + dt);
-    const bool with_g2p = g2p_ && k == 0;
-    for (size_t n = 0; n < p.size(); ++n) {
-      const Vec3 x0 = p.position[n];
-      // RK2 (midpoint) through the grid velocity.
-      Vec3 xm, x1;
-      if (with_g2p)
-        transfer::g2p_rk2_midpoint(s.u, s.u_old, flip, x0, dt, inv_dx, p.velocity[n], xm, x1);
-      else
-        transfer::rk2_midpoint(s.u, x0, dt, inv_dx, xm, x1);
-      check(xm);
-      check(x1);
-      // Never end inside a solid or outside the domain: else the last valid
-      // position (out of where a moving solid has gone, along its path).
-      if (!s.solids.project_out_moving(x1, x0, t0, margin)) {
-        x1 = x0;
-        s.solids.project_out_moving(x1, x0, t0, margin);
+  double move_bound = 0;  // cells: the longest move, or with sub > 1 the sum of each sub-step's longest
+  if (each) {
+    counts[1] = advect_each(s, land, moved);
+    move_bound = std::sqrt(move2) * inv_dx;
+  } else {
+    const double flip = g2p_ ? g2p_->substep_ratio(s.dt) : 0;
+    // Each sub-step ends outside the solids as they stand at its end: a
+    // sub-step that ended inside a wall would sample the wall's velocity and
+    // the next could carry the particle through to its far side.
+    for (int k = 0; k < sub; ++k) {
+      const double t0 = s.time + k * dt;
+      if (s.solids.moving()) s.solids.set_time(k + 1 == sub ? s.time + s.dt : t0 + dt);
+      const bool with_g2p = g2p_ && k == 0;
+      move2 = 0;
+      for (size_t n = 0; n < p.size(); ++n) {
+        const Vec3 x0 = p.position[n];
+        // RK2 (midpoint) through the grid velocity.
+        Vec3 xm, x1;
+        if (with_g2p)
+          transfer::g2p_rk2_midpoint(s.u, s.u_old, flip, x0, dt, inv_dx, p.velocity[n], xm, x1);
+        else
+          transfer::rk2_midpoint(s.u, x0, dt, inv_dx, xm, x1);
+        x1 = land(x0, xm, x1, t0);
+        moved(x0, x1);
+        p.position[n] = x1;
       }
-      p.position[n] = x1;
+      move_bound += std::sqrt(move2) * inv_dx;
     }
   }
-  if (const long long bad = s.dec.sum(outran); bad > 0)
+  s.dec.sum(counts, 2);
+  frame_move_ = std::max(frame_move_, s.dec.max(move_bound));
+  frame_subcycled_ += static_cast<double>(counts[1]);
+  if (const long long bad = counts[0]; bad > 0)
     throw core::Unstable("step " + std::to_string(s.steps + 1) + " (t = " + std::to_string(s.time + s.dt) +
                          " s): " + std::to_string(bad) + " particle samples beyond the " +
                          std::to_string(s.dec.halo()) + " ghost cells (the grid moves " + std::to_string(cells) +
                          " cells in this substep, the halo holds " + std::to_string(reach_cells(cfl_)) +
-                         "); lower time.cfl");
+                         (each ? "); lower time.substep_cfl" : "); lower time.cfl"));
+}
+
+template <class Land, class Moved>
+long long AdvectionStage::advect_each(FluidState& s, Land& land, Moved& moved) {
+  particles::Particles& p = s.particles;
+  const double dx = s.constants.grid.dx, inv_dx = 1.0 / dx, dt = s.dt, t_end = s.time + s.dt;
+  const double flip = g2p_ ? g2p_->substep_ratio(s.dt) : 0;
+  // A particle's level L: 2^L equal steps, the fewest that keep its speed
+  // at its start within cfl cells per step. 2^20 steps would be a particle
+  // moving a million cfl per substep: past the ghost cells long before.
+  constexpr int kMaxLevel = 20;
+  std::vector<std::vector<size_t>> level(kMaxLevel + 1);
+  if (s.solids.moving()) s.solids.set_time(t_end);
+  const double step = cfl_ * dx;  // the most a step may carry a particle at its start's speed
+  for (size_t n = 0; n < p.size(); ++n) {
+    const Vec3 x0 = p.position[n];
+    Vec3 u0;
+    if (g2p_) {
+      // G2P's sample is the first RK2 stage's (g2p_rk2_midpoint).
+      Vec3 uo;
+      grid::interpolate_pair(s.u, s.u_old, x0, inv_dx, u0, uo);
+      p.velocity[n] = transfer::flip_blend(p.velocity[n], u0, uo, flip);
+    } else {
+      u0 = grid::interpolate(s.u, x0, inv_dx);
+    }
+    const double reach = norm(u0) * dt;
+    if (reach > step) {
+      const int l = std::min(kMaxLevel, static_cast<int>(std::ceil(std::log2(reach / step) - 1e-12)));
+      level[std::max(1, l)].push_back(n);
+      continue;
+    }
+    const Vec3 xm = x0 + (0.5 * dt) * u0;
+    const Vec3 x1 = land(x0, xm, x0 + dt * grid::interpolate(s.u, xm, inv_dx), s.time);
+    moved(x0, x1);
+    p.position[n] = x1;
+  }
+  // The faster few, level by level: each of a level's steps ends where the
+  // solids stand at its end (as the grid-wide sub-steps do), and the last
+  // leaves them at the end of the substep.
+  long long subcycled = 0;
+  std::vector<Vec3> start;
+  for (int l = 1; l <= kMaxLevel; ++l) {
+    const std::vector<size_t>& in = level[l];
+    if (in.empty()) continue;
+    subcycled += static_cast<long long>(in.size());
+    start.resize(in.size());
+    for (size_t i = 0; i < in.size(); ++i) start[i] = p.position[in[i]];
+    const int m = 1 << l;
+    const double h = dt / m;
+    for (int j = 0; j < m; ++j) {
+      const double t0 = s.time + j * h;
+      if (s.solids.moving()) s.solids.set_time(j + 1 == m ? t_end : t0 + h);
+      for (const size_t n : in) {
+        const Vec3 x0 = p.position[n];
+        Vec3 xm, x1;
+        transfer::rk2_midpoint(s.u, x0, h, inv_dx, xm, x1);
+        p.position[n] = land(x0, xm, x1, t0);
+      }
+    }
+    for (size_t i = 0; i < in.size(); ++i) moved(start[i], p.position[in[i]]);
+  }
+  return subcycled;
 }
 
 double AdvectionStage::grid_cfl(const FluidState& s) const {
@@ -219,13 +307,15 @@ double AdvectionStage::grid_cfl(const FluidState& s) const {
 }
 
 std::vector<stage::Column> AdvectionStage::columns() const {
-  return {{"grid_cfl"}, {"advection_subcycles"}};  // stats.csv only
+  return {{"grid_cfl"}, {"advection_subcycles"}, {"max_move"}, {"subcycled_particles"}};  // stats.csv only
 }
 
 std::vector<double> AdvectionStage::values(const FluidState&) {
-  const std::vector<double> v{frame_cfl_, static_cast<double>(frame_subcycles_)};
+  const std::vector<double> v{frame_cfl_, static_cast<double>(frame_subcycles_), frame_move_, frame_subcycled_};
   frame_cfl_ = 0;
   frame_subcycles_ = 0;
+  frame_move_ = 0;
+  frame_subcycled_ = 0;
   return v;
 }
 

@@ -121,14 +121,20 @@ class ToParticlesStage : public stage::Stage {
 ///
 /// The substep's CFL bound comes from the particles' speeds before the step
 /// (Simulation::stable_dt); the projected grid velocity it advects through
-/// can be faster (at an impact). The stage bounds the grid's speed (the
-/// largest |u_a| of each axis, which bounds every trilinear sample) and
-/// splits the advection into as many RK2 sub-steps as keep each one within
-/// cfl cells. A particle that would still leave the rank's ghost cells is an
-/// error, never a silently clamped sample.
+/// can be faster (at an impact). With substep_cfl = cfl (the default) the
+/// stage bounds the grid's speed (the largest |u_a| of each axis, which
+/// bounds every trilinear sample) and splits every particle's advection
+/// into as many RK2 sub-steps as keep each one within cfl cells. With a
+/// larger substep_cfl (the fastest particle may move up to that many cells,
+/// so a few fast ones no longer set everyone's substep) each particle
+/// sub-cycles on its own: one whose own speed at its start would carry it
+/// more than cfl cells takes 2, 4, 8 ... equal RK2 steps, each within cfl
+/// cells at that speed, the solids moving with them. A particle that would
+/// still leave the rank's ghost cells is an error, never a silently clamped
+/// sample.
 class AdvectionStage : public stage::Stage {
  public:
-  explicit AdvectionStage(double cfl) : cfl_(cfl) {}
+  AdvectionStage(double cfl, double substep_cfl) : cfl_(cfl), substep_cfl_(substep_cfl) {}
   /// Ghost cells it needs: a substep moves a particle at most reach(cfl)
   /// cells (cfl, and as much again for a grid faster than the particles:
   /// the 40^3 dam break's grid bound reached 1.7 cfl at cfl 5), and
@@ -136,7 +142,11 @@ class AdvectionStage : public stage::Stage {
   static int halo_cells(double cfl) { return reach_cells(cfl) + 2; }
   static int reach_cells(double cfl) { return static_cast<int>(std::ceil(2 * cfl)); }
   std::string name() const override { return "advection"; }
-  std::string describe() const override { return g2p_ ? "RK2 advect (one pass with G2P)" : "RK2 advect"; }
+  std::string describe() const override {
+    std::string d = g2p_ ? "RK2 advect (one pass with G2P)" : "RK2 advect";
+    if (substep_cfl_ > cfl_) d += ", fast particles sub-cycled on their own";
+    return d;
+  }
   void run(FluidState& s) override;
   /// Takes over the G2P stage that runs right before it (nothing between
   /// them moves a particle or changes a velocity field): the first RK2
@@ -154,16 +164,28 @@ class AdvectionStage : public stage::Stage {
   void carry(stage::Carry& c, FluidState&) override {
     c.number("frame_cfl", frame_cfl_);
     c.count("frame_subcycles", frame_subcycles_);
+    // A checkpoint of an earlier build lacks them: the frame's figures then
+    // start from the restart.
+    c.optional_number("frame_move", frame_move_);
+    c.optional_number("frame_subcycled", frame_subcycled_);
   }
 
  private:
   /// The largest grid speed bound, in cells per substep, over the substeps
   /// since the last values() (collective: every rank computes it).
   double grid_cfl(const FluidState& s) const;
-  double cfl_;
+  /// substep_cfl > cfl: one pass for the particles within cfl cells, then
+  /// the faster ones in 2^L equal steps (level L), the solids set to the
+  /// end of each (land: an RK2 step's checks and push-out). Returns the
+  /// particles that sub-cycled on this rank.
+  template <class Land, class Moved>
+  long long advect_each(FluidState& s, Land& land, Moved& moved);
+  double cfl_, substep_cfl_;
   const ToParticlesStage* g2p_ = nullptr;  ///< fused G2P, or none
   double frame_cfl_ = 0;
   long long frame_subcycles_ = 0;
+  double frame_move_ = 0;       ///< the longest move of a particle in a substep since values() (cells)
+  double frame_subcycled_ = 0;  ///< particle-substeps sub-cycled on their own since values() (a count)
   core::Event advect_{"gfAdvect"};
 };
 

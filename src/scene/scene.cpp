@@ -29,7 +29,15 @@ void read_time_and_physics(const config::Table& root, Scene& s) {
     q.end = t->number("end", q.end, config::positive(1e6), "simulated end time (s)");
     q.fps = t->number("fps", q.fps, config::positive(1e6), "frames per second written");
     q.cfl = t->number("cfl", q.cfl, config::positive(5),
-                      "CFL number of the adaptive substeps (the ghost cells grow with it)");
+                      "CFL number: cells a particle moves per RK2 step, and the fastest per substep (the ghost "
+                      "cells grow with it)");
+    q.substep_cfl = t->number("substep_cfl", q.cfl, config::positive(10),
+                              "cells the fastest particle may move in a substep, cfl to 2 cfl (default cfl): above "
+                              "cfl, a particle faster than cfl cells per substep sub-cycles its own path in 2, 4, "
+                              "... RK2 steps, so a few fast ones do not set everyone's substep");
+    t->require(q.substep_cfl >= q.cfl && q.substep_cfl <= 2 * q.cfl, "substep_cfl",
+               "from cfl to 2 cfl (" + std::to_string(q.cfl) + " to " + std::to_string(2 * q.cfl) +
+                   "; the ghost cells hold 2 cfl)");
     q.max_dt = t->number("max_dt", q.max_dt, config::positive(1e3), "largest substep (s; the paper's time step)");
     q.max_steps = t->integer("max_steps", 0, 0, 1000000000, "stop after this many substeps, 0 = no limit");
     q.leapfrog = t->string("scheme", "leapfrog",

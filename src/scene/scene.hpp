@@ -25,9 +25,13 @@ using core::Vec3;
 inline constexpr long long kMaxFrames = 99999;
 
 struct TimeParams {
-  double end = 1;           ///< simulated end time (s)
-  double fps = 30;          ///< frames per second written
-  double cfl = 1;           ///< CFL number of the adaptive substeps
+  double end = 1;   ///< simulated end time (s)
+  double fps = 30;  ///< frames per second written
+  double cfl = 1;   ///< CFL number: cells per RK2 step of a particle's path, and of the substep
+  /// Cells the fastest particle may move in a substep, cfl to 2 cfl (the
+  /// default, 1, is the default cfl's: equal to cfl). Larger than cfl, a
+  /// particle faster than cfl cells per substep sub-cycles on its own.
+  double substep_cfl = 1;
   double max_dt = 0.006;    ///< largest substep (s), the paper's time step
   long long max_steps = 0;  ///< stop after this many substeps (0: no limit)
   bool leapfrog = true;     ///< time.scheme: "leapfrog" (second order) or "symplectic_euler"

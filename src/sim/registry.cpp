@@ -18,7 +18,8 @@ transfer::P2GKernel p2g_kernel(const scene::Scene& s) {
 }
 
 int extrapolation_layers(const scene::Scene& s, const stage::FluidState& st) {
-  return std::min(st.dec.halo(), static_cast<int>(std::ceil(s.time.cfl)) + 2);
+  // The fastest particle's path reaches substep_cfl cells from the liquid.
+  return std::min(st.dec.halo(), static_cast<int>(std::ceil(s.time.substep_cfl)) + 2);
 }
 
 namespace {
@@ -163,7 +164,9 @@ std::vector<Entry> standard_entries() {
   }));
   v.push_back(core_stage(
       "advection",
-      [](const scene::Scene& s, stage::FluidState&) { return std::make_unique<flip::AdvectionStage>(s.time.cfl); },
+      [](const scene::Scene& s, stage::FluidState&) {
+        return std::make_unique<flip::AdvectionStage>(s.time.cfl, s.time.substep_cfl);
+      },
       [](const scene::Scene& s) { return flip::AdvectionStage::halo_cells(s.time.cfl); }));
   v.push_back(core_stage(
       "migration", [](const scene::Scene&, stage::FluidState&) { return std::make_unique<flip::MigrationStage>(); }));

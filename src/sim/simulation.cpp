@@ -127,9 +127,10 @@ double Simulation::stable_dt() const {
   // The distance a particle can cover in the step: (vmax + |g| dt) dt, the
   // speed it starts with and what gravity adds over the step. Its bound at
   // cfl cells, g dt^2 + vmax dt = cfl dx, solved for dt (the root written
-  // without cancellation). Earlier builds added |g| max_dt to the speed, so
-  // a larger max_dt gave a smaller step.
-  const double g = norm(scene_.constants.gravity), reach = t.cfl * scene_.grid.dx;
+  // without cancellation), cfl cells or, sub-cycling the fastest particles
+  // (AdvectionStage), substep_cfl. Earlier builds added |g| max_dt to the
+  // speed, so a larger max_dt gave a smaller step.
+  const double g = norm(scene_.constants.gravity), reach = t.substep_cfl * scene_.grid.dx;
   double dt = t.max_dt;
   if (vmax > 0 || g > 0) dt = std::min(dt, 2 * reach / (vmax + std::sqrt(vmax * vmax + 4 * g * reach)));
   for (const auto& s : stages_) dt = std::min(dt, s->max_dt(state_));

@@ -29,6 +29,9 @@ def scene_file(name, text):
 case("unknown_key", base, ["time.speed=2"], ["dam_break.toml", "unknown key 'time.speed'"])
 case("wrong_type", base, ["time.cfl=\"fast\""], ["key 'time.cfl'", "expected a number"])
 case("out_of_range", base, ["flip.flip_ratio=1.5"], ["key 'flip.flip_ratio'", "[0, 1]"])
+# The fastest particle may move from cfl to 2 cfl cells (the ghost cells hold 2 cfl).
+case("substep_cfl_above", base, ["time.cfl=2", "time.substep_cfl=4.5"], ["key 'time.substep_cfl'", "from cfl to 2 cfl"])
+case("substep_cfl_below", base, ["time.cfl=2", "time.substep_cfl=1.5"], ["key 'time.substep_cfl'", "from cfl to 2 cfl"])
 case("bad_kernel", base, ["flip.kernel=cubic"], ["key 'flip.kernel'", "\"sharp\""])
 case("non_cubic_cells", base, ["domain.cells=[40,20,40]"], ["key 'domain.cells'", "cubic"])
 case("block_outside", base, ["fluid.block=[{min=[0.0,0.0,0.0],max=[1.5,0.5,1.0]}]"], ["key 'fluid.block[0]'", "inside the domain"])

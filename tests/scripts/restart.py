@@ -21,7 +21,8 @@
 4. Bad checkpoints exit 2 with a message naming the file, and change nothing
    in the folder: missing, a folder without one, a frame file, truncated, a
    byte of particle data flipped (the checksum), a scene key overridden that
-   the state depends on, a scene file given too."""
+   the state depends on, a scene file given too. time.substep_cfl, which it
+   does not depend on, may be overridden."""
 import os
 import shutil
 import signal
@@ -216,4 +217,9 @@ os.remove(trunc)
 os.remove(flipped)
 with open(os.path.join(bad, "stats.csv")) as f:
     c.check(f.read() == stats_before and sorted(os.listdir(bad)) == listing, "the folder is untouched by the refused restarts")
+# time.substep_cfl is the one physics key a restart may change (the state does
+# not depend on it: a run stopped by "lower time.substep_cfl" goes on with a
+# lower one).
+r = restart(2, good, ["time.substep_cfl=1.5"])
+c.check("(the fastest particle 1.5)" in r.stdout, f"the restart runs with time.substep_cfl 1.5: {r.stdout[:400]!r}")
 c.finish()

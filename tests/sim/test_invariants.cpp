@@ -150,6 +150,7 @@ namespace {
 /// scene's text writes it (6 decimals), in cells.
 struct PaddleRun {
   double move, thickness;
+  double subcycled;  ///< particle-substeps that sub-cycled on their own (time.substep_cfl)
 };
 PaddleRun paddle_run(int n, int thick, const std::vector<std::string>& overrides) {
   const double dx = 1.0 / n, w = 4 * M_PI, half = 0.5 * thick * dx;
@@ -175,7 +176,7 @@ PaddleRun paddle_run(int n, int thick, const std::vector<std::string>& overrides
     return blade ? (b.z > 0.5 ? 1 : -1) : 0;
   };
   long long inside = 0, crossed = 0, checked = 0;
-  double worst_move = 0;
+  double worst_move = 0, subcycled = 0;
   while (sim.time() < 0.25) {
     const Particles& p = sim.particles();
     std::map<std::int64_t, int> before;
@@ -184,6 +185,7 @@ PaddleRun paddle_run(int n, int thick, const std::vector<std::string>& overrides
     const double dt = sim.stable_dt();
     worst_move = std::max(worst_move, paddle.max_speed() * dt / dx);
     sim.step(dt);
+    subcycled += sim.find<AdvectionStage>()->values(sim.state())[3];
     paddle.set_time(sim.time());
     for (size_t i = 0; i < p.size(); ++i) {
       inside += paddle.solid_distance(p.position[i]) <= 0;
@@ -197,7 +199,7 @@ PaddleRun paddle_run(int n, int thick, const std::vector<std::string>& overrides
   EXPECT_EQ(dec.sum(inside), 0);
   EXPECT_EQ(dec.sum(crossed), 0);
   EXPECT_GT(dec.sum(checked), 10000);  // many particles beside the blade, every substep
-  return {worst_move, (written(0.5 + half) - written(0.5 - half)) / dx};
+  return {worst_move, (written(0.5 + half) - written(0.5 - half)) / dx, subcycled};
 }
 }  // namespace
 
@@ -219,6 +221,17 @@ TEST(MovingSolids, ThickFastPaddleMovesHalfItsThicknessAndLeaksNothing) {
   const PaddleRun r = paddle_run(32, 8, {"time.cfl=3", "time.max_dt=1"});
   EXPECT_NEAR(r.thickness, 8, 1e-4);
   EXPECT_NEAR(r.move, 3.0, 1e-12);
+}
+
+TEST(MovingSolids, ThickFastPaddleLeaksNothingWithItsFastParticlesSubcycled) {
+  // The same blade at cfl 1.5 with time.substep_cfl 3: the substep is cfl
+  // 3's, the blade still moves min(cfl, 8 / 2) = 1.5 cells per substep, and
+  // the particles it flings faster than 1.5 cells per substep take their
+  // own 2, 4 ... steps, the blade moving with each (AdvectionStage). None
+  // ends inside it, none crosses it.
+  const PaddleRun r = paddle_run(32, 8, {"time.cfl=1.5", "time.substep_cfl=3", "time.max_dt=1"});
+  EXPECT_NEAR(r.move, 1.5, 1e-12);
+  EXPECT_GT(r.subcycled, 100);  // measured 355 to 0.25 s: the check met sub-cycled particles
 }
 
 TEST(MovingSolids, PaddleStartingFromRestThrowsNoJets) {

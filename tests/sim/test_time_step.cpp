@@ -134,7 +134,7 @@ TEST(TimeStep, AParticleOutrunningTheGhostCellsIsAnErrorOnEveryRank) {
     }
   }
   for (int a = 0; a < 3; ++a) st.u[a].fill(a == axis ? 20 * dx / st.dt : 0.0);
-  flip::AdvectionStage advection(s.time.cfl);
+  flip::AdvectionStage advection(s.time.cfl, s.time.substep_cfl);
   bool threw = false;
   try {
     advection.run(st);
@@ -186,4 +186,78 @@ TEST(TimeStep, G2PInTheAdvectionsPassMovesEveryParticleAsTheTwoPassesDo) {
   for (size_t n = 0; n < a.size(); ++n)
     for (int c = 0; c < 3; ++c) differ += a.position[n][c] != b.position[n][c] || a.velocity[n][c] != b.velocity[n][c];
   EXPECT_EQ(differ, 0) << "of " << a.size() << " particles";
+}
+
+TEST(TimeStep, AFastParticleSubcyclesOnItsOwnAsTheGridWideSplitWould) {
+  // time.substep_cfl above cfl: a particle whose own speed would carry it
+  // more than cfl cells in the substep takes 2^L equal RK2 steps, the
+  // fewest that keep each within cfl cells, and ends bit for bit where the
+  // grid-wide split into 2^L sub-steps leaves it (the same arithmetic, G2P's
+  // blend in the first); a slower one takes the one step it took before. A
+  // swirl in the plane of two axes the ranks do not split (16^3, cfl 1,
+  // dt 0.01 s): 0.3 to 4.4 cells per substep, levels 0 to 3.
+  const Scene s = dam_break({"time.cfl=1", "time.substep_cfl=2"});
+  Decomposition dec(s.grid, Registry::standard().halo(s));
+  Simulation sim(s, dec);
+  FluidState& st = sim.state();
+  st.dt = 0.01;
+  const double dx = 1.0 / 16, cfl = 1, w = 40;
+  int split = -1;
+  for (int a = 0; a < 3; ++a) {
+    const Box3i own = dec.owned(Stagger::Cell);
+    if (dec.max(static_cast<long long>(own.lo[a] > 0 || own.hi[a] < 16)) > 0) split = a;
+  }
+  const int p = split == 0 ? 1 : 0, q = split == 2 ? 1 : 2;  // the swirl's plane
+  for (int a = 0; a < 3; ++a) {
+    Field& f = st.u[a];
+    for_each(f.ghosted(), [&](int i, int j, int k) {
+      const Index3 c{i, j, k};
+      Vec3 x;
+      for (int e = 0; e < 3; ++e) x[e] = (c[e] + sample_offset(f.stagger(), e)) * dx;
+      f(i, j, k) = a == p ? -w * (x[q] - 0.5) : a == q ? w * (x[p] - 0.5) : 0.0;
+    });
+    st.u_old[a].fill(0.0);
+  }
+  Particles& pt = st.particles;
+  const std::vector<Vec3> x0 = pt.position, v0 = pt.velocity;
+  // Each particle's level from its speed at its start, by halving.
+  std::vector<int> level(pt.size());
+  int deepest = 0;
+  long long sub_cycled = 0;
+  for (size_t n = 0; n < pt.size(); ++n) {
+    double cells = norm(interpolate(st.u, x0[n], 1 / dx)) * st.dt / dx;
+    while (cells > cfl) {
+      cells /= 2;
+      ++level[n];
+    }
+    deepest = std::max(deepest, level[n]);
+    sub_cycled += level[n] > 0;
+  }
+  EXPECT_EQ(dec.max(static_cast<long long>(deepest)), 3);
+  ToParticlesStage g2p(0.95, 0.006);
+  AdvectionStage each(cfl, 2 * cfl);
+  each.fuse(g2p);
+  each.run(st);
+  const std::vector<Vec3> xe = pt.position, ve = pt.velocity;
+  EXPECT_EQ(each.values(st)[3], static_cast<double>(dec.sum(sub_cycled)));
+  // The grid-wide split into 2^L sub-steps: cfl = the grid's bound / 2^L.
+  long long differ = 0;
+  for (int l = 0; l <= 3; ++l) {
+    pt.position = x0;
+    pt.velocity = v0;
+    AdvectionStage grid_wide(1.0, 1.0);
+    grid_wide.run(st);  // the grid's bound, in cells per substep
+    const double bound = grid_wide.values(st)[0];
+    pt.position = x0;
+    pt.velocity = v0;
+    AdvectionStage split_in(bound / (1 << l), bound / (1 << l));
+    ToParticlesStage g(0.95, 0.006);
+    split_in.fuse(g);
+    split_in.run(st);
+    ASSERT_EQ(split_in.values(st)[1], (1 << l) - 1);
+    for (size_t n = 0; n < pt.size(); ++n)
+      if (level[n] == l)
+        for (int c = 0; c < 3; ++c) differ += xe[n][c] != pt.position[n][c] || ve[n][c] != pt.velocity[n][c];
+  }
+  EXPECT_EQ(dec.sum(differ), 0) << "of " << dec.sum(static_cast<long long>(pt.size())) << " particles";
 }
