@@ -110,8 +110,8 @@ void print_start(const scene::Scene& scene, const decomposition::Decomposition& 
   const grid::GridGeometry& g = scene.grid;
   const core::Index3& pg = dec.process_grid();
   char substep[64] = "";
-  if (scene.time.substep_cfl > scene.time.cfl)
-    std::snprintf(substep, sizeof substep, " (the fastest particle %.3g)", scene.time.substep_cfl);
+  if (scene.time.substep_bound() > scene.time.cfl)
+    std::snprintf(substep, sizeof substep, " (the fastest particle %.3g)", scene.time.substep_bound());
   std::printf(
       "ghostflip: scene %s (%s)\n  grid %dx%dx%d, dx %.5g m, %d ranks as %dx%dx%d, halo %d\n"
       "  %lld particles, mass %.6g kg, end %.4g s at %.4g fps, cfl %.3g%s, max_dt %.4g s\n"

@@ -28,13 +28,18 @@ struct TimeParams {
   double end = 1;   ///< simulated end time (s)
   double fps = 30;  ///< frames per second written
   double cfl = 1;   ///< CFL number: cells per RK2 step of a particle's path, and of the substep
-  /// Cells the fastest particle may move in a substep, cfl to 2 cfl (the
-  /// default, 1, is the default cfl's: equal to cfl). Larger than cfl, a
-  /// particle faster than cfl cells per substep sub-cycles on its own.
-  double substep_cfl = 1;
+  /// time.substep_cfl: cells the fastest particle may move in a substep, cfl
+  /// to 2 cfl. Larger than cfl, a particle faster than cfl cells per substep
+  /// sub-cycles on its own. 0 (unset) stands for cfl, whatever cfl is set
+  /// to, so parameters built in code with only cfl raised keep the two
+  /// equal; read it through substep_bound().
+  double substep_cfl = 0;
   double max_dt = 0.006;    ///< largest substep (s), the paper's time step
   long long max_steps = 0;  ///< stop after this many substeps (0: no limit)
   bool leapfrog = true;     ///< time.scheme: "leapfrog" (second order) or "symplectic_euler"
+
+  /// The fastest particle's cells per substep: substep_cfl, or cfl if unset.
+  double substep_bound() const { return substep_cfl > 0 ? substep_cfl : cfl; }
 };
 
 struct FluidBlock {

@@ -19,7 +19,7 @@ transfer::P2GKernel p2g_kernel(const scene::Scene& s) {
 
 int extrapolation_layers(const scene::Scene& s, const stage::FluidState& st) {
   // The fastest particle's path reaches substep_cfl cells from the liquid.
-  return std::min(st.dec.halo(), static_cast<int>(std::ceil(s.time.substep_cfl)) + 2);
+  return std::min(st.dec.halo(), static_cast<int>(std::ceil(s.time.substep_bound())) + 2);
 }
 
 namespace {
@@ -165,7 +165,7 @@ std::vector<Entry> standard_entries() {
   v.push_back(core_stage(
       "advection",
       [](const scene::Scene& s, stage::FluidState&) {
-        return std::make_unique<flip::AdvectionStage>(s.time.cfl, s.time.substep_cfl);
+        return std::make_unique<flip::AdvectionStage>(s.time.cfl, s.time.substep_bound());
       },
       [](const scene::Scene& s) { return flip::AdvectionStage::halo_cells(s.time.cfl); }));
   v.push_back(core_stage(

@@ -130,7 +130,7 @@ double Simulation::stable_dt() const {
   // without cancellation), cfl cells or, sub-cycling the fastest particles
   // (AdvectionStage), substep_cfl. Earlier builds added |g| max_dt to the
   // speed, so a larger max_dt gave a smaller step.
-  const double g = norm(scene_.constants.gravity), reach = t.substep_cfl * scene_.grid.dx;
+  const double g = norm(scene_.constants.gravity), reach = t.substep_bound() * scene_.grid.dx;
   double dt = t.max_dt;
   if (vmax > 0 || g > 0) dt = std::min(dt, 2 * reach / (vmax + std::sqrt(vmax * vmax + 4 * g * reach)));
   for (const auto& s : stages_) dt = std::min(dt, s->max_dt(state_));

@@ -53,6 +53,19 @@ TEST(Scene, OverridesByDottedPath) {
   EXPECT_NE(s.resolved.find("sharp"), std::string::npos);  // the resolved scene is stored
 }
 
+TEST(Scene, TheFastestParticlesBoundFollowsCflUnlessSet) {
+  // time.substep_cfl defaults to cfl: from a scene, and in parameters built
+  // in code where only cfl was raised (a bound of 1 cell there would take
+  // three times the substeps at cfl 3 and sub-cycle nothing).
+  scene::TimeParams t;
+  t.cfl = 3;
+  EXPECT_EQ(t.substep_bound(), 3.0);
+  t.substep_cfl = 4.5;
+  EXPECT_EQ(t.substep_bound(), 4.5);
+  EXPECT_EQ(scene_from_text(kMinimal, {"time.cfl=3"}).time.substep_bound(), 3.0);
+  EXPECT_EQ(scene_from_text(kMinimal, {"time.cfl=3", "time.substep_cfl=4.5"}).time.substep_bound(), 4.5);
+}
+
 TEST(Scene, ErrorsNameTheKey) {
   EXPECT_NE(error_of(kMinimal, {"time.cfl=-1"}).find("key 'time.cfl'"), std::string::npos);
   EXPECT_NE(error_of(kMinimal, {"time.cfl=\"fast\""}).find("expected a number"), std::string::npos);

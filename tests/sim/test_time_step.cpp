@@ -134,7 +134,7 @@ TEST(TimeStep, AParticleOutrunningTheGhostCellsIsAnErrorOnEveryRank) {
     }
   }
   for (int a = 0; a < 3; ++a) st.u[a].fill(a == axis ? 20 * dx / st.dt : 0.0);
-  flip::AdvectionStage advection(s.time.cfl, s.time.substep_cfl);
+  flip::AdvectionStage advection(s.time.cfl, s.time.substep_bound());
   bool threw = false;
   try {
     advection.run(st);
