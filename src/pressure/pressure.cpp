@@ -58,6 +58,11 @@ inline double face_flux(double w, double u, double u_solid) {
   return w * u + (1 - w) * u_solid;
 }
 
+/// Face f (axis a) lies on a container wall.
+inline bool on_wall(int a, const Index3& f, const grid::GridGeometry& g) {
+  return f[a] == 0 || f[a] == g.cells[a];
+}
+
 /// Ghost-fluid fraction: where between a liquid centre and an air centre the
 /// surface lies, from the air cell's interface distance d (section 4 of the
 /// paper: the surface is d from the air centre, so theta = 1 - d/dx),
@@ -556,7 +561,7 @@ void PressureSolver::solve_system(System& sys, ProjectionStats& st) {
 }
 
 void PressureSolver::apply_gradient(MacField& u, const Field& phi, const FaceWeights& w, const Field& q,
-                                    const MacField* u_solid, const MacField* density) const {
+                                    const MacField* u_solid, const MacField* density, bool walls_from_u) const {
   // u -= grad q on every open face next to a liquid cell; a face between
   // liquid and air uses the ghost-fluid pressure q_air = q_liq (theta-1)/theta.
   const double dx = dec_.geometry().dx;
@@ -565,7 +570,8 @@ void PressureSolver::apply_gradient(MacField& u, const Field& phi, const FaceWei
     for_each(ua.ghosted(), [&](int i, int j, int k) {
       const double wf = w(a, i, j, k);
       if (wf <= 0) {
-        ua(i, j, k) = u_solid ? (*u_solid)[a](i, j, k) : 0.0;  // closed face: the solid's velocity
+        if (walls_from_u && on_wall(a, {i, j, k}, dec_.geometry())) return;  // its value is its flux (separate_walls)
+        ua(i, j, k) = u_solid ? (*u_solid)[a](i, j, k) : 0.0;                // closed face: the solid's velocity
         return;
       }
       Index3 lo{i, j, k}, hi{i, j, k};
@@ -594,11 +600,74 @@ void PressureSolver::apply_gradient(MacField& u, const Field& phi, const FaceWei
   }
 }
 
+long long PressureSolver::separate_walls(MacField& u, const Field& phi, const FaceWeights& w, const Field& q,
+                                         const SeparatingWalls& separating) const {
+  // Decided from fields whose halos are filled (phi, q: the previous
+  // solve's; u after forces), so a ghost face agrees with its owner's.
+  const grid::GridGeometry& g = dec_.geometry();
+  const Box3i own = dec_.owned(Stagger::Cell);
+  const Box3i& held = phi.ghosted();
+  // A liquid cell with an open face to air, and clear of the solids (each
+  // face fully open or a container wall's). Only where air is beside it can
+  // air reach the wall: the flux a separated face lets in leaves through
+  // that free surface, where deeper in the liquid (a pool against the
+  // ceiling) it would have to be pressed out through the liquid. A cell
+  // that a solid cuts, or liquid inside a solid for the pressure alone
+  // (LiquidStage::extend_into_solids), has no velocity of its own at its
+  // wall face: a fast paddle standing on the floor blew up from such faces.
+  auto surface_cell = [&](const Index3& c) {
+    if (!held.contains(c[0], c[1], c[2]) || phi(c[0], c[1], c[2]) >= 0) return false;
+    // A cell at the ghosted box's edge, whose faces or neighbours lie
+    // beyond it, stays held: the halo fill after the projection gives its
+    // faces their owners' values.
+    bool air = false, clear = true, inside = true;
+    for_faces(c[0], c[1], c[2], [&](int b, const Index3& f, const Index3& nb, double) {
+      const bool wall = nb[b] < 0 || nb[b] >= g.cells[b];
+      if (!u[b].ghosted().contains(f[0], f[1], f[2]) || (!wall && !held.contains(nb[0], nb[1], nb[2]))) {
+        inside = false;
+        return;
+      }
+      const float wf = w(b, f[0], f[1], f[2]);
+      clear = clear && (wall || wf >= 1);
+      air = air || (!wall && wf > 0 && phi(nb[0], nb[1], nb[2]) >= 0);
+    });
+    return inside && air && clear;
+  };
+  long long separated = 0;
+  for (int a = 0; a < 3; ++a) {
+    Field& ua = u[a];
+    for (const int wall : {0, g.cells[a]}) {
+      Box3i plane = ua.ghosted();
+      if (wall < plane.lo[a] || wall >= plane.hi[a]) continue;
+      plane.lo[a] = wall;
+      plane.hi[a] = wall + 1;
+      // The liquid leaves the low wall with u > 0, the high one with u < 0.
+      const double out = wall == 0 ? 1.0 : -1.0;
+      for_each(plane, [&](int i, int j, int k) {
+        if (w(a, i, j, k) > 0) return;  // open: not a wall face
+        Index3 c{i, j, k};
+        if (wall != 0) c[a] -= 1;  // the cell inside the wall
+        double& uf = ua(i, j, k);
+        if (out * uf > 0 && surface_cell(c) && q(c[0], c[1], c[2]) <= separating.q_hold) {
+          separated += own.contains(c[0], c[1], c[2]);
+          return;  // the liquid's velocity: it leaves the wall
+        }
+        uf = 0;  // the wall at rest holds u . n = 0
+      });
+    }
+  }
+  return separated;
+}
+
 ProjectionStats PressureSolver::project(MacField& u, const Field& phi, const FaceWeights& w, Field& q,
-                                        const MacField* u_solid, const MacField* density) {
-  // b_i = -dx * sum_f (w_f u_f + (1 - w_f) u_solid,f) . n_out (static solids: u_solid = 0).
+                                        const MacField* u_solid, const MacField* density,
+                                        const SeparatingWalls* separating) {
+  // b_i = -dx * sum_f (w_f u_f + (1 - w_f) u_solid,f) . n_out (static solids: u_solid = 0), a
+  // container wall's closed face with the flux separate_walls left in u.
   const double dx = dec_.geometry().dx;
-  const ProjectionStats st = solve_cells(
+  const long long separated = separating ? separate_walls(u, phi, w, q, *separating) : 0;
+  const bool walls_from_u = separating != nullptr;
+  ProjectionStats st = solve_cells(
       phi, w, q,
       [&](int i, int j, int k) {
         double div = 0;
@@ -606,13 +675,16 @@ ProjectionStats PressureSolver::project(MacField& u, const Field& phi, const Fac
           // The flux through the face (face_flux); a closed face (wf = 0) has
           // no fluid velocity to read.
           const double wf = w(a, f[0], f[1], f[2]);
-          const double us = u_solid ? (*u_solid)[a](f[0], f[1], f[2]) : 0.0;
+          const double us = walls_from_u && wf <= 0 && on_wall(a, f, dec_.geometry())
+                                ? u[a](f[0], f[1], f[2])
+                                : (u_solid ? (*u_solid)[a](f[0], f[1], f[2]) : 0.0);
           div += sign * face_flux(wf, wf > 0 ? u[a](f[0], f[1], f[2]) : 0.0, us);
         });
         return -dx * div;
       },
       density);
-  if (st.unknowns > 0) apply_gradient(u, phi, w, q, u_solid, density);
+  if (st.unknowns > 0) apply_gradient(u, phi, w, q, u_solid, density, walls_from_u);
+  if (separating) st.separated = dec_.sum(separated);
   return st;
 }
 
@@ -677,7 +749,7 @@ ProjectionStats PressureSolver::solve_cells(const Field& phi, const FaceWeights&
 }
 
 void PressureSolver::divergence(const MacField& u, const Field& phi, const FaceWeights& w, Field& div,
-                                const MacField* u_solid) const {
+                                const MacField* u_solid, bool walls_from_u) const {
   const Box3i own = dec_.owned(Stagger::Cell);
   const double dx = dec_.geometry().dx;
   div.fill(0);
@@ -688,7 +760,9 @@ void PressureSolver::divergence(const MacField& u, const Field& phi, const FaceW
       Index3 hi{i, j, k};
       hi[a] += 1;
       auto flux = [&](int fi, int fj, int fk) {
-        return face_flux(w(a, fi, fj, fk), u[a](fi, fj, fk), u_solid ? (*u_solid)[a](fi, fj, fk) : 0.0);
+        const double wf = w(a, fi, fj, fk);
+        if (walls_from_u && wf <= 0 && on_wall(a, {fi, fj, fk}, dec_.geometry())) return u[a](fi, fj, fk);
+        return face_flux(wf, u[a](fi, fj, fk), u_solid ? (*u_solid)[a](fi, fj, fk) : 0.0);
       };
       d += flux(hi[0], hi[1], hi[2]) - flux(i, j, k);
     }

@@ -26,7 +26,21 @@ struct ProjectionStats {
   int iterations = 0;
   long long unknowns = 0;  ///< global liquid cells
   double residual = 0;
-  bool singular = false;  ///< no free surface: constant null space removed
+  bool singular = false;    ///< no free surface: constant null space removed
+  long long separated = 0;  ///< container-wall faces the liquid separated from (global; SeparatingWalls)
+};
+
+/// Container walls that push the liquid but do not pull it: the contact
+/// condition u . n <= 0 into the wall with the wall's pressure >= 0, one
+/// of the two holding at each wall face, by an active set lagged one
+/// substep. A wall face of a liquid cell lets the liquid go (its flux is
+/// the liquid's own velocity there, u . n leaving the wall) when that
+/// velocity leaves the wall and the cell's previous q is at most q_hold,
+/// i.e. the wall was not pushing: a held face whose wall would have to pull
+/// is what kept single particles and films on the ceiling for seconds
+/// (docs/volume.md). Every other wall face holds u . n = 0.
+struct SeparatingWalls {
+  double q_hold = 0;  ///< scaled pressure p dt / rho below which a wall does not hold its liquid cell
 };
 
 class PressureSolver {
@@ -60,8 +74,12 @@ class PressureSolver {
   /// operator becomes div (rho0 / rho) grad and the update u -= (rho0 /
   /// rho) grad q; null: the constant density.
   /// Throws core::SolverDiverged. Collective.
+  /// separating: the liquid separates from the container walls where they
+  /// would pull it (SeparatingWalls; the value u holds at such a face is
+  /// its flux and stays there); null: every wall face holds u . n = 0.
   ProjectionStats project(MacField& u, const Field& phi, const FaceWeights& weights, Field& q,
-                          const MacField* u_solid = nullptr, const MacField* density = nullptr);
+                          const MacField* u_solid = nullptr, const MacField* density = nullptr,
+                          const SeparatingWalls* separating = nullptr);
 
   /// Solves the same system for another right-hand side: A psi = dx^2 rhs
   /// over the liquid cells (A ~ -dx^2 div grad: psi = 0 at the free surface
@@ -77,8 +95,10 @@ class PressureSolver {
 
   /// Discrete divergence (1/s) of u in each owned liquid cell, 0 elsewhere.
   /// Not collective.
+  /// walls_from_u: the container walls' faces carry the flux u holds there
+  /// (after a projection with a SeparatingWalls), else none.
   void divergence(const MacField& u, const Field& phi, const FaceWeights& weights, Field& div,
-                  const MacField* u_solid = nullptr) const;
+                  const MacField* u_solid = nullptr, bool walls_from_u = false) const;
 
  private:
   struct Native;  // the KSP and the multigrid DM (PETSc objects)
@@ -99,8 +119,15 @@ class PressureSolver {
   void assemble(System& sys, const Field& phi, const FaceWeights& w, const Field& q, const Rhs& rhs,
                 const MacField* density) const;
   void solve_system(System& sys, ProjectionStats& st);
+  /// walls_from_u: the container walls' closed faces keep the value u holds
+  /// (separate_walls), else the solid's.
   void apply_gradient(MacField& u, const Field& phi, const FaceWeights& w, const Field& q, const MacField* u_solid,
-                      const MacField* density = nullptr) const;
+                      const MacField* density = nullptr, bool walls_from_u = false) const;
+  /// SeparatingWalls: sets every closed container-wall face of the ghosted box
+  /// to 0 but those that let their liquid go, which keep u; returns how
+  /// many of those belong to owned cells.
+  long long separate_walls(MacField& u, const Field& phi, const FaceWeights& w, const Field& q,
+                           const SeparatingWalls& separating) const;
 
   const Decomposition& dec_;
   std::string prefix_;

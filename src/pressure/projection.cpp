@@ -10,13 +10,25 @@ namespace ghostflip::pressure {
 using grid::for_each;
 using grid::Stagger;
 
-ProjectionStage::ProjectionStage(const Decomposition& dec, int layers, bool write_pressure, bool write_divergence)
-    : solver_(dec), layers_(layers), write_pressure_(write_pressure), write_divergence_(write_divergence) {}
+ProjectionStage::ProjectionStage(const Decomposition& dec, int layers, bool write_pressure, bool write_divergence,
+                                 bool separating_walls)
+    : solver_(dec),
+      layers_(layers),
+      write_pressure_(write_pressure),
+      write_divergence_(write_divergence),
+      separating_walls_(separating_walls) {}
 
 void ProjectionStage::run(stage::FluidState& s) {
+  // A wall holds its liquid while it pushes it with more than the
+  // hydrostatic head of a tenth of a cell (q = p dt / rho): far above the
+  // solver's error in q, far below the head of a liquid cell's centre
+  // under its surface (half a cell), so a pool's walls hold.
+  const double g = core::norm(s.constants.gravity);
+  const SeparatingWalls separating{0.1 * g * s.constants.grid.dx * s.kick_dt};
   try {
-    last_ = solver_.project(s.u, s.phi, s.weights, s.q, solid_velocity(s),
-                            s.face_density.empty() ? nullptr : &s.face_density);
+    last_ =
+        solver_.project(s.u, s.phi, s.weights, s.q, solid_velocity(s),
+                        s.face_density.empty() ? nullptr : &s.face_density, separating_walls_ ? &separating : nullptr);
   } catch (const core::SolverDiverged& e) {
     throw core::SolverDiverged(
         "step " + std::to_string(s.steps + 1) + " (t = " + std::to_string(s.time + s.dt) + " s): " + e.what(),
@@ -24,6 +36,7 @@ void ProjectionStage::run(stage::FluidState& s) {
   }
   ++solves_;
   iterations_ += last_.iterations;
+  separated_ += last_.separated;
   core::Phase ph(extrapolate_);
   // Faces not next to a liquid cell get values extrapolated from the liquid
   // (every particle lies in a liquid cell, so it only samples those). That
@@ -94,13 +107,16 @@ void ProjectionStage::run(stage::FluidState& s) {
 }
 
 std::vector<stage::Column> ProjectionStage::columns() const {
-  return {{"pressure_iterations", "its/solve", "", 3, true}};
+  return {{"pressure_iterations", "its/solve", "", 3, true}, {"separated_faces"}};
 }
 
 std::vector<double> ProjectionStage::values(const stage::FluidState&) {
-  const double mean = solves_ ? static_cast<double>(iterations_) / static_cast<double>(solves_) : 0.0;
-  solves_ = iterations_ = 0;
-  return {mean};
+  // Both per solve, over the frame: the separated faces are container-wall
+  // faces whose liquid left them (SeparatingWalls).
+  const double per = solves_ ? 1.0 / static_cast<double>(solves_) : 0.0;
+  const std::vector<double> v = {static_cast<double>(iterations_) * per, static_cast<double>(separated_) * per};
+  solves_ = iterations_ = separated_ = 0;
+  return v;
 }
 
 std::vector<stage::GridOutput> ProjectionStage::grid_outputs(const stage::FluidState& s) const {
@@ -121,7 +137,7 @@ std::vector<stage::GridOutput> ProjectionStage::grid_outputs(const stage::FluidS
   }
   if (write_divergence_) {
     Field div = s.dec.make_field(Stagger::Cell, 0.0);
-    solver_.divergence(s.u, s.phi, s.weights, div, solid_velocity(s));
+    solver_.divergence(s.u, s.phi, s.weights, div, solid_velocity(s), separating_walls_);
     cell_field("divergence", [&](int i, int j, int k) { return div(i, j, k); });
   }
   return out;

@@ -14,7 +14,10 @@ namespace ghostflip::pressure {
 class ProjectionStage : public stage::Stage {
  public:
   /// layers: faces of extrapolation into the air (the halo bounds it).
-  ProjectionStage(const Decomposition& dec, int layers, bool write_pressure, bool write_divergence);
+  /// separating_walls: the liquid separates from the container walls where
+  /// they would pull it (SeparatingWalls, physics.separating_walls).
+  ProjectionStage(const Decomposition& dec, int layers, bool write_pressure, bool write_divergence,
+                  bool separating_walls);
   std::string name() const override { return "projection"; }
   std::string describe() const override { return "pressure (KSP prefix pressure_), extrapolate"; }
   void run(stage::FluidState& s) override;
@@ -23,6 +26,10 @@ class ProjectionStage : public stage::Stage {
   void carry(stage::Carry& c, stage::FluidState&) override {
     c.count("solves", solves_);
     c.count("iterations", iterations_);
+    // A checkpoint written before the separating walls lacks it.
+    double separated = static_cast<double>(separated_);
+    c.optional_number("separated", separated);
+    separated_ = static_cast<long long>(separated);
   }
   std::vector<stage::GridOutput> grid_outputs(const stage::FluidState& s) const override;
   const ProjectionStats& last() const { return last_; }
@@ -31,9 +38,9 @@ class ProjectionStage : public stage::Stage {
   const MacField* solid_velocity(const stage::FluidState& s) const { return s.u_solid.empty() ? nullptr : &s.u_solid; }
   PressureSolver solver_;
   int layers_;
-  bool write_pressure_, write_divergence_;
+  bool write_pressure_, write_divergence_, separating_walls_;
   ProjectionStats last_;
-  long long solves_ = 0, iterations_ = 0;  // since the last values()
+  long long solves_ = 0, iterations_ = 0, separated_ = 0;  // since the last values()
   core::Event extrapolate_{"gfExtrapolate"};
 };
 

@@ -53,6 +53,9 @@ void read_time_and_physics(const config::Table& root, Scene& s) {
   if (const auto t = root.table("physics", "physical constants")) {
     s.constants.gravity = t->vec3("gravity", s.constants.gravity, "[gx, gy, gz] (m/s^2)", {-1e4, 1e4});
     s.constants.density = t->number("density", s.constants.density, config::positive(1e6), "liquid density (kg/m^3)");
+    s.separating_walls = t->boolean("separating_walls", s.separating_walls,
+                                    "the liquid leaves the container walls where they would pull it (they push "
+                                    "only); false: every wall holds u . n = 0");
   }
 }
 

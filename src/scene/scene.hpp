@@ -95,7 +95,8 @@ struct Scene {
   std::string text;                    ///< the file's text as read (a checkpoint stores it)
   std::vector<std::string> overrides;  ///< the command line's key=value, in order
   grid::GridGeometry grid;
-  stage::Constants constants;  ///< grid, d0, density, gravity
+  stage::Constants constants;    ///< grid, d0, density, gravity
+  bool separating_walls = true;  ///< physics.separating_walls (pressure::SeparatingWalls)
   TimeParams time;
   flip::FlipParams flip;
   solids::SolidParams solids;

@@ -309,6 +309,58 @@ TEST(StaticSolids, FilmOnAVerticalFaceFallsFreely) {
   EXPECT_LT(dec.max(slowest), 0.99 * expected);  // no particle held back
 }
 
+/// The mean and the slowest vertical velocity of the particles in the upper
+/// half of the box after 0.1 s of a 32^3 scene with a one-cell film along the
+/// ceiling's edge at x = 0 and one cell of liquid against the ceiling's
+/// middle; and the free fall the leapfrog velocities follow, -g (t - dt / 2).
+struct CeilingFall {
+  double mean, slowest, expected;
+};
+CeilingFall ceiling_fall(const std::vector<std::string>& overrides) {
+  const Scene s = test::scene_from_text(test::box_scene_text("ceiling", 32, "[0.1, 0.1, 0.1]", "effects = []",
+                                                             "[[fluid.block]]\nmin = [0.0, 0.96875, 0.25]\n"
+                                                             "max = [0.03125, 1.0, 0.75]\n"
+                                                             "[[fluid.block]]\nmin = [0.5, 0.96875, 0.5]\n"
+                                                             "max = [0.53125, 1.0, 0.53125]\n"),
+                                        overrides);
+  Decomposition dec(s.grid, Registry::standard().halo(s));
+  Simulation sim(s, dec);
+  while (sim.time() < 0.1 - 1e-12) sim.step(std::min(sim.stable_dt(), 0.1 - sim.time()));
+  const Particles& p = sim.particles();
+  double sum = 0, slowest = -1e300;  // a rank may hold none
+  long long n = 0;
+  for (size_t i = 0; i < p.size(); ++i) {
+    if (p.position[i].y < 0.5) continue;  // the helper's block on the floor
+    sum += p.velocity[i].y;
+    slowest = std::max(slowest, p.velocity[i].y);
+    ++n;
+  }
+  EXPECT_EQ(dec.sum(n), 8 * (16 + 1));  // 16 cells of film and one cell, 8 particles each, all still above
+  return {dec.sum(sum) / static_cast<double>(dec.sum(n)), dec.max(slowest),
+          -9.81 * (sim.time() - 0.5 * sim.state().dt)};
+}
+
+TEST(ContainerWalls, FilmAndDropOnTheCeilingFallFreely) {
+  // Nothing holds liquid against a ceiling in the inviscid model without
+  // surface tension: with separating walls (the default) both fall at g
+  // from the first substep. Each of their cells has air below, and its
+  // ceiling face is let go (pressure::SeparatingWalls): the fall is
+  // uniform, so divergence free, and the pressure stays zero; only
+  // round-off separates the particles from free fall (measured: every one
+  // at -0.952147 against -0.952147 m/s, on 1 and 2 ranks), so 1% is a margin,
+  // as in FilmOnAVerticalFaceFallsFreely. Held, the cell's incompressibility
+  // against the ceiling kept them there: mean -0.20 m/s, the slowest -0.02
+  // (the single particles that hung in the ceiling's edges of the 64^3 dam
+  // break for seconds, docs/volume.md).
+  const CeilingFall f = ceiling_fall({});
+  EXPECT_NEAR(f.mean, f.expected, 0.01 * std::abs(f.expected));
+  EXPECT_LT(f.slowest, 0.99 * f.expected);  // no particle held back
+  // The same scene with every wall holding u . n = 0: the measure sees the
+  // difference (mean above half of free fall).
+  const CeilingFall held = ceiling_fall({"physics.separating_walls=false"});
+  EXPECT_GT(held.mean, 0.5 * held.expected);
+}
+
 TEST(StaticSolids, StillTankAroundASphereStaysStill) {
   // Still water 0.5 m deep over a sphere standing on nothing in it (24^3,
   // seeded lattice, no jitter), 0.4 s: the cells the sphere cuts have their
