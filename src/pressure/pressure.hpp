@@ -30,15 +30,17 @@ struct ProjectionStats {
   long long separated = 0;  ///< container-wall faces the liquid separated from (global; SeparatingWalls)
 };
 
-/// Container walls that push the liquid but do not pull it: the contact
-/// condition u . n <= 0 into the wall with the wall's pressure >= 0, one
-/// of the two holding at each wall face, by an active set lagged one
-/// substep. A wall face of a liquid cell lets the liquid go (its flux is
-/// the liquid's own velocity there, u . n leaving the wall) when that
-/// velocity leaves the wall and the cell's previous q is at most q_hold,
-/// i.e. the wall was not pushing: a held face whose wall would have to pull
-/// is what kept single particles and films on the ceiling for seconds
-/// (docs/volume.md). Every other wall face holds u . n = 0.
+/// Container walls that push the liquid but do not pull it. At each wall
+/// face one of two holds: contact (u . n = 0, the wall's pressure >= 0) or
+/// separation (the liquid leaves the wall, which exerts no pressure); an
+/// active set lagged one substep decides which. A wall face of a liquid
+/// cell lets the liquid go (its flux is the liquid's own velocity there,
+/// after P2G and the forces) when that velocity leaves the wall, the cell's
+/// previous q is at most q_hold (the wall was not pushing), the cell has an
+/// open face to air and no solid cuts it (separate_walls says why). A held
+/// face whose wall would have to pull is what kept single particles and
+/// films on the ceiling for seconds (docs/volume.md). Every other wall face
+/// holds u . n = 0.
 struct SeparatingWalls {
   double q_hold = 0;  ///< scaled pressure p dt / rho below which a wall does not hold its liquid cell
 };
