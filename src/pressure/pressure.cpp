@@ -63,6 +63,16 @@ inline bool on_wall(int a, const Index3& f, const grid::GridGeometry& g) {
   return f[a] == 0 || f[a] == g.cells[a];
 }
 
+/// The flux through face f of axis a (face_flux; a closed face has no fluid
+/// velocity to read), or with walls_from_u the value u holds at a closed
+/// container-wall face (PressureSolver::separate_walls).
+inline double flux_at(const MacField& u, const FaceWeights& w, const MacField* u_solid, bool walls_from_u,
+                      const grid::GridGeometry& g, int a, const Index3& f) {
+  const double wf = w(a, f[0], f[1], f[2]);
+  if (walls_from_u && wf <= 0 && on_wall(a, f, g)) return u[a](f[0], f[1], f[2]);
+  return face_flux(wf, wf > 0 ? u[a](f[0], f[1], f[2]) : 0.0, u_solid ? (*u_solid)[a](f[0], f[1], f[2]) : 0.0);
+}
+
 /// Ghost-fluid fraction: where between a liquid centre and an air centre the
 /// surface lies, from the air cell's interface distance d (section 4 of the
 /// paper: the surface is d from the air centre, so theta = 1 - d/dx),
@@ -672,13 +682,7 @@ ProjectionStats PressureSolver::project(MacField& u, const Field& phi, const Fac
       [&](int i, int j, int k) {
         double div = 0;
         for_faces(i, j, k, [&](int a, const Index3& f, const Index3&, double sign) {
-          // The flux through the face (face_flux); a closed face (wf = 0) has
-          // no fluid velocity to read.
-          const double wf = w(a, f[0], f[1], f[2]);
-          const double us = walls_from_u && wf <= 0 && on_wall(a, f, dec_.geometry())
-                                ? u[a](f[0], f[1], f[2])
-                                : (u_solid ? (*u_solid)[a](f[0], f[1], f[2]) : 0.0);
-          div += sign * face_flux(wf, wf > 0 ? u[a](f[0], f[1], f[2]) : 0.0, us);
+          div += sign * flux_at(u, w, u_solid, walls_from_u, dec_.geometry(), a, f);
         });
         return -dx * div;
       },
@@ -759,12 +763,8 @@ void PressureSolver::divergence(const MacField& u, const Field& phi, const FaceW
     for (int a = 0; a < 3; ++a) {
       Index3 hi{i, j, k};
       hi[a] += 1;
-      auto flux = [&](int fi, int fj, int fk) {
-        const double wf = w(a, fi, fj, fk);
-        if (walls_from_u && wf <= 0 && on_wall(a, {fi, fj, fk}, dec_.geometry())) return u[a](fi, fj, fk);
-        return face_flux(wf, u[a](fi, fj, fk), u_solid ? (*u_solid)[a](fi, fj, fk) : 0.0);
-      };
-      d += flux(hi[0], hi[1], hi[2]) - flux(i, j, k);
+      const grid::GridGeometry& g = dec_.geometry();
+      d += flux_at(u, w, u_solid, walls_from_u, g, a, hi) - flux_at(u, w, u_solid, walls_from_u, g, a, {i, j, k});
     }
     div(i, j, k) = d / dx;
   });

@@ -11,20 +11,22 @@ using grid::for_each;
 using grid::Stagger;
 
 ProjectionStage::ProjectionStage(const Decomposition& dec, int layers, bool write_pressure, bool write_divergence,
-                                 bool separating_walls)
+                                 bool separating_walls, double separation_head)
     : solver_(dec),
       layers_(layers),
       write_pressure_(write_pressure),
       write_divergence_(write_divergence),
-      separating_walls_(separating_walls) {}
+      separating_walls_(separating_walls),
+      separation_head_(separation_head) {}
 
 void ProjectionStage::run(stage::FluidState& s) {
   // A wall holds its liquid while it pushes it with more than the
-  // hydrostatic head of a tenth of a cell (q = p dt / rho): far above the
-  // solver's error in q, far below the head of a liquid cell's centre
-  // under its surface (half a cell), so a pool's walls hold.
+  // hydrostatic head of separation_head cells (q = p dt / rho); the default
+  // tenth of a cell is far above the solver's error in q, far below the
+  // head of a liquid cell's centre under its surface (half a cell), so a
+  // pool's walls hold.
   const double g = core::norm(s.constants.gravity);
-  const SeparatingWalls separating{0.1 * g * s.constants.grid.dx * s.kick_dt};
+  const SeparatingWalls separating{separation_head_ * g * s.constants.grid.dx * s.kick_dt};
   try {
     last_ =
         solver_.project(s.u, s.phi, s.weights, s.q, solid_velocity(s),

@@ -15,9 +15,11 @@ class ProjectionStage : public stage::Stage {
  public:
   /// layers: faces of extrapolation into the air (the halo bounds it).
   /// separating_walls: the liquid separates from the container walls where
-  /// they would pull it (SeparatingWalls, physics.separating_walls).
+  /// they would pull it (SeparatingWalls, physics.separating_walls); a wall
+  /// holds while it pushes with more than separation_head cells of
+  /// hydrostatic head (physics.separation_head).
   ProjectionStage(const Decomposition& dec, int layers, bool write_pressure, bool write_divergence,
-                  bool separating_walls);
+                  bool separating_walls, double separation_head);
   std::string name() const override { return "projection"; }
   std::string describe() const override { return "pressure (KSP prefix pressure_), extrapolate"; }
   void run(stage::FluidState& s) override;
@@ -39,6 +41,7 @@ class ProjectionStage : public stage::Stage {
   PressureSolver solver_;
   int layers_;
   bool write_pressure_, write_divergence_, separating_walls_;
+  double separation_head_;
   ProjectionStats last_;
   long long solves_ = 0, iterations_ = 0, separated_ = 0;  // since the last values()
   core::Event extrapolate_{"gfExtrapolate"};

@@ -56,6 +56,10 @@ void read_time_and_physics(const config::Table& root, Scene& s) {
     s.separating_walls = t->boolean("separating_walls", s.separating_walls,
                                     "the liquid leaves the container walls where they would pull it (they push "
                                     "only); false: every wall holds u . n = 0");
+    s.separation_head =
+        t->number("separation_head", s.separation_head, {0, 0.5},
+                  "cells: a wall holds its liquid while it pushes it with more than this hydrostatic head (at most "
+                  "half a cell, a liquid cell centre's head under its surface, so that a pool's walls hold)");
   }
 }
 

@@ -97,6 +97,7 @@ struct Scene {
   grid::GridGeometry grid;
   stage::Constants constants;    ///< grid, d0, density, gravity
   bool separating_walls = true;  ///< physics.separating_walls (pressure::SeparatingWalls)
+  double separation_head = 0.1;  ///< physics.separation_head, cells (SeparatingWalls::q_hold)
   TimeParams time;
   flip::FlipParams flip;
   solids::SolidParams solids;

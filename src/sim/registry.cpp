@@ -156,7 +156,7 @@ std::vector<Entry> standard_entries() {
       "forces", [](const scene::Scene&, stage::FluidState&) { return std::make_unique<flip::ForcesStage>(); }));
   v.push_back(core_stage("projection", [](const scene::Scene& s, stage::FluidState& st) {
     return std::make_unique<pressure::ProjectionStage>(st.dec, extrapolation_layers(s, st), s.output.pressure,
-                                                       s.output.divergence, s.separating_walls);
+                                                       s.output.divergence, s.separating_walls, s.separation_head);
   }));
   v.push_back(volume());
   v.push_back(core_stage("g2p", [](const scene::Scene& s, stage::FluidState&) {
