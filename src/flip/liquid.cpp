@@ -184,15 +184,28 @@ void liquid_distance(const Particles& own, const Particles& halo, const Distance
   // A container wall mirrors the liquid (the lattice goes on into it, as
   // in the surface stage): without the images the mean next to a wall
   // leans away from it and the surface sinks there.
+  // The offsets from the centre of the particles within R, in the order
+  // the sums take them (a buffer reused from cell to cell).
+  std::vector<Vec3> within;
   auto averaged = [&](int i, int j, int k, double R, double& sw) {
     const int reach = ring_of(R);
     const double R2 = R * R;
     const Vec3 c{(i + 0.5) * dx, (j + 0.5) * dx, (k + 0.5) * dx};
     sw = 0;
     Vec3 sx{};
+    size_t m = 0;
+    // A cell whose box lies wholly beyond R of the centre holds no particle
+    // within R: at R_far (1.625 dx, ring 2) 68 of the 125 cells, half the
+    // particles this loop would read. The gap along an axis is |o| - 1/2
+    // cells for an offset o != 0; the margin covers the rounding of a
+    // particle's bucket (floor(x / dx)) at a cell's face. Skipping leaves
+    // the order of the sums as it was.
+    const double reach2 = R2 / (dx * dx) * (1 + 1e-9);
+    auto gap2 = [](int o) { return o == 0 ? 0.0 : (std::abs(o) - 0.5) * (std::abs(o) - 0.5); };
     for (int kk = k - reach; kk <= k + reach; ++kk)
       for (int jj = j - reach; jj <= j + reach; ++jj)
         for (int ii = i - reach; ii <= i + reach; ++ii) {
+          if (gap2(ii - i) + gap2(jj - j) + gap2(kk - k) > reach2) continue;
           int src[3] = {ii, jj, kk}, flip[3] = {0, 0, 0};  // flip: -1 about 0, +1 about L
           for (int a = 0; a < 3; ++a) {
             if (src[a] < 0) {
@@ -204,23 +217,28 @@ void liquid_distance(const Particles& own, const Particles& halo, const Distance
             }
           }
           const long long b = bucket(src[0], src[1], src[2]);
+          if (within.size() < m + (start[b + 1] - start[b])) within.resize(2 * (m + (start[b + 1] - start[b])));
+          // Most of the cells' particles lie beyond R (85% of the 27 cells'
+          // at R): each is written, and the count moves past it only when it
+          // lies within, so the test takes no branch, which mispredicted on
+          // about one candidate in six.
           for (int s = start[b]; s < start[b + 1]; ++s) {
             Vec3 x = position(sorted[s]);
             for (int a = 0; a < 3; ++a)
               if (flip[a]) x[a] = (flip[a] < 0 ? 0.0 : 2 * size[a]) - x[a];
             const Vec3 d = x - c;
-            // Most of the 27 cells' particles lie beyond R: rejected before
-            // the division (the same test, but for round-off at s = 1, where
-            // the weight is 0 anyway).
-            const double r2 = dot(d, d);
-            if (r2 >= R2) continue;
-            const double s2 = r2 / R2;
-            if (s2 >= 1) continue;
-            const double w = (1 - s2) * (1 - s2) * (1 - s2);
-            sw += w;
-            sx += w * d;
+            within[m] = d;
+            m += dot(d, d) < R2;
           }
         }
+    for (size_t n = 0; n < m; ++n) {
+      const Vec3& d = within[n];
+      const double s2 = dot(d, d) / R2;
+      if (s2 >= 1) continue;  // round-off at s = 1, where the weight is 0 anyway
+      const double w = (1 - s2) * (1 - s2) * (1 - s2);
+      sw += w;
+      sx += w * d;
+    }
     return sw > 0 ? core::norm((1 / sw) * sx) : 0.0;
   };
   phi.fill(1.5 * dx);

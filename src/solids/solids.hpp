@@ -205,6 +205,9 @@ class FaceWeights {
     const int idx = a == 0 ? i : (a == 1 ? j : k);
     return idx == 0 || idx == cells_[a] ? 0.0f : 1.0f;
   }
+  /// The stored weights of axis a, or null where none are stored (no
+  /// solids: every face open but the container walls').
+  const grid::BasicField<float>* stored(int a) const { return stored_ ? &w_[a] : nullptr; }
   void store(std::array<grid::BasicField<float>, 3> w) {
     w_ = std::move(w);
     stored_ = true;

@@ -238,3 +238,29 @@ TEST(Transfer, P2GSharpIsEq10) {
     EXPECT_FALSE(clamped) << "a particle within the clamp radius of a face: pick another cluster";
   }
 }
+
+TEST(Transfer, MacStencilIsEachFieldsOwn) {
+  // mac_stencil() computes two axis stencils per axis for the three face
+  // fields (the normal one's and the tangential pair's); each field's must
+  // be the one stencil8() gives on it alone, bit for bit, inside the
+  // ghosted boxes, at their edges (the clamps) and beyond the domain, on
+  // every rank count (the ranks' boxes end where their ghost layers do).
+  Decomposition dec(geometry(), 3);
+  const MacField u = dec.make_mac();
+  const double dx = dec.geometry().dx;
+  long long checked = 0, wrong = 0;
+  for (int n = 0; n < 20000; ++n) {
+    Vec3 x;
+    for (int a = 0; a < 3; ++a) x[a] = -0.1 + 1.2 * (0.5 + 0.5 * std::sin(12.9898 * (n + 1) * (a + 1.3)));
+    if (n % 7 == 0) x[n % 3] = std::floor(x[n % 3] / dx * 2) * dx / 2;  // exactly on faces and centres
+    const grid::MacStencil m = grid::mac_stencil(u, x, 1 / dx);
+    for (int a = 0; a < 3; ++a) {
+      const grid::Stencil8 s = grid::stencil8(u[a].stagger(), u[a].ghosted(), x, 1 / dx);
+      for (int c = 0; c < 3; ++c) {
+        ++checked;
+        wrong += s.base[c] != m.s[a].base[c] || s.w[c] != m.s[a].w[c];
+      }
+    }
+  }
+  EXPECT_EQ(wrong, 0) << "of " << checked;
+}
