@@ -612,7 +612,7 @@ void PressureSolver::apply_gradient(MacField& u, const Field& phi, const FaceWei
             const float wf = wr ? wr[n] : (idx == 0 || idx == geo.cells[a] ? 0.0f : 1.0f);
             if (wf <= 0) {
               if (walls_from_u && (idx == 0 || idx == geo.cells[a])) continue;  // its value is its flux
-              ur[n] = usr ? usr[n] : 0.0;                                        // closed face: the solid's velocity
+              ur[n] = usr ? usr[n] : 0.0;                                       // closed face: the solid's velocity
               continue;
             }
             const bool hi_ok = hi_row && i >= cb.lo[0] && i < cb.hi[0];
