@@ -187,50 +187,66 @@ void liquid_distance(const Particles& own, const Particles& halo, const Distance
   // The offsets from the centre of the particles within R, in the order
   // the sums take them (a buffer reused from cell to cell).
   std::vector<Vec3> within;
-  auto averaged = [&](int i, int j, int k, double R, double& sw) {
+  // The cells of the ring around a cell that reach within R of its centre,
+  // in the ring's order (z, y, x outermost to innermost). A cell whose box
+  // lies wholly beyond R holds no particle within R: at R_far (1.625 dx,
+  // ring 2) 68 of the 125 cells, half the particles the sum would read. The
+  // gap along an axis is |o| - 1/2 cells for an offset o != 0; the margin
+  // covers the rounding of a particle's bucket (floor(x / dx)) at a cell's
+  // face. Leaving cells out keeps the order of the sums.
+  auto cells_within = [&](double R) {
     const int reach = ring_of(R);
+    const double reach2 = R * R / (dx * dx) * (1 + 1e-9);
+    auto gap2 = [](int o) { return o == 0 ? 0.0 : (std::abs(o) - 0.5) * (std::abs(o) - 0.5); };
+    std::vector<core::Index3> near;
+    for (int c = -reach; c <= reach; ++c)
+      for (int b = -reach; b <= reach; ++b)
+        for (int a = -reach; a <= reach; ++a)
+          if (gap2(a) + gap2(b) + gap2(c) <= reach2) near.push_back({a, b, c});
+    return near;
+  };
+  const std::vector<core::Index3> near_R = cells_within(radii.R), near_far = cells_within(radii.R_far);
+  auto averaged = [&](int i, int j, int k, double R, const std::vector<core::Index3>& near, double& sw) {
     const double R2 = R * R;
     const Vec3 c{(i + 0.5) * dx, (j + 0.5) * dx, (k + 0.5) * dx};
     sw = 0;
     Vec3 sx{};
     size_t m = 0;
-    // A cell whose box lies wholly beyond R of the centre holds no particle
-    // within R: at R_far (1.625 dx, ring 2) 68 of the 125 cells, half the
-    // particles this loop would read. The gap along an axis is |o| - 1/2
-    // cells for an offset o != 0; the margin covers the rounding of a
-    // particle's bucket (floor(x / dx)) at a cell's face. Skipping leaves
-    // the order of the sums as it was.
-    const double reach2 = R2 / (dx * dx) * (1 + 1e-9);
-    auto gap2 = [](int o) { return o == 0 ? 0.0 : (std::abs(o) - 0.5) * (std::abs(o) - 0.5); };
-    for (int kk = k - reach; kk <= k + reach; ++kk)
-      for (int jj = j - reach; jj <= j + reach; ++jj)
-        for (int ii = i - reach; ii <= i + reach; ++ii) {
-          if (gap2(ii - i) + gap2(jj - j) + gap2(kk - k) > reach2) continue;
-          int src[3] = {ii, jj, kk}, flip[3] = {0, 0, 0};  // flip: -1 about 0, +1 about L
-          for (int a = 0; a < 3; ++a) {
-            if (src[a] < 0) {
-              src[a] = -src[a] - 1;
-              flip[a] = -1;
-            } else if (src[a] >= cells[a]) {
-              src[a] = 2 * cells[a] - 1 - src[a];
-              flip[a] = 1;
-            }
-          }
-          const long long b = bucket(src[0], src[1], src[2]);
-          if (within.size() < m + (start[b + 1] - start[b])) within.resize(2 * (m + (start[b + 1] - start[b])));
-          // Most of the cells' particles lie beyond R (85% of the 27 cells'
-          // at R): each is written, and the count moves past it only when it
-          // lies within, so the test takes no branch, which mispredicted on
-          // about one candidate in six.
-          for (int s = start[b]; s < start[b + 1]; ++s) {
-            Vec3 x = position(sorted[s]);
-            for (int a = 0; a < 3; ++a)
-              if (flip[a]) x[a] = (flip[a] < 0 ? 0.0 : 2 * size[a]) - x[a];
-            const Vec3 d = x - c;
-            within[m] = d;
-            m += dot(d, d) < R2;
-          }
+    for (const core::Index3& o : near) {
+      const int ii = i + o[0], jj = j + o[1], kk = k + o[2];
+      int src[3] = {ii, jj, kk}, flip[3] = {0, 0, 0};  // flip: -1 about 0, +1 about L
+      for (int a = 0; a < 3; ++a) {
+        if (src[a] < 0) {
+          src[a] = -src[a] - 1;
+          flip[a] = -1;
+        } else if (src[a] >= cells[a]) {
+          src[a] = 2 * cells[a] - 1 - src[a];
+          flip[a] = 1;
         }
+      }
+      const long long b = bucket(src[0], src[1], src[2]);
+      if (within.size() < m + (start[b + 1] - start[b])) within.resize(2 * (m + (start[b + 1] - start[b])));
+      // Most of the cells' particles lie beyond R (85% of the 27 cells'
+      // at R): each is written, and the count moves past it only when it
+      // lies within, so the test takes no branch, which mispredicted on
+      // about one candidate in six.
+      if (!(flip[0] | flip[1] | flip[2])) {
+        for (int s = start[b]; s < start[b + 1]; ++s) {
+          const Vec3 d = position(sorted[s]) - c;
+          within[m] = d;
+          m += dot(d, d) < R2;
+        }
+        continue;
+      }
+      for (int s = start[b]; s < start[b + 1]; ++s) {
+        Vec3 x = position(sorted[s]);
+        for (int a = 0; a < 3; ++a)
+          if (flip[a]) x[a] = (flip[a] < 0 ? 0.0 : 2 * size[a]) - x[a];
+        const Vec3 d = x - c;
+        within[m] = d;
+        m += dot(d, d) < R2;
+      }
+    }
     for (size_t n = 0; n < m; ++n) {
       const Vec3& d = within[n];
       const double s2 = dot(d, d) / R2;
@@ -257,7 +273,7 @@ void liquid_distance(const Particles& own, const Particles& halo, const Distance
     }
     if (!beside_liquid) return;
     double sw = 0;
-    const double mean = averaged(i, j, k, radii.R, sw);
+    const double mean = averaged(i, j, k, radii.R, near_R, sw);
     if (sw > 0) {
       phi(i, j, k) = std::clamp(mean - radii.r, 0.0, 1.5 * dx);
       return;
@@ -267,7 +283,7 @@ void liquid_distance(const Particles& own, const Particles& halo, const Distance
     // same average over the wider R_far (params.hpp, far_kernel_radius), and
     // where even that is empty the nearest particle of the six cells across
     // the faces.
-    const double far = averaged(i, j, k, radii.R_far, sw);
+    const double far = averaged(i, j, k, radii.R_far, near_far, sw);
     if (sw > 0) {
       phi(i, j, k) = std::clamp(far - radii.r_far, 0.0, 1.5 * dx);
       return;
@@ -328,7 +344,7 @@ void liquid_distance(const Particles& own, const Particles& halo, const Distance
       }
     if (!bulk_face || !bulk) return;
     double sw = 0;
-    const double d = averaged(i, j, k, radii.R, sw) - radii.r;
+    const double d = averaged(i, j, k, radii.R, near_R, sw) - radii.r;
     if (sw > 0 && d > 0) to_air.push_back({{i, j, k}, std::min(d, 1.5 * dx)});
   });
   if (dec.sum(static_cast<long long>(to_air.size())) == 0) return;

@@ -93,16 +93,47 @@ void extrapolate(MacField& u, int layers, const Decomposition& dec) {
       if (!(s & kLo << 5)) fn(n + st[2]);
     };
     auto open = [&](long long m) { return !(state[m] & (kValid | kQueued)); };
+    // The first front: the invalid faces with a valid neighbour. Inside the
+    // box (no neighbour missing) a face's six neighbours are read at once
+    // along each row, a loop of byte operations the compiler vectorises
+    // (this pass reads every face of the box, twice per substep); the rows
+    // and faces on the box's sides take for_neighbours. The front's order
+    // does not change the values: a layer's updates all read the layers
+    // before it.
     std::vector<long long> front;
-    for (long long n = 0; n < static_cast<long long>(f.size()); ++n) {
-      if (!(state[n] & kValid)) continue;
-      for_neighbours(n, [&](long long m) {
-        if (open(m)) {
-          state[m] |= kQueued;
-          front.push_back(m);
+    std::vector<unsigned char> valid(f.size());
+    for (size_t n = 0; n < f.size(); ++n) valid[n] = state[n] & kValid;
+    auto edge = [&](long long n) {
+      if (valid[n]) return;
+      bool any = false;
+      for_neighbours(n, [&](long long m) { any = any || valid[m]; });
+      if (any) {
+        state[n] |= kQueued;
+        front.push_back(n);
+      }
+    };
+    std::vector<unsigned char> hit(static_cast<size_t>(std::max(nx, 0)));
+    for (int k = 0; k < nz; ++k)
+      for (int j = 0; j < ny; ++j) {
+        const long long row = j * st[1] + k * st[2];
+        if (k == 0 || k + 1 == nz || j == 0 || j + 1 == ny || nx < 3) {
+          for (int i = 0; i < nx; ++i) edge(row + i);
+          continue;
         }
-      });
-    }
+        edge(row);
+        const unsigned char* v = valid.data() + row;
+        const long long sy = st[1], sz = st[2];
+        for (int i = 1; i + 1 < nx; ++i)
+          hit[i] = static_cast<unsigned char>((v[i] ^ 1) &
+                                              (v[i - 1] | v[i + 1] | v[i - sy] | v[i + sy] | v[i - sz] | v[i + sz]));
+        for (int i = 1; i + 1 < nx; ++i)
+          if (hit[i]) {
+            state[row + i] |= kQueued;
+            front.push_back(row + i);
+          }
+        edge(row + nx - 1);
+      }
+    std::vector<unsigned char>().swap(valid);
     std::vector<std::pair<long long, double>> updates;
     for (int layer = 0; layer < layers && !front.empty(); ++layer) {
       for (int b = 0; b < a; ++b) halo[b].progress();
