@@ -77,11 +77,34 @@ void Simulation::seed() {
   int gravity_axis = -1;
   for (int a = 0; a < 3; ++a)
     if (std::abs(g[a]) > 0 && (gravity_axis < 0 || std::abs(g[a]) > std::abs(g[gravity_axis]))) gravity_axis = a;
+  // The cells that can hold liquid: those within the jitter of the fluid
+  // regions' bounding box. The others (7/8 of the reference dam break's
+  // box) would only reject each lattice point; the run's start is part of
+  // what a user waits for.
+  Vec3 lo{1e300, 1e300, 1e300}, hi{-1e300, -1e300, -1e300};
+  for (const auto& b : scene_.fluid.blocks)
+    for (int a = 0; a < 3; ++a) {
+      lo[a] = std::min(lo[a], b.lo[a]);
+      hi[a] = std::max(hi[a], b.hi[a]);
+    }
+  for (const auto& s : scene_.fluid.spheres)
+    for (int a = 0; a < 3; ++a) {
+      lo[a] = std::min(lo[a], s.center[a] - s.radius);
+      hi[a] = std::max(hi[a], s.center[a] + s.radius);
+    }
+  const double reach = (std::abs(scene_.flip.jitter) + 1) * d0;  // past the largest jitter, with room
+  auto may_hold_liquid = [&](int i, int j, int k) {
+    const int idx[3] = {i, j, k};
+    for (int a = 0; a < 3; ++a)
+      if ((idx[a] + 1) * dx + reach < lo[a] || idx[a] * dx - reach > hi[a]) return false;
+    return true;
+  };
   // Two passes (count, then fill) so the arrays are allocated exactly once:
   // growth by doubling would leave up to half of them unused.
   for (int pass = 0; pass < 2; ++pass) {
     size_t count = 0;
     grid::for_each(own, [&](int i, int j, int k) {
+      if (!may_hold_liquid(i, j, k)) return;
       const long long cell = i + static_cast<long long>(n[0]) * (j + static_cast<long long>(n[1]) * k);
       for (int c = 0; c < ppa; ++c)
         for (int b = 0; b < ppa; ++b)
