@@ -39,6 +39,14 @@ inline double w_sharp(double r2, double h, double clamp) {
 /// field's ghosted box. mass: the stored or the ghost mass.
 void deposit_trilinear(const Particles& p, size_t n0, size_t n1, const std::vector<double>& mass, int a, double inv_dx,
                        grid::Field& mom, grid::Field& wsum);
+/// deposit_trilinear for the three axes in one pass over the particles:
+/// along each axis c the offset-0 and offset-1/2 stencils serve the three
+/// face fields (grid::mac_stencil's sharing), so six floors where three
+/// passes take nine, and each particle's position, mass and velocity are
+/// read once. Each face gets the same additions in the same order as from
+/// the three calls, so the sums are the same bit for bit.
+void deposit_trilinear_mac(const Particles& p, const std::vector<double>& mass, double inv_dx, MacField& mom,
+                           MacField& wsum);
 /// The same with W_sharp (Eq. 12) of radius k.h.
 void deposit_sharp(const Particles& p, size_t n0, size_t n1, const std::vector<double>& mass, int a, double dx,
                    const P2GKernel& k, grid::Field& mom, grid::Field& wsum);

@@ -25,7 +25,22 @@ void particles_to_grid(const Particles& p, const std::vector<double>& mass, cons
     fill_u[a] = dec.begin_fill_halo(u[a], h);
     fill_w[a] = dec.begin_fill_halo(weight[a], h);
   };
-  for (int a = 0; a < 3; ++a) {
+  // On one rank there are no halo messages to overlap: the three axes in
+  // one pass over the particles (deposit_trilinear_mac), the same sums.
+  const bool one_pass = dec.size() == 1 && kernel.kind == Kernel::Trilinear;
+  if (one_pass) {
+    for (int a = 0; a < 3; ++a) {
+      u[a].fill(0);
+      weight[a].fill(0);
+    }
+    deposit_trilinear_mac(p, mass, 1.0 / dx, u, weight);
+  }
+  for (int a = 0; a < 3 && one_pass; ++a) {
+    sum_u[a] = dec.begin_sum_halo(u[a], h);
+    sum_w[a] = dec.begin_sum_halo(weight[a], h);
+    sums_done(a);
+  }
+  for (int a = 0; a < 3 && !one_pass; ++a) {
     u[a].fill(0);
     weight[a].fill(0);
     // In chunks, letting the previous axis' messages move between them
@@ -46,7 +61,7 @@ void particles_to_grid(const Particles& p, const std::vector<double>& mass, cons
     sum_w[a] = dec.begin_sum_halo(weight[a], h);
     if (a > 0) sums_done(a - 1);
   }
-  sums_done(2);
+  if (!one_pass) sums_done(2);
   const double nan = std::numeric_limits<double>::quiet_NaN();
   for (int a = 0; a < 3; ++a) {
     fill_u[a].finish();
