@@ -12,50 +12,6 @@ using grid::Field;
 using grid::sample_offset;
 using grid::Stagger;
 
-void deposit_trilinear(const Particles& p, size_t n0, size_t n1, const std::vector<double>& mass, int a, double inv_dx,
-                       Field& mom, Field& wsum) {
-  const Box3i& g = mom.ghosted();
-  const Stagger s = mom.stagger();
-  const long long sy = mom.stride(1), sz = mom.stride(2);
-  for (size_t n = n0; n < n1; ++n) {
-    const Vec3& x = p.position[n];
-    int base[3];
-    double t[3];
-    bool interior = true;
-    for (int c = 0; c < 3; ++c) {
-      const double gx = x[c] * inv_dx - sample_offset(s, c);
-      base[c] = floor_int(gx);
-      t[c] = gx - base[c];
-      interior = interior && base[c] >= g.lo[c] && base[c] + 1 < g.hi[c];
-    }
-    const double m = mass[n], mu = m * p.velocity[n][a];
-    if (interior) {
-      const long long o = mom.at(base[0], base[1], base[2]);
-      for (int dk = 0; dk < 2; ++dk)
-        for (int dj = 0; dj < 2; ++dj) {
-          const double wjk = (dj ? t[1] : 1 - t[1]) * (dk ? t[2] : 1 - t[2]);
-          const long long r = o + dj * sy + dk * sz;
-          const double w0 = (1 - t[0]) * wjk, w1 = t[0] * wjk;
-          mom.data()[r] += w0 * mu;
-          wsum.data()[r] += w0 * m;
-          mom.data()[r + 1] += w1 * mu;
-          wsum.data()[r + 1] += w1 * m;
-        }
-      continue;
-    }
-    // Near the domain edge some of the eight samples do not exist.
-    for (int dk = 0; dk < 2; ++dk)
-      for (int dj = 0; dj < 2; ++dj)
-        for (int di = 0; di < 2; ++di) {
-          const int i = base[0] + di, j = base[1] + dj, k = base[2] + dk;
-          if (!g.contains(i, j, k)) continue;
-          const double w = (di ? t[0] : 1 - t[0]) * (dj ? t[1] : 1 - t[1]) * (dk ? t[2] : 1 - t[2]);
-          mom(i, j, k) += w * mu;
-          wsum(i, j, k) += w * m;
-        }
-  }
-}
-
 namespace {
 /// One particle's deposit into one face field: the interior case of
 /// deposit_trilinear with its base and weights given.
@@ -75,7 +31,44 @@ inline void scatter8(const int base[3], const double t[3], double m, double mu, 
       pw[r + 1] += w1 * m;
     }
 }
+/// The same near the domain edge, where some of the eight samples do not
+/// exist.
+inline void scatter8_edge(const int base[3], const double t[3], double m, double mu, Field& mom, Field& wsum) {
+  const Box3i& g = mom.ghosted();
+  for (int dk = 0; dk < 2; ++dk)
+    for (int dj = 0; dj < 2; ++dj)
+      for (int di = 0; di < 2; ++di) {
+        const int i = base[0] + di, j = base[1] + dj, k = base[2] + dk;
+        if (!g.contains(i, j, k)) continue;
+        const double w = (di ? t[0] : 1 - t[0]) * (dj ? t[1] : 1 - t[1]) * (dk ? t[2] : 1 - t[2]);
+        mom(i, j, k) += w * mu;
+        wsum(i, j, k) += w * m;
+      }
+}
 }  // namespace
+
+void deposit_trilinear(const Particles& p, size_t n0, size_t n1, const std::vector<double>& mass, int a, double inv_dx,
+                       Field& mom, Field& wsum) {
+  const Box3i& g = mom.ghosted();
+  const Stagger s = mom.stagger();
+  for (size_t n = n0; n < n1; ++n) {
+    const Vec3& x = p.position[n];
+    int base[3];
+    double t[3];
+    bool interior = true;
+    for (int c = 0; c < 3; ++c) {
+      const double gx = x[c] * inv_dx - sample_offset(s, c);
+      base[c] = floor_int(gx);
+      t[c] = gx - base[c];
+      interior = interior && base[c] >= g.lo[c] && base[c] + 1 < g.hi[c];
+    }
+    const double m = mass[n], mu = m * p.velocity[n][a];
+    if (interior)
+      scatter8(base, t, m, mu, mom, wsum);
+    else
+      scatter8_edge(base, t, m, mu, mom, wsum);
+  }
+}
 
 void deposit_trilinear_mac(const Particles& p, const std::vector<double>& mass, double inv_dx, MacField& mom,
                            MacField& wsum) {
@@ -110,20 +103,10 @@ void deposit_trilinear_mac(const Particles& p, const std::vector<double>& mass, 
         interior = interior && base[c] >= g.lo[c] && base[c] + 1 < g.hi[c];
       }
       const double mu = m * p.velocity[n][a];
-      if (interior) {
+      if (interior)
         scatter8(base, t, m, mu, mom[a], wsum[a]);
-        continue;
-      }
-      // Near the domain edge some of the eight samples do not exist.
-      for (int dk = 0; dk < 2; ++dk)
-        for (int dj = 0; dj < 2; ++dj)
-          for (int di = 0; di < 2; ++di) {
-            const int i = base[0] + di, j = base[1] + dj, k = base[2] + dk;
-            if (!g.contains(i, j, k)) continue;
-            const double w = (di ? t[0] : 1 - t[0]) * (dj ? t[1] : 1 - t[1]) * (dk ? t[2] : 1 - t[2]);
-            mom[a](i, j, k) += w * mu;
-            wsum[a](i, j, k) += w * m;
-          }
+      else
+        scatter8_edge(base, t, m, mu, mom[a], wsum[a]);
     }
   }
 }
