@@ -584,11 +584,16 @@ void PressureSolver::apply_gradient(MacField& u, const Field& phi, const FaceWei
     const grid::BasicField<float>* wa = w.stored(a);
     const Field* us = u_solid ? &(*u_solid)[a] : nullptr;
     const Field* rho = density ? &(*density)[a] : nullptr;
-    if (same(q.ghosted(), cb) && (!wa || same(wa->ghosted(), fb)) && (!us || same(us->ghosted(), fb)) &&
-        (!rho || same(rho->ghosted(), fb))) {
-      // Row by row along x with running indices: the same arithmetic as
-      // the face-by-face loop below, without an index product per field
-      // read (it visits every face of the ghosted box twice per substep).
+    // The fields are the decomposition's (make_field, make_mac): a face
+    // field shares its box with the weights, the solid's velocity and the
+    // density, a cell field with the other cell fields.
+    if (!same(q.ghosted(), cb) || (wa && !same(wa->ghosted(), fb)) || (us && !same(us->ghosted(), fb)) ||
+        (rho && !same(rho->ghosted(), fb)))
+      throw std::logic_error("apply_gradient: fields over different boxes");
+    {
+      // Row by row along x with running indices, without an index product
+      // per field read (this visits every face of the ghosted box once per
+      // projection and once per volume correction).
       const long long sa = phi.stride(a);  // from a face's high cell to its low one
       for (int k = fb.lo[2]; k < fb.hi[2]; ++k)
         for (int j = fb.lo[1]; j < fb.hi[1]; ++j) {
@@ -639,38 +644,7 @@ void PressureSolver::apply_gradient(MacField& u, const Field& phi, const FaceWei
             ur[n] -= (qhv - ql) / (dx * (rr ? rr[n] : 1.0));
           }
         }
-      continue;
     }
-    for_each(fb, [&](int i, int j, int k) {
-      const double wf = w(a, i, j, k);
-      if (wf <= 0) {
-        if (walls_from_u && on_wall(a, {i, j, k}, dec_.geometry())) return;  // its value is its flux (separate_walls)
-        ua(i, j, k) = u_solid ? (*u_solid)[a](i, j, k) : 0.0;                // closed face: the solid's velocity
-        return;
-      }
-      Index3 lo{i, j, k}, hi{i, j, k};
-      lo[a] -= 1;
-      const bool lo_ok = phi.ghosted().contains(lo[0], lo[1], lo[2]);
-      const bool hi_ok = phi.ghosted().contains(hi[0], hi[1], hi[2]);
-      const double phl = lo_ok ? phi(lo[0], lo[1], lo[2]) : 1.0;
-      const double phh = hi_ok ? phi(hi[0], hi[1], hi[2]) : 1.0;
-      const bool l_liq = phl < 0, h_liq = phh < 0;
-      if (!l_liq && !h_liq) return;  // air face: left to extrapolation
-      double ql, qh;
-      if (l_liq && h_liq) {
-        ql = q(lo[0], lo[1], lo[2]);
-        qh = q(hi[0], hi[1], hi[2]);
-      } else if (l_liq) {
-        ql = q(lo[0], lo[1], lo[2]);
-        const double th = theta(phh, dx, theta_min_);
-        qh = ql * (th - 1) / th;
-      } else {
-        qh = q(hi[0], hi[1], hi[2]);
-        const double th = theta(phl, dx, theta_min_);
-        ql = qh * (th - 1) / th;
-      }
-      ua(i, j, k) -= (qh - ql) / (dx * (density ? (*density)[a](i, j, k) : 1.0));
-    });
   }
 }
 

@@ -27,41 +27,41 @@ void particles_to_grid(const Particles& p, const std::vector<double>& mass, cons
   };
   // On one rank there are no halo messages to overlap: the three axes in
   // one pass over the particles (deposit_trilinear_mac), the same sums.
-  const bool one_pass = dec.size() == 1 && kernel.kind == Kernel::Trilinear;
-  if (one_pass) {
+  if (dec.size() == 1 && kernel.kind == Kernel::Trilinear) {
     for (int a = 0; a < 3; ++a) {
       u[a].fill(0);
       weight[a].fill(0);
     }
     deposit_trilinear_mac(p, mass, 1.0 / dx, u, weight);
-  }
-  for (int a = 0; a < 3 && one_pass; ++a) {
-    sum_u[a] = dec.begin_sum_halo(u[a], h);
-    sum_w[a] = dec.begin_sum_halo(weight[a], h);
-    sums_done(a);
-  }
-  for (int a = 0; a < 3 && !one_pass; ++a) {
-    u[a].fill(0);
-    weight[a].fill(0);
-    // In chunks, letting the previous axis' messages move between them
-    // (HaloExchange::progress).
-    constexpr size_t kChunk = 8192;
-    for (size_t n0 = 0; n0 < p.size(); n0 += kChunk) {
-      const size_t n1 = std::min(p.size(), n0 + kChunk);
-      if (kernel.kind == Kernel::Trilinear)
-        deposit_trilinear(p, n0, n1, mass, a, 1.0 / dx, u[a], weight[a]);
-      else
-        deposit_sharp(p, n0, n1, mass, a, dx, kernel, u[a], weight[a]);
-      // In flight: the previous axis' sums and the one before's fills
-      // (a finished or unstarted exchange does nothing).
-      for (int b = 0; b < a; ++b)
-        for (auto* e : {&sum_u[b], &sum_w[b], &fill_u[b], &fill_w[b]}) e->progress();
+    for (int a = 0; a < 3; ++a) {
+      sum_u[a] = dec.begin_sum_halo(u[a], h);
+      sum_w[a] = dec.begin_sum_halo(weight[a], h);
+      sums_done(a);
     }
-    sum_u[a] = dec.begin_sum_halo(u[a], h);
-    sum_w[a] = dec.begin_sum_halo(weight[a], h);
-    if (a > 0) sums_done(a - 1);
+  } else {
+    for (int a = 0; a < 3; ++a) {
+      u[a].fill(0);
+      weight[a].fill(0);
+      // In chunks, letting the previous axis' messages move between them
+      // (HaloExchange::progress).
+      constexpr size_t kChunk = 8192;
+      for (size_t n0 = 0; n0 < p.size(); n0 += kChunk) {
+        const size_t n1 = std::min(p.size(), n0 + kChunk);
+        if (kernel.kind == Kernel::Trilinear)
+          deposit_trilinear(p, n0, n1, mass, a, 1.0 / dx, u[a], weight[a]);
+        else
+          deposit_sharp(p, n0, n1, mass, a, dx, kernel, u[a], weight[a]);
+        // In flight: the previous axis' sums and the one before's fills
+        // (a finished or unstarted exchange does nothing).
+        for (int b = 0; b < a; ++b)
+          for (auto* e : {&sum_u[b], &sum_w[b], &fill_u[b], &fill_w[b]}) e->progress();
+      }
+      sum_u[a] = dec.begin_sum_halo(u[a], h);
+      sum_w[a] = dec.begin_sum_halo(weight[a], h);
+      if (a > 0) sums_done(a - 1);
+    }
+    sums_done(2);
   }
-  if (!one_pass) sums_done(2);
   const double nan = std::numeric_limits<double>::quiet_NaN();
   for (int a = 0; a < 3; ++a) {
     fill_u[a].finish();
@@ -116,12 +116,10 @@ void extrapolate(MacField& u, int layers, const Decomposition& dec) {
     // does not change the values: a layer's updates all read the layers
     // before it.
     std::vector<long long> front;
-    std::vector<unsigned char> valid(f.size());
-    for (size_t n = 0; n < f.size(); ++n) valid[n] = state[n] & kValid;
     auto edge = [&](long long n) {
-      if (valid[n]) return;
+      if (state[n] & kValid) return;
       bool any = false;
-      for_neighbours(n, [&](long long m) { any = any || valid[m]; });
+      for_neighbours(n, [&](long long m) { any = any || (state[m] & kValid); });
       if (any) {
         state[n] |= kQueued;
         front.push_back(n);
@@ -136,11 +134,11 @@ void extrapolate(MacField& u, int layers, const Decomposition& dec) {
           continue;
         }
         edge(row);
-        const unsigned char* v = valid.data() + row;
+        const unsigned char* v = state.data() + row;
         const long long sy = st[1], sz = st[2];
         for (int i = 1; i + 1 < nx; ++i)
-          hit[i] = static_cast<unsigned char>((v[i] ^ 1) &
-                                              (v[i - 1] | v[i + 1] | v[i - sy] | v[i + sy] | v[i - sz] | v[i + sz]));
+          hit[i] = static_cast<unsigned char>(
+              ~v[i] & (v[i - 1] | v[i + 1] | v[i - sy] | v[i + sy] | v[i - sz] | v[i + sz]) & kValid);
         for (int i = 1; i + 1 < nx; ++i)
           if (hit[i]) {
             state[row + i] |= kQueued;
@@ -148,7 +146,6 @@ void extrapolate(MacField& u, int layers, const Decomposition& dec) {
           }
         edge(row + nx - 1);
       }
-    std::vector<unsigned char>().swap(valid);
     std::vector<std::pair<long long, double>> updates;
     for (int layer = 0; layer < layers && !front.empty(); ++layer) {
       for (int b = 0; b < a; ++b) halo[b].progress();
