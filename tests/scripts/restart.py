@@ -12,7 +12,9 @@
    mid-frame with exit 4, a checkpoint and its restart command; going on from
    it gives the same last frame bit for bit. SIGTERM to mpirun (mpirun sends
    it on and stops reading the ranks' output; the ranks then ignore SIGPIPE)
-   writes the checkpoint and the message too.
+   writes the checkpoint and the message too, within the time mpirun gives
+   before its SIGKILL (odls_base_sigkill_timeout, raised to 3 s here), and
+   the run goes on from it.
 3. Another rank count: the dam break with thin sheets and ghost mass, 24^3, written on 2 ranks
    and restarted on 1 and 3. The solves differ by the preconditioner's
    decomposition only, at rtol 1e-10 each (compare_ranks.py's bound): after s
@@ -105,9 +107,10 @@ same_text(os.path.join(ref, "sphere_drop.xmf"), os.path.join(same2, "sphere_drop
 same_text(os.path.join(ref, "surface.pvd"), os.path.join(same2, "surface.pvd"), "restart on 2 ranks")
 
 # --- 2. signals ---
-def signalled(name, sig, mpirun_opts=()):
+def signalled(name, sig, mpirun_opts=(), overrides=()):
     out = gftest.fresh_dir(os.path.join(work, name))
-    cmd = [args.mpiexec, "-n", "2", "--oversubscribe"] + list(mpirun_opts) + [args.ghostflip, sphere] + small + [f"output.folder={out}"]
+    cmd = ([args.mpiexec, "-n", "2", "--oversubscribe"] + list(mpirun_opts) + [args.ghostflip, sphere] + small +
+           list(overrides) + [f"output.folder={out}"])
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     seen = {}
     for line in p.stdout:
@@ -137,12 +140,26 @@ if cks:
     same_frame(os.path.join(ref, "frame_00008.h5"), os.path.join(out, "frame_00008.h5"), "after SIGUSR1, restart")
     c.check(rows_without_wall(ref) == rows_without_wall(out), "after SIGUSR1, restart: stats.csv rows the same")
 
-rc, err, out = signalled("sigterm", signal.SIGTERM)
+# mpirun (Open MPI 4.1) answers SIGTERM with SIGCONT to the ranks, SIGTERM
+# odls_base_sigkill_timeout seconds later (1 by default, waited in whole
+# seconds) and SIGKILL as long after that: the ranks have 1-2 s for the
+# substep and the checkpoint (measured: the checkpoint appears 1.06-1.19 s
+# after the signal, mpirun exits at 2.02-2.04 s). Two ranks that poll for
+# messages, sharing 2 cores with other jobs, can take longer, and the
+# checkpoint was lost once under such load. Here they get 3 s, and the run
+# lasts long enough (3 s simulated) to still be going when SIGTERM reaches
+# the ranks 3 s late. (That a restart from a mid-frame stop gives the same
+# bits is the SIGUSR1 run's check: the stop is the same code.)
+rc, err, out = signalled("sigterm", signal.SIGTERM, ["--mca", "odls_base_sigkill_timeout", "3"], ["time.end=3"])
 cks = [n for n in os.listdir(out) if n.startswith("checkpoint_") and n.endswith(".h5")]
-c.check(rc != 0 and "stopped by SIGTERM" in err and len(cks) == 1, f"SIGTERM: stops with a checkpoint (exit {rc}, {cks})")
+c.check(rc != 0 and "stopped by SIGTERM" in err and len(cks) == 1 and not any(n.endswith(".tmp") for n in os.listdir(out)),
+        f"SIGTERM: stops with a checkpoint, no .tmp (exit {rc}, {cks})")
 if cks:
-    restart(2, os.path.join(out, cks[0]))
-    same_frame(os.path.join(ref, "frame_00008.h5"), os.path.join(out, "frame_00008.h5"), "after SIGTERM, restart")
+    with h5py.File(os.path.join(out, cks[0]), "r") as f:
+        frame = int(f.attrs["frame"])
+    restart(2, os.path.join(out, cks[0]), [f"time.end={(frame + 2) / 10}"])
+    c.check(os.path.exists(os.path.join(out, f"frame_{frame + 2:05d}.h5")),
+            f"after SIGTERM, restart: runs on to frame {frame + 2}")
 
 # --- 3. other rank counts ---
 rtol = 1e-10
