@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cstdint>
 #include <cstring>
+#include <stdexcept>
 
 #include "src/core/simd.hpp"
 
@@ -48,39 +49,77 @@ GF_CLONES double ghost_densities(const NeighbourGrid& grid, size_t own, double r
   // from the halo side. The sums are integers: the same whichever side adds.
   std::vector<std::int64_t> total(n + kLanes, 0);
   std::int64_t* const out = total.data();
-  for (unsigned s = 0; s < n; ++s) {
+  // Slot s against the runs of buckets [lo, hi] (rows along x).
+  auto sum_point = [&](unsigned s, const int* lo, const int* hi) {
     const Vd xa = Vd{} + X[s], ya = Vd{} + Y[s], za = Vd{} + Z[s];
     Vi acc = {};
-    grid.runs_near(grid.sorted(s), radius, [&](unsigned s0, unsigned s1) {
-      const Vi end = Vi{} + static_cast<std::int64_t>(s1);
-      for (unsigned b = std::max(s0, s + 1); b < s1; b += kLanes) {
-        Vd x, y, z;
-        load(x, X + b);
-        load(y, Y + b);
-        load(z, Z + b);
-        const Vd dx = xa - x, dy = ya - y, dz = za - z;
-        const Vd w = one - (dx * dx + dy * dy + dz * dz) * scale;
-        Vi w_bits;
-        bit_cast(w_bits, w);
-        Vd abs_w;
-        bit_cast(abs_w, w_bits & magnitude);
-        // max(0, w) 2^50 = (w + |w|) 2^49 (exact: doubling and halving
-        // are), rounded to an integer by adding 2^52 and read off the bits.
-        const Vd v = (w + abs_w) * half_unit + round;
-        Vi v_bits;
-        bit_cast(v_bits, v);
-        const Vi term = (v_bits - two52) & (lane + static_cast<std::int64_t>(b) < end);
-        acc += term;
-        Vi sum;
-        load(sum, out + b);
-        sum += term;
-        std::memcpy(out + b, &sum, sizeof sum);
+    for (int k = lo[2]; k <= hi[2]; ++k)
+      for (int j = lo[1]; j <= hi[1]; ++j) {
+        const size_t row = static_cast<size_t>(grid.extent(0)) * (j + static_cast<size_t>(grid.extent(1)) * k);
+        const unsigned s1 = grid.begin(row + static_cast<size_t>(hi[0]) + 1);
+        const Vi end = Vi{} + static_cast<std::int64_t>(s1);
+        for (unsigned b = std::max(grid.begin(row + static_cast<size_t>(lo[0])), s + 1); b < s1; b += kLanes) {
+          Vd x, y, z;
+          load(x, X + b);
+          load(y, Y + b);
+          load(z, Z + b);
+          const Vd dx = xa - x, dy = ya - y, dz = za - z;
+          const Vd w = one - (dx * dx + dy * dy + dz * dz) * scale;
+          Vi w_bits;
+          bit_cast(w_bits, w);
+          Vd abs_w;
+          bit_cast(abs_w, w_bits & magnitude);
+          // max(0, w) 2^50 = (w + |w|) 2^49 (exact: doubling and halving
+          // are), rounded to an integer by adding 2^52 and read off the bits.
+          const Vd v = (w + abs_w) * half_unit + round;
+          Vi v_bits;
+          bit_cast(v_bits, v);
+          const Vi term = (v_bits - two52) & (lane + static_cast<std::int64_t>(b) < end);
+          acc += term;
+          Vi sum;
+          load(sum, out + b);
+          sum += term;
+          std::memcpy(out + b, &sum, sizeof sum);
+        }
       }
-    });
     std::int64_t own_sum = std::int64_t{1} << 50;  // the point's own term: w = 1
     for (unsigned l = 0; l < kLanes; ++l) own_sum += acc[l];
     total[s] += own_sum;
-  }
+  };
+  // Bucket by bucket, in slot order (the buckets' order). The buckets are
+  // two radii wide, so a point's reach along an axis is its own bucket and
+  // the neighbour on the side of the bucket's middle that it lies on: two
+  // comparisons per axis, where NeighbourGrid::runs_near takes the floors of
+  // (x -+ r) / h (six divisions per point: a third of this function's time
+  // went to finding the runs). The margin, 1e-9 of a bucket and far above
+  // the rounding of the corners and of the grid's own x / h, can add a
+  // neighbour bucket but never drop one: a superset of the pairs within
+  // reach, whose extra terms are 0, so the sums keep their bits.
+  const double h = grid.cell(), margin = 1e-9 * h;
+  if (n > 0 && !(h >= 2 * radius))
+    throw std::logic_error("ghost_densities: the grid's buckets must be at least two radii wide");
+  const int extent[3] = {grid.extent(0), grid.extent(1), grid.extent(2)};
+  const double* const p[3] = {X, Y, Z};
+  size_t c = 0;
+  for (int k = 0; k < extent[2]; ++k)
+    for (int j = 0; j < extent[1]; ++j)
+      for (int i = 0; i < extent[0]; ++i, ++c) {
+        const int at[3] = {i, j, k};
+        double low[3], high[3];  // a point below low reaches the bucket below, one above high the bucket above
+        for (int a = 0; a < 3; ++a) {
+          const double corner = (grid.origin(a) + at[a]) * h;
+          low[a] = corner + margin;
+          high[a] = corner + h - margin;
+        }
+        for (unsigned s = grid.begin(c); s < grid.end(c); ++s) {
+          int lo[3], hi[3];
+          for (int a = 0; a < 3; ++a) {
+            lo[a] = std::max(0, at[a] - static_cast<int>(p[a][s] - radius < low[a]));
+            hi[a] = std::min(extent[a] - 1, at[a] + static_cast<int>(p[a][s] + radius >= high[a]));
+          }
+          sum_point(s, lo, hi);
+        }
+      }
   double rho_max = 0;
   for (unsigned s = 0; s < n; ++s) {
     const unsigned i = grid.index(s);
