@@ -141,8 +141,8 @@ if cks:
     c.check(rows_without_wall(ref) == rows_without_wall(out), "after SIGUSR1, restart: stats.csv rows the same")
 
 # mpirun (Open MPI 4.1) answers SIGTERM with SIGCONT to the ranks, SIGTERM
-# odls_base_sigkill_timeout seconds later (1 by default, waited in whole
-# seconds) and SIGKILL as long after that: the ranks have 1-2 s for the
+# odls_base_sigkill_timeout seconds later (1 by default, a sleep of whole
+# seconds) and SIGKILL as long after that: the ranks have about 1 s for the
 # substep and the checkpoint (measured: the checkpoint appears 1.06-1.19 s
 # after the signal, mpirun exits at 2.02-2.04 s). Two ranks that poll for
 # messages, sharing 2 cores with other jobs, can take longer, and the
