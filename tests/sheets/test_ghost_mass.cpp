@@ -13,6 +13,7 @@
 #include <memory>
 #include <numeric>
 #include <random>
+#include <stdexcept>
 #include <string>
 
 #include "src/ghost_mass/density.hpp"
@@ -127,6 +128,10 @@ TEST(GhostMass, Eq15SumsEveryPairWithinTheRadiusOnce) {
   }
   EXPECT_EQ(rho_max, want_max);
   for (size_t i = own; i < x.size(); ++i) EXPECT_EQ(rho[i], -1) << "halo copy " << i << " written";
+  // The runs are found from the bucket a point lies in and the neighbour on
+  // its side, which reach a radius only where the buckets are two radii wide.
+  const particles::NeighbourGrid narrow(pts, 1.5 * r);
+  EXPECT_THROW(ghostflip::ghost_mass::ghost_densities(narrow, own, r, rho), std::logic_error);
 }
 
 namespace {
