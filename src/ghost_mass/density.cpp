@@ -49,13 +49,14 @@ GF_CLONES double ghost_densities(const NeighbourGrid& grid, size_t own, double r
   // from the halo side. The sums are integers: the same whichever side adds.
   std::vector<std::int64_t> total(n + kLanes, 0);
   std::int64_t* const out = total.data();
+  const int extent[3] = {grid.extent(0), grid.extent(1), grid.extent(2)};
   // Slot s against the runs of buckets [lo, hi] (rows along x).
   auto sum_point = [&](unsigned s, const int* lo, const int* hi) {
     const Vd xa = Vd{} + X[s], ya = Vd{} + Y[s], za = Vd{} + Z[s];
     Vi acc = {};
     for (int k = lo[2]; k <= hi[2]; ++k)
       for (int j = lo[1]; j <= hi[1]; ++j) {
-        const size_t row = static_cast<size_t>(grid.extent(0)) * (j + static_cast<size_t>(grid.extent(1)) * k);
+        const size_t row = static_cast<size_t>(extent[0]) * (j + static_cast<size_t>(extent[1]) * k);
         const unsigned s1 = grid.begin(row + static_cast<size_t>(hi[0]) + 1);
         const Vi end = Vi{} + static_cast<std::int64_t>(s1);
         for (unsigned b = std::max(grid.begin(row + static_cast<size_t>(lo[0])), s + 1); b < s1; b += kLanes) {
@@ -98,7 +99,6 @@ GF_CLONES double ghost_densities(const NeighbourGrid& grid, size_t own, double r
   const double h = grid.cell(), margin = 1e-9 * h;
   if (n > 0 && !(h >= 2 * radius))
     throw std::logic_error("ghost_densities: the grid's buckets must be at least two radii wide");
-  const int extent[3] = {grid.extent(0), grid.extent(1), grid.extent(2)};
   const double* const p[3] = {X, Y, Z};
   size_t c = 0;
   for (int k = 0; k < extent[2]; ++k)

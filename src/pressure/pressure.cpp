@@ -590,61 +590,59 @@ void PressureSolver::apply_gradient(MacField& u, const Field& phi, const FaceWei
     if (!same(q.ghosted(), cb) || (wa && !same(wa->ghosted(), fb)) || (us && !same(us->ghosted(), fb)) ||
         (rho && !same(rho->ghosted(), fb)))
       throw std::logic_error("apply_gradient: fields over different boxes");
-    {
-      // Row by row along x with running indices, without an index product
-      // per field read (this visits every face of the ghosted box once per
-      // projection and once per volume correction).
-      const long long sa = phi.stride(a);  // from a face's high cell to its low one
-      for (int k = fb.lo[2]; k < fb.hi[2]; ++k)
-        for (int j = fb.lo[1]; j < fb.hi[1]; ++j) {
-          const Index3 row{fb.lo[0], j, k};
-          const long long f0 = ua.at(row[0], j, k);
-          double* ur = ua.data() + f0;
-          const float* wr = wa ? wa->data() + f0 : nullptr;
-          const double* usr = us ? us->data() + f0 : nullptr;
-          const double* rr = rho ? rho->data() + f0 : nullptr;
-          // The cell rows of the faces' high and low cells: in the held box
-          // or not, along y and z for the whole row.
-          const bool hi_row = j >= cb.lo[1] && j < cb.hi[1] && k >= cb.lo[2] && k < cb.hi[2];
-          const int jl = j - (a == 1), kl = k - (a == 2);
-          const bool lo_row = jl >= cb.lo[1] && jl < cb.hi[1] && kl >= cb.lo[2] && kl < cb.hi[2];
-          const long long c0 = (row[0] - cb.lo[0]) + phi.stride(1) * (j - cb.lo[1]) + phi.stride(2) * (k - cb.lo[2]);
-          const double* ph = phi.data();  // cell (i, j, k) at c0 + n, its low neighbour along a at c0 + n - sa
-          const double* qc = q.data();
-          const int idx_row = a == 1 ? j : k;  // the face's index along a off the x rows
-          for (int i = fb.lo[0], n = 0; i < fb.hi[0]; ++i, ++n) {
-            const int idx = a == 0 ? i : idx_row;
-            const float wf = wr ? wr[n] : (idx == 0 || idx == geo.cells[a] ? 0.0f : 1.0f);
-            if (wf <= 0) {
-              if (walls_from_u && (idx == 0 || idx == geo.cells[a])) continue;  // its value is its flux
-              ur[n] = usr ? usr[n] : 0.0;                                       // closed face: the solid's velocity
-              continue;
-            }
-            const bool hi_ok = hi_row && i >= cb.lo[0] && i < cb.hi[0];
-            const int il = i - (a == 0);
-            const bool lo_ok = lo_row && il >= cb.lo[0] && il < cb.hi[0];
-            const long long c = c0 + n;
-            const double phl = lo_ok ? ph[c - sa] : 1.0;
-            const double phh = hi_ok ? ph[c] : 1.0;
-            const bool l_liq = phl < 0, h_liq = phh < 0;
-            if (!l_liq && !h_liq) continue;  // air face: left to extrapolation
-            double ql, qhv;
-            if (l_liq && h_liq) {
-              ql = qc[c - sa];
-              qhv = qc[c];
-            } else if (l_liq) {
-              ql = qc[c - sa];
-              const double th = theta(phh, dx, theta_min_);
-              qhv = ql * (th - 1) / th;
-            } else {
-              qhv = qc[c];
-              const double th = theta(phl, dx, theta_min_);
-              ql = qhv * (th - 1) / th;
-            }
-            ur[n] -= (qhv - ql) / (dx * (rr ? rr[n] : 1.0));
+    // Row by row along x with running indices, without an index product
+    // per field read (this visits every face of the ghosted box once per
+    // projection and once per volume correction).
+    const long long sa = phi.stride(a);  // from a face's high cell to its low one
+    for (int k = fb.lo[2]; k < fb.hi[2]; ++k)
+      for (int j = fb.lo[1]; j < fb.hi[1]; ++j) {
+        const Index3 row{fb.lo[0], j, k};
+        const long long f0 = ua.at(row[0], j, k);
+        double* ur = ua.data() + f0;
+        const float* wr = wa ? wa->data() + f0 : nullptr;
+        const double* usr = us ? us->data() + f0 : nullptr;
+        const double* rr = rho ? rho->data() + f0 : nullptr;
+        // The cell rows of the faces' high and low cells: in the held box
+        // or not, along y and z for the whole row.
+        const bool hi_row = j >= cb.lo[1] && j < cb.hi[1] && k >= cb.lo[2] && k < cb.hi[2];
+        const int jl = j - (a == 1), kl = k - (a == 2);
+        const bool lo_row = jl >= cb.lo[1] && jl < cb.hi[1] && kl >= cb.lo[2] && kl < cb.hi[2];
+        const long long c0 = (row[0] - cb.lo[0]) + phi.stride(1) * (j - cb.lo[1]) + phi.stride(2) * (k - cb.lo[2]);
+        const double* ph = phi.data();  // cell (i, j, k) at c0 + n, its low neighbour along a at c0 + n - sa
+        const double* qc = q.data();
+        const int idx_row = a == 1 ? j : k;  // the face's index along a off the x rows
+        for (int i = fb.lo[0], n = 0; i < fb.hi[0]; ++i, ++n) {
+          const int idx = a == 0 ? i : idx_row;
+          const float wf = wr ? wr[n] : (idx == 0 || idx == geo.cells[a] ? 0.0f : 1.0f);
+          if (wf <= 0) {
+            if (walls_from_u && (idx == 0 || idx == geo.cells[a])) continue;  // its value is its flux
+            ur[n] = usr ? usr[n] : 0.0;                                       // closed face: the solid's velocity
+            continue;
           }
+          const bool hi_ok = hi_row && i >= cb.lo[0] && i < cb.hi[0];
+          const int il = i - (a == 0);
+          const bool lo_ok = lo_row && il >= cb.lo[0] && il < cb.hi[0];
+          const long long c = c0 + n;
+          const double phl = lo_ok ? ph[c - sa] : 1.0;
+          const double phh = hi_ok ? ph[c] : 1.0;
+          const bool l_liq = phl < 0, h_liq = phh < 0;
+          if (!l_liq && !h_liq) continue;  // air face: left to extrapolation
+          double ql, qhv;
+          if (l_liq && h_liq) {
+            ql = qc[c - sa];
+            qhv = qc[c];
+          } else if (l_liq) {
+            ql = qc[c - sa];
+            const double th = theta(phh, dx, theta_min_);
+            qhv = ql * (th - 1) / th;
+          } else {
+            qhv = qc[c];
+            const double th = theta(phl, dx, theta_min_);
+            ql = qhv * (th - 1) / th;
+          }
+          ur[n] -= (qhv - ql) / (dx * (rr ? rr[n] : 1.0));
         }
-    }
+      }
   }
 }
 

@@ -35,6 +35,22 @@ bool in_fluid(const scene::FluidParams& f, const Vec3& x, Vec3& velocity) {
     }
   return false;
 }
+/// The bounding box of the fluid regions (where in_fluid can hold): beside
+/// in_fluid, so that a new kind of region gives both.
+void fluid_bounds(const scene::FluidParams& f, Vec3& lo, Vec3& hi) {
+  lo = {1e300, 1e300, 1e300};
+  hi = {-1e300, -1e300, -1e300};
+  for (const auto& b : f.blocks)
+    for (int a = 0; a < 3; ++a) {
+      lo[a] = std::min(lo[a], b.lo[a]);
+      hi[a] = std::max(hi[a], b.hi[a]);
+    }
+  for (const auto& s : f.spheres)
+    for (int a = 0; a < 3; ++a) {
+      lo[a] = std::min(lo[a], s.center[a] - s.radius);
+      hi[a] = std::max(hi[a], s.center[a] + s.radius);
+    }
+}
 }  // namespace
 
 Simulation::Simulation(const scene::Scene& scene, const Decomposition& dec, const Registry& registry, Start start)
@@ -81,17 +97,8 @@ void Simulation::seed() {
   // regions' bounding box. The others (7/8 of the reference dam break's
   // box) would only reject each lattice point; the run's start is part of
   // what a user waits for.
-  Vec3 lo{1e300, 1e300, 1e300}, hi{-1e300, -1e300, -1e300};
-  for (const auto& b : scene_.fluid.blocks)
-    for (int a = 0; a < 3; ++a) {
-      lo[a] = std::min(lo[a], b.lo[a]);
-      hi[a] = std::max(hi[a], b.hi[a]);
-    }
-  for (const auto& s : scene_.fluid.spheres)
-    for (int a = 0; a < 3; ++a) {
-      lo[a] = std::min(lo[a], s.center[a] - s.radius);
-      hi[a] = std::max(hi[a], s.center[a] + s.radius);
-    }
+  Vec3 lo, hi;
+  fluid_bounds(scene_.fluid, lo, hi);
   const double reach = (std::abs(scene_.flip.jitter) + 1) * d0;  // past the largest jitter, with room
   auto may_hold_liquid = [&](int i, int j, int k) {
     const int idx[3] = {i, j, k};

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <stdexcept>
 
 namespace ghostflip::transfer {
 
@@ -72,12 +73,12 @@ void deposit_trilinear(const Particles& p, size_t n0, size_t n1, const std::vect
 
 void deposit_trilinear_mac(const Particles& p, const std::vector<double>& mass, double inv_dx, MacField& mom,
                            MacField& wsum) {
+  // The fields are the decomposition's (make_mac): each face field over its
+  // own stagger, the weights over the same box as the momenta.
   for (int a = 0; a < 3; ++a)
     if (mom[a].stagger() != grid::face_stagger(a) || wsum[a].ghosted().lo != mom[a].ghosted().lo ||
-        wsum[a].ghosted().hi != mom[a].ghosted().hi) {
-      for (int b = 0; b < 3; ++b) deposit_trilinear(p, 0, p.size(), mass, b, inv_dx, mom[b], wsum[b]);
-      return;
-    }
+        wsum[a].ghosted().hi != mom[a].ghosted().hi)
+      throw std::logic_error("deposit_trilinear_mac: the face fields are not a MAC grid's");
   for (size_t n = 0; n < p.size(); ++n) {
     const Vec3& x = p.position[n];
     // Along axis c: the normal field's stencil (offset 0) and the

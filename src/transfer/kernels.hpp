@@ -44,7 +44,8 @@ void deposit_trilinear(const Particles& p, size_t n0, size_t n1, const std::vect
 /// face fields (grid::mac_stencil's sharing), so six floors where three
 /// passes take nine, and each particle's position, mass and velocity are
 /// read once. Each face gets the same additions in the same order as from
-/// the three calls, so the sums are the same bit for bit.
+/// the three calls, so the sums are the same bit for bit. The fields must be
+/// a MAC grid's (Decomposition::make_mac; else std::logic_error).
 void deposit_trilinear_mac(const Particles& p, const std::vector<double>& mass, double inv_dx, MacField& mom,
                            MacField& wsum);
 /// The same with W_sharp (Eq. 12) of radius k.h.

@@ -27,11 +27,11 @@ void particles_to_grid(const Particles& p, const std::vector<double>& mass, cons
   };
   // On one rank there are no halo messages to overlap: the three axes in
   // one pass over the particles (deposit_trilinear_mac), the same sums.
+  for (int a = 0; a < 3; ++a) {
+    u[a].fill(0);
+    weight[a].fill(0);
+  }
   if (dec.size() == 1 && kernel.kind == Kernel::Trilinear) {
-    for (int a = 0; a < 3; ++a) {
-      u[a].fill(0);
-      weight[a].fill(0);
-    }
     deposit_trilinear_mac(p, mass, 1.0 / dx, u, weight);
     for (int a = 0; a < 3; ++a) {
       sum_u[a] = dec.begin_sum_halo(u[a], h);
@@ -40,8 +40,6 @@ void particles_to_grid(const Particles& p, const std::vector<double>& mass, cons
     }
   } else {
     for (int a = 0; a < 3; ++a) {
-      u[a].fill(0);
-      weight[a].fill(0);
       // In chunks, letting the previous axis' messages move between them
       // (HaloExchange::progress).
       constexpr size_t kChunk = 8192;
