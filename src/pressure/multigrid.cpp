@@ -161,35 +161,65 @@ void Multigrid::build_coarse(int level) {
   for (Field& o : c.open) o = cd.make_field(Stagger::Cell, 0.0);
   // Roles and liquid fractions from the children's (the class comment), and
   // the mean of the 4 fine faces over each coarse face, over 4; the
-  // children are owned by this rank on the fine level.
-  for_each(own, [&](int I, int J, int K) {
-    bool unknown = false;
-    int counted = 0;
-    double sum = 0;
-    for (int o = 0; o < 8; ++o) {
-      const int i = 2 * I + (o & 1), j = 2 * J + ((o >> 1) & 1), k = 2 * K + (o >> 2);
-      const CellRole r = role(f, level - 1, i, j, k);
-      if (r == CellRole::None) continue;
-      unknown = unknown || r == CellRole::Unknown;
-      sum += fraction(f, level - 1, i, j, k);
-      ++counted;
+  // children are owned by this rank on the fine level. Row by row: the 4
+  // fine rows of a coarse row's children, and the 8 fine rows of face
+  // coefficients its faces average (level 1 from FineOperator::open, a
+  // call per row).
+  const int width = own.hi[0] - own.lo[0], fi0 = 2 * own.lo[0], fi1 = 2 * own.hi[0];
+  std::vector<double> faces(static_cast<size_t>(8 * 2 * width));
+  auto face_row = [&](int r, int a, int j, int k) {
+    double* out = faces.data() + static_cast<ptrdiff_t>(r) * 2 * width;
+    if (level == 1) {
+      fine_open_(a, j, k, fi0, fi1, out);
+    } else {
+      const double* src = f.open[a].data() + f.open[a].at(fi0, j, k);
+      std::copy(src, src + 2 * width, out);
     }
-    const double frac = counted > 0 ? sum / counted : 0.0;
-    c.frac(I, J, K) = frac;
-    c.role(I, J, K) =
-        static_cast<double>(unknown && frac > 0.5 ? CellRole::Unknown : (counted > 0 ? CellRole::Air : CellRole::None));
-    for (int a = 0; a < 3; ++a) {
-      const int b1 = (a + 1) % 3, b2 = (a + 2) % 3;
-      double s = 0;
-      for (int o = 0; o < 4; ++o) {
-        Index3 fc{2 * I, 2 * J, 2 * K};
-        fc[b1] += o & 1;
-        fc[b2] += o >> 1;
-        s += level == 1 ? fine_open_(a, fc[0], fc[1], fc[2]) : f.open[a](fc[0], fc[1], fc[2]);
+    return static_cast<const double*>(out);
+  };
+  // The fine level's roles and fractions: bytes on level 0, doubles on the
+  // coarse levels (halo exchanged); the same box as the level's fields.
+  const char* role0 = level == 1 ? fine_role_.data() : nullptr;
+  const unsigned char* frac0 = level == 1 ? fine_fraction_.data() : nullptr;
+  auto child_role = [&](long long m) {
+    return role0 ? static_cast<CellRole>(role0[m]) : static_cast<CellRole>(static_cast<int>(f.role.data()[m]));
+  };
+  auto child_fraction = [&](long long m) { return frac0 ? frac0[m] * (1 / kFractionScale) : f.frac.data()[m]; };
+  const long long fy = f.d.stride(1), fz = f.d.stride(2);
+  for (int K = own.lo[2]; K < own.hi[2]; ++K)
+    for (int J = own.lo[1]; J < own.hi[1]; ++J) {
+      // Axis a's faces: rows (2J + oy, 2K + oz) of x faces at even i, (2J,
+      // 2K + oz) of y faces and (2J + oy, 2K) of z faces at both i of a
+      // parent, summed in the order of o = 0..3 with the face's first
+      // tangential axis (a + 1) % 3 the fast one.
+      const double* fx[4] = {face_row(0, 0, 2 * J, 2 * K), face_row(1, 0, 2 * J + 1, 2 * K),
+                             face_row(2, 0, 2 * J, 2 * K + 1), face_row(3, 0, 2 * J + 1, 2 * K + 1)};
+      const double* fyr[2] = {face_row(4, 1, 2 * J, 2 * K), face_row(5, 1, 2 * J, 2 * K + 1)};
+      const double* fzr[2] = {face_row(6, 2, 2 * J, 2 * K), face_row(7, 2, 2 * J + 1, 2 * K)};
+      const long long m0 = f.d.at(fi0, 2 * J, 2 * K);
+      const long long cm0 = c.frac.at(own.lo[0], J, K);
+      for (int I = own.lo[0], q = 0; I < own.hi[0]; ++I, ++q) {
+        bool unknown = false;
+        int counted = 0;
+        double sum = 0;
+        for (int o = 0; o < 8; ++o) {
+          const long long m = m0 + 2 * q + (o & 1) + fy * ((o >> 1) & 1) + fz * (o >> 2);
+          const CellRole r = child_role(m);
+          if (r == CellRole::None) continue;
+          unknown = unknown || r == CellRole::Unknown;
+          sum += child_fraction(m);
+          ++counted;
+        }
+        const double frac = counted > 0 ? sum / counted : 0.0;
+        c.frac.data()[cm0 + q] = frac;
+        c.role.data()[cm0 + q] = static_cast<double>(
+            unknown && frac > 0.5 ? CellRole::Unknown : (counted > 0 ? CellRole::Air : CellRole::None));
+        const int e = 2 * q;  // the parent's first child along x in the rows
+        c.open[0].data()[cm0 + q] = (fx[0][e] + fx[1][e] + fx[2][e] + fx[3][e]) / 16;
+        c.open[1].data()[cm0 + q] = (fyr[0][e] + fyr[1][e] + fyr[0][e + 1] + fyr[1][e + 1]) / 16;
+        c.open[2].data()[cm0 + q] = (fzr[0][e] + fzr[0][e + 1] + fzr[1][e] + fzr[1][e + 1]) / 16;
       }
-      c.open[a](I, J, K) = s / 16;
     }
-  });
   {
     // The five exchanges in flight together: one neighbour latency, not five.
     decomposition::HaloExchange h[5] = {cd.begin_fill_halo(c.role, 1), cd.begin_fill_halo(c.frac, 1),
@@ -481,28 +511,34 @@ void Multigrid::prolong_from(const Level& coarse, Level& fine, int level) const 
 }
 
 void Multigrid::build_replica(const Decomposition& grid, CoarseGrids& below) {
-  // Every rank sends, for each owned cell in for_each order: its linear
-  // index in the whole grid, role, diagonal, 3 couplings, 3 face
-  // coefficients and the liquid fraction. The listed unknowns among them come in run order, the
-  // order of the right-hand side gathered each cycle.
+  // Every rank sends, for each owned cell in for_each order: its role,
+  // diagonal, 3 couplings, 3 face coefficients and the liquid fraction; the
+  // receivers place them by walking each rank's owned box in the same
+  // order. The listed unknowns among them come in run order, the order of
+  // the right-hand side gathered each cycle.
   const int level = levels() - 1;
   const Level& l = levels_.back();
-  const Index3& n = grid.geometry().cells;
   const Box3i own = l.dec->owned(Stagger::Cell);
-  constexpr int kWords = 10;
-  std::vector<char> mine;
-  mine.reserve(static_cast<size_t>(own.volume()) * kWords * sizeof(double));
+  constexpr int kWords = 9;
+  std::vector<char> mine(static_cast<size_t>(own.volume()) * kWords * sizeof(double));
+  char* at = mine.data();
   auto put = [&](double v) {
-    const char* p = reinterpret_cast<const char*>(&v);
-    mine.insert(mine.end(), p, p + sizeof v);
+    std::memcpy(at, &v, sizeof v);
+    at += sizeof v;
   };
   for_each(own, [&](int i, int j, int k) {
     const long long m = l.d.at(i, j, k);
-    put(static_cast<double>(i + static_cast<long long>(n[0]) * (j + static_cast<long long>(n[1]) * k)));
     put(static_cast<double>(role(l, level, i, j, k)));
     put(l.d.data()[m]);
     for (int a = 0; a < 3; ++a) put(l.float_c ? l.cf[a].data()[m] : l.c[a].data()[m]);
-    for (int a = 0; a < 3; ++a) put(level == 0 ? fine_open_(a, i, j, k) : l.open[a].data()[m]);
+    for (int a = 0; a < 3; ++a) {
+      double o;
+      if (level == 0)
+        fine_open_(a, j, k, i, i + 1, &o);
+      else
+        o = l.open[a].data()[m];
+      put(o);
+    }
     put(fraction(l, level, i, j, k));
   });
   const std::vector<char> all = l.dec->allgather(mine);
@@ -513,24 +549,28 @@ void Multigrid::build_replica(const Decomposition& grid, CoarseGrids& below) {
   op.fraction = grid.make_field<unsigned char>(Stagger::Cell, 0);
   auto open = std::make_shared<std::array<Field, 3>>();
   for (Field& o : *open) o = grid.make_field(Stagger::Cell, 0.0);
-  const size_t count = all.size() / (kWords * sizeof(double));
+  if (all.size() != static_cast<size_t>(grid.owned(Stagger::Cell).volume()) * kWords * sizeof(double))
+    throw std::logic_error("multigrid: the gathered level does not cover the grid");
   replica_cells_.clear();
-  for (size_t q = 0; q < count; ++q) {
-    double v[kWords];
-    std::memcpy(v, all.data() + q * sizeof v, sizeof v);
-    const long long g = static_cast<long long>(v[0]);
-    const int i = static_cast<int>(g % n[0]), j = static_cast<int>((g / n[0]) % n[1]),
-              k = static_cast<int>(g / (static_cast<long long>(n[0]) * n[1]));
-    const long long m = op.diag.at(i, j, k);
-    const auto r = static_cast<CellRole>(static_cast<int>(v[1]));
-    op.role.data()[m] = static_cast<char>(r);
-    op.diag.data()[m] = v[2];
-    for (int a = 0; a < 3; ++a) op.coupling[a].data()[m] = v[3 + a];
-    for (int a = 0; a < 3; ++a) (*open)[a].data()[m] = v[6 + a];
-    op.fraction.data()[m] = static_cast<unsigned char>(std::lround(v[9] * kFractionScale));
-    if (r == CellRole::Unknown && v[2] > 0) replica_cells_.push_back(m);  // a listed unknown (list_cells)
-  }
-  op.open = [open](int a, int i, int j, int k) { return (*open)[a](i, j, k); };
+  const char* from = all.data();
+  for (int rank = 0; rank < l.dec->size(); ++rank)
+    for_each(l.dec->owned_by(rank, Stagger::Cell), [&](int i, int j, int k) {
+      double v[kWords];
+      std::memcpy(v, from, sizeof v);
+      from += sizeof v;
+      const long long m = op.diag.at(i, j, k);
+      const auto r = static_cast<CellRole>(static_cast<int>(v[0]));
+      op.role.data()[m] = static_cast<char>(r);
+      op.diag.data()[m] = v[1];
+      for (int a = 0; a < 3; ++a) op.coupling[a].data()[m] = v[2 + a];
+      for (int a = 0; a < 3; ++a) (*open)[a].data()[m] = v[5 + a];
+      op.fraction.data()[m] = static_cast<unsigned char>(std::lround(v[8] * kFractionScale));
+      if (r == CellRole::Unknown && v[1] > 0) replica_cells_.push_back(m);  // a listed unknown (list_cells)
+    });
+  op.open = [open](int a, int j, int k, int i0, int i1, double* out) {
+    const double* src = (*open)[a].data() + (*open)[a].at(i0, j, k);
+    std::copy(src, src + (i1 - i0), out);
+  };
   replica_ = std::make_unique<Multigrid>(grid, std::move(op), below, opt_);
 }
 

@@ -51,10 +51,13 @@ struct FineOperator {
   /// are the face weights themselves (floats), i.e. without a density, and
   /// 12 bytes per box cell fewer.
   std::array<grid::BasicField<float>, 3> coupling_f;
-  /// open(a, i, j, k): the coefficient of the low face of cell (i,j,k) along
-  /// axis a, w / (rho/rho0), whatever its sides are (for the coarse levels;
-  /// read on owned faces only while the levels are built).
-  std::function<double(int, int, int, int)> open;
+  /// open(a, j, k, i0, i1, out): out[i - i0] = the coefficient of the low
+  /// face of cell (i,j,k) along axis a for i0 <= i < i1, w / (rho/rho0),
+  /// whatever its sides are (for the coarse levels; read on owned faces only
+  /// while the levels are built). A row per call: level 1 reads 12 fine
+  /// faces per coarse cell, and a call per face cost as much as the rest of
+  /// the level's build.
+  std::function<void(int, int, int, int, int, double*)> open;
   grid::BasicField<char> role;  ///< CellRole of each owned cell
   /// The liquid fraction of each owned cell along the free surface's
   /// normal, in 255ths (kFractionScale; a byte per cell, the levels need no
@@ -187,7 +190,7 @@ class Multigrid {
   void build_replica(const Decomposition& grid, CoarseGrids& below);
 
   MultigridOptions opt_;
-  std::function<double(int, int, int, int)> fine_open_;
+  std::function<void(int, int, int, int, int, double*)> fine_open_;
   grid::BasicField<unsigned char> fine_fraction_;
   grid::BasicField<char> fine_role_;
   std::vector<Level> levels_;

@@ -489,11 +489,17 @@ void PressureSolver::build_matrix_free(System& sys, const Field& phi, const Face
   GF_PETSC(VecGetArray(sys.b, &bb));
   GF_PETSC(VecGetArray(sys.x, &xx));
   long long r = 0;
+  // Without solids every face but the walls' is open, so every cell has
+  // one where some axis has two cells or more.
+  const core::Index3& cells = dec_.geometry().cells;
+  const bool all_open = !w.stored(0) && (cells[0] > 1 || cells[1] > 1 || cells[2] > 1);
   for_each(own, [&](int i, int j, int k) {
     if (!sys.unknown(i, j, k)) {
-      bool open = false;
-      for_faces(i, j, k,
-                [&](int a, const Index3& fc, const Index3&, double) { open = open || w(a, fc[0], fc[1], fc[2]) > 0; });
+      bool open = all_open;
+      if (!open)
+        for_faces(i, j, k, [&](int a, const Index3& fc, const Index3&, double) {
+          open = open || w(a, fc[0], fc[1], fc[2]) > 0;
+        });
       f.role(i, j, k) = static_cast<char>(phi(i, j, k) >= 0 && open ? CellRole::Air : CellRole::None);
       const double d = phi(i, j, k), dx = dec_.geometry().dx;
       if (d < 0.5 * dx) f.fraction(i, j, k) = fraction(0.5 - d / dx);  // else 0, as made
@@ -511,7 +517,9 @@ void PressureSolver::build_matrix_free(System& sys, const Field& phi, const Face
   GF_PETSC(VecRestoreArray(sys.b, &bb));
   GF_PETSC(VecRestoreArray(sys.x, &xx));
   if (built) built();  // before the levels: the build's peak of memory is theirs
-  f.open = coef;
+  f.open = [&coef](int a, int j, int k, int i0, int i1, double* out) {
+    for (int i = i0; i < i1; ++i) out[i - i0] = coef(a, i, j, k);
+  };
   sys.mg = std::make_unique<Multigrid>(dec_, std::move(f), mg_grids_, mg_options_);
   if (sys.mg->rows() != sys.local) throw std::logic_error("multigrid rows differ from the pressure rows");
   GF_PETSC(MatCreateShell(comm, sys.local, sys.local, sys.rows, sys.rows, sys.mg.get(), sys.A.out()));

@@ -158,7 +158,9 @@ FineOperator tank_operator(const Decomposition& dec, int n, double h = -1) {
       }
     f.diag(i, j, k) = d;
   });
-  f.open = open;
+  f.open = [=](int a, int j, int k, int i0, int i1, double* out) {
+    for (int i = i0; i < i1; ++i) out[i - i0] = open(a, i, j, k);
+  };
   // As the pressure solver gives them: an unknown 1/2 + theta of its face to
   // air (at most 1), air 1/2 - its centre's height over the surface.
   f.fraction = dec.make_field<unsigned char>(Stagger::Cell, 0);
