@@ -248,6 +248,10 @@ class Decomposition {
   /// Every rank's bytes, concatenated in rank order, on every rank. Collective;
   /// for small lists that a stage must process identically everywhere.
   std::vector<char> allgather(const std::vector<char>& mine) const;
+  /// The same where every rank knows every rank's byte count (counts[r]),
+  /// without the exchange of the counts: one collective instead of two, for
+  /// a gather repeated with fixed sizes (the multigrid's replica).
+  std::vector<char> allgather(const std::vector<char>& mine, const std::vector<int>& counts) const;
   /// Every rank's bytes, concatenated in rank order, on rank 0 (empty on the
   /// others), in messages of at most 1 GiB, so that a frame's particles
   /// gathered for a one-file format (the OpenVDB output) may pass MPI's int

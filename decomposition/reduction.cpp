@@ -1,6 +1,7 @@
 #include <mpi.h>
 
 #include <algorithm>
+#include <stdexcept>
 
 #include "decomposition/native.hpp"
 
@@ -58,6 +59,16 @@ std::vector<char> Decomposition::allgather(const std::vector<char>& mine) const 
   for (int r = 0; r < size_; ++r) displs[r + 1] = displs[r] + counts[r];
   std::vector<char> all(static_cast<size_t>(displs[size_]));
   MPI_Allgatherv(mine.data(), n, MPI_BYTE, all.data(), counts.data(), displs.data(), MPI_BYTE, native_->comm);
+  return all;
+}
+std::vector<char> Decomposition::allgather(const std::vector<char>& mine, const std::vector<int>& counts) const {
+  if (static_cast<int>(counts.size()) != size_ || counts[static_cast<size_t>(rank_)] != static_cast<int>(mine.size()))
+    throw std::logic_error("allgather: the counts do not match the ranks or this rank's bytes");
+  std::vector<int> displs(size_ + 1, 0);
+  for (int r = 0; r < size_; ++r) displs[r + 1] = displs[r] + counts[r];
+  std::vector<char> all(static_cast<size_t>(displs[size_]));
+  MPI_Allgatherv(mine.data(), counts[static_cast<size_t>(rank_)], MPI_BYTE, all.data(), counts.data(), displs.data(),
+                 MPI_BYTE, native_->comm);
   return all;
 }
 std::vector<char> Decomposition::gather_to_root(const std::vector<char>& mine) const {

@@ -541,7 +541,11 @@ void Multigrid::build_replica(const Decomposition& grid, CoarseGrids& below) {
     }
     put(fraction(l, level, i, j, k));
   });
-  const std::vector<char> all = l.dec->allgather(mine);
+  std::vector<int> counts(static_cast<size_t>(l.dec->size()));
+  for (int rank = 0; rank < l.dec->size(); ++rank)
+    counts[static_cast<size_t>(rank)] =
+        static_cast<int>(l.dec->owned_by(rank, Stagger::Cell).volume() * kWords * sizeof(double));
+  const std::vector<char> all = l.dec->allgather(mine, counts);
   FineOperator op;
   op.diag = grid.make_field(Stagger::Cell, 0.0);
   for (Field& c : op.coupling) c = grid.make_field(Stagger::Cell, 0.0);
@@ -552,6 +556,7 @@ void Multigrid::build_replica(const Decomposition& grid, CoarseGrids& below) {
   if (all.size() != static_cast<size_t>(grid.owned(Stagger::Cell).volume()) * kWords * sizeof(double))
     throw std::logic_error("multigrid: the gathered level does not cover the grid");
   replica_cells_.clear();
+  replica_counts_.assign(static_cast<size_t>(l.dec->size()), 0);
   const char* from = all.data();
   for (int rank = 0; rank < l.dec->size(); ++rank)
     for_each(l.dec->owned_by(rank, Stagger::Cell), [&](int i, int j, int k) {
@@ -565,7 +570,10 @@ void Multigrid::build_replica(const Decomposition& grid, CoarseGrids& below) {
       for (int a = 0; a < 3; ++a) op.coupling[a].data()[m] = v[2 + a];
       for (int a = 0; a < 3; ++a) (*open)[a].data()[m] = v[5 + a];
       op.fraction.data()[m] = static_cast<unsigned char>(std::lround(v[8] * kFractionScale));
-      if (r == CellRole::Unknown && v[1] > 0) replica_cells_.push_back(m);  // a listed unknown (list_cells)
+      if (r == CellRole::Unknown && v[1] > 0) {  // a listed unknown (list_cells)
+        replica_cells_.push_back(m);
+        replica_counts_[static_cast<size_t>(rank)] += sizeof(double);
+      }
     });
   op.open = [open](int a, int j, int k, int i0, int i1, double* out) {
     const double* src = (*open)[a].data() + (*open)[a].at(i0, j, k);
@@ -604,7 +612,7 @@ void Multigrid::solve_coarsest(Level& l) {
   std::vector<char> mine(static_cast<size_t>(l.cells) * sizeof(double));
   double* bm = reinterpret_cast<double*>(mine.data());
   for (const Run& run : l.runs) bm = std::copy(l.b.data() + run.idx, l.b.data() + run.idx + run.len, bm);
-  const std::vector<char> all = l.dec->allgather(mine);
+  const std::vector<char> all = l.dec->allgather(mine, replica_counts_);
   const double* ba = reinterpret_cast<const double*>(all.data());
   for (size_t q = 0; q < replica_cells_.size(); ++q) r.b.data()[replica_cells_[q]] = ba[q];
   replica_->vcycle(0);

@@ -201,6 +201,10 @@ class Multigrid {
   /// one allgather of the right-hand side and are repeated on every rank.
   std::unique_ptr<Multigrid> replica_;
   std::vector<long long> replica_cells_;  ///< the replica's linear index of each gathered unknown, in rank order
+  /// Each rank's bytes of the right-hand side gathered each cycle (its
+  /// listed unknowns), known from the build's gather: the cycle's gather
+  /// needs no exchange of counts.
+  std::vector<int> replica_counts_;
   long long rows_ = 0;
 };
 
