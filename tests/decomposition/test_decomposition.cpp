@@ -134,6 +134,27 @@ TEST(Decomposition, OwnedBoxesTileTheGrid) {
     }
 }
 
+TEST(Decomposition, AllgatherWithKnownCountsIsTheAllgather) {
+  // Rank r sends r + 1 bytes of value r (rank 0 one byte): with the counts
+  // given, the result must be the same bytes in rank order as the gather
+  // that exchanges the counts itself; counts that do not match this rank's
+  // bytes are a logic error (caught before any message, on every rank).
+  Decomposition dec(geometry(), 3);
+  const std::vector<char> mine(static_cast<size_t>(dec.rank() + 1), static_cast<char>(dec.rank()));
+  std::vector<int> counts(static_cast<size_t>(dec.size()));
+  for (int r = 0; r < dec.size(); ++r) counts[static_cast<size_t>(r)] = r + 1;
+  const std::vector<char> all = dec.allgather(mine, counts);
+  EXPECT_EQ(all, dec.allgather(mine));
+  ASSERT_EQ(all.size(), static_cast<size_t>(dec.size() * (dec.size() + 1) / 2));
+  size_t at = 0;
+  for (int r = 0; r < dec.size(); ++r)
+    for (int b = 0; b <= r; ++b) EXPECT_EQ(all[at++], static_cast<char>(r));
+  std::vector<int> wrong = counts;
+  wrong[static_cast<size_t>(dec.rank())] += 1;
+  EXPECT_THROW(dec.allgather(mine, wrong), std::logic_error);
+  EXPECT_THROW(dec.allgather(mine, std::vector<int>(counts.size() + 1, 1)), std::logic_error);
+}
+
 TEST(Decomposition, SumHaloAddsEachDepositOnce) {
   Decomposition dec(geometry(), 2);
   for (Stagger s : {Stagger::Cell, Stagger::FaceX, Stagger::FaceY, Stagger::FaceZ}) {
