@@ -55,8 +55,9 @@ struct FineOperator {
   /// face of cell (i,j,k) along axis a for i0 <= i < i1, w / (rho/rho0),
   /// whatever its sides are (for the coarse levels; read on owned faces only
   /// while the levels are built). A row per call: level 1 reads 12 fine
-  /// faces per coarse cell, and a call per face cost as much as the rest of
-  /// the level's build.
+  /// faces per coarse cell; with a call per face (and the children read
+  /// cell by cell) the coarse levels took nearly as long to build as the
+  /// whole fine level (docs/performance.md).
   std::function<void(int, int, int, int, int, double*)> open;
   grid::BasicField<char> role;  ///< CellRole of each owned cell
   /// The liquid fraction of each owned cell along the free surface's
