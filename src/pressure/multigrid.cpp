@@ -309,7 +309,7 @@ void with_stencil(const L& l, F&& f) {
 }
 }  // namespace
 
-void Multigrid::sweep(Level& l, int colour, bool from_zero, bool whole_halo) {
+void Multigrid::sweep(Level& l, int colour, bool from_zero, SweepHalo refresh) {
   double* x = l.x.data();
   const double* b = l.b.data();
   const double* d = l.d.data();
@@ -336,7 +336,10 @@ void Multigrid::sweep(Level& l, int colour, bool from_zero, bool whole_halo) {
   };
   with_stencil(l, [&](const auto& st) {
     pass(st, true);
-    halo = whole_halo ? l.dec->begin_fill_halo(l.x, 1) : l.dec->begin_fill_faces(l.x, 1);
+    if (refresh == SweepHalo::Whole)
+      halo = l.dec->begin_fill_halo(l.x, 1);
+    else if (refresh == SweepHalo::Faces)
+      halo = l.dec->begin_fill_faces(l.x, 1);
     pass(st, false);
     halo.finish();
   });
@@ -599,7 +602,7 @@ void Multigrid::sweep_coarsest(Level& l) {
   }
   for (int s = 0; s < sweeps; ++s) {
     sweep(l, 1);
-    sweep(l, 0, false, s + 1 == sweeps);
+    sweep(l, 0, false, s + 1 == sweeps ? SweepHalo::Whole : SweepHalo::Faces);
   }
 }
 
@@ -636,7 +639,8 @@ void Multigrid::vcycle(int level) {
   prolong_from(c, l, level + 1);
   for (int s = 0; s < opt_.sweeps; ++s) {
     sweep(l, 1);
-    sweep(l, 0, false, level > 0 && s + 1 == opt_.sweeps);
+    const bool last = s + 1 == opt_.sweeps;
+    sweep(l, 0, false, !last ? SweepHalo::Faces : (level > 0 ? SweepHalo::Whole : SweepHalo::None));
   }
 }
 

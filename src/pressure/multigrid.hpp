@@ -166,14 +166,17 @@ class Multigrid {
   /// marks the border ones).
   template <class P>
   void scan_runs(Level& l, P&& unknown);
+  /// Which ghosts a half-sweep refreshes: the face neighbours' (the next
+  /// sweep's 7-point stencil reads no other), all of them (the last sweep
+  /// of a coarse level, whose x the prolongation's corners read), or none
+  /// (the fine level's last, whose x leaves the cycle through the owned
+  /// rows: the next read of that field, apply()'s or the next cycle's,
+  /// writes and exchanges it first).
+  enum class SweepHalo { Faces, Whole, None };
   /// One half-sweep of red-black Gauss-Seidel over the cells with (i + j +
   /// k) % 2 == colour; from_zero: the first of a V-cycle, x = 0 everywhere
-  /// before it (the neighbours are not read). Its ghost layer is refreshed
-  /// from the face neighbours only (the next sweep's 7-point stencil reads
-  /// no other), or from all of them where the transfers read x next
-  /// (whole_halo: the last sweep of a coarse level, read by the
-  /// prolongation's corners).
-  void sweep(Level& l, int colour, bool from_zero = false, bool whole_halo = false);
+  /// before it (the neighbours are not read).
+  void sweep(Level& l, int colour, bool from_zero = false, SweepHalo refresh = SweepHalo::Faces);
   /// The coarse cells (linear indices in `coarse`, level `level`) whose
   /// values prolong to fine cell (i,j,k), and their 8 weights; false where
   /// a solid corner fell back to the parent.
