@@ -11,6 +11,9 @@
 #   cfl=C            cells per step at the fastest  (1.5, mantaflow's examples)
 #   tol=E            pressure CG accuracy           (1e-3, mantaflow's default)
 #   flip=R           FLIP ratio                     (0.97, mantaflow's examples)
+#   randomness=R     seeding jitter, in cells        (0.05, mantaflow's examples);
+#                    its random stream's seed is fixed, so another value is
+#                    another sample of the same seeding
 #   measure=DIR      write each frame's particles to DIR/frame_NNNN.txt
 #                    (mantaflow's text format, positions in cells, with the
 #                    time in DIR/times.txt) for scripts/compare_mantaflow
@@ -62,7 +65,8 @@ flags.initDomain(boundaryWidth=0)
 water = s.create(Box, p0=vec3(1, 1, 1), p1=vec3(1 + block[0] / dx, 1 + block[1] / dx, 1 + block[2] / dx))
 phi.copyFrom(water.computeLevelset())
 flags.updateFromLevelset(phi)
-sampleLevelsetWithParticles(phi=phi, flags=flags, parts=pp, discretization=2, randomness=0.05)
+sampleLevelsetWithParticles(phi=phi, flags=flags, parts=pp, discretization=2,
+                            randomness=float(args.get("randomness", "0.05")))
 
 out = open(measure + "/times.txt", "w") if measure else None
 def record():
