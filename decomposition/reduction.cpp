@@ -54,12 +54,9 @@ void Decomposition::sum(long long* v, int n) const {
 }
 std::vector<char> Decomposition::allgather(const std::vector<char>& mine) const {
   int n = static_cast<int>(mine.size());
-  std::vector<int> counts(size_), displs(size_ + 1, 0);
+  std::vector<int> counts(size_);
   MPI_Allgather(&n, 1, MPI_INT, counts.data(), 1, MPI_INT, native_->comm);
-  for (int r = 0; r < size_; ++r) displs[r + 1] = displs[r] + counts[r];
-  std::vector<char> all(static_cast<size_t>(displs[size_]));
-  MPI_Allgatherv(mine.data(), n, MPI_BYTE, all.data(), counts.data(), displs.data(), MPI_BYTE, native_->comm);
-  return all;
+  return allgather(mine, counts);
 }
 std::vector<char> Decomposition::allgather(const std::vector<char>& mine, const std::vector<int>& counts) const {
   if (static_cast<int>(counts.size()) != size_ || counts[static_cast<size_t>(rank_)] != static_cast<int>(mine.size()))

@@ -97,14 +97,22 @@ Multigrid::Multigrid(const Decomposition& dec, FineOperator fine, CoarseGrids& c
 
 Multigrid::~Multigrid() = default;
 
+CellRole Multigrid::role_at(const Level& l, int level, long long m) const {
+  if (level == 0) return static_cast<CellRole>(fine_role_.data()[m]);
+  return static_cast<CellRole>(static_cast<int>(l.role.data()[m]));
+}
+
 CellRole Multigrid::role(const Level& l, int level, int i, int j, int k) const {
-  if (level == 0) return static_cast<CellRole>(fine_role_(i, j, k));
-  return static_cast<CellRole>(static_cast<int>(l.role(i, j, k)));
+  return role_at(l, level, level == 0 ? fine_role_.at(i, j, k) : l.role.at(i, j, k));
+}
+
+double Multigrid::fraction_at(const Level& l, int level, long long m) const {
+  if (level > 0) return l.frac.data()[m];
+  return fine_fraction_.data()[m] * (1 / kFractionScale);
 }
 
 double Multigrid::fraction(const Level& l, int level, int i, int j, int k) const {
-  if (level > 0) return l.frac(i, j, k);
-  return fine_fraction_(i, j, k) * (1 / kFractionScale);
+  return fraction_at(l, level, level == 0 ? fine_fraction_.at(i, j, k) : l.frac.at(i, j, k));
 }
 
 template <class P>
@@ -177,14 +185,6 @@ void Multigrid::build_coarse(int level) {
     }
     return static_cast<const double*>(out);
   };
-  // The fine level's roles and fractions: bytes on level 0, doubles on the
-  // coarse levels (halo exchanged); the same box as the level's fields.
-  const char* role0 = level == 1 ? fine_role_.data() : nullptr;
-  const unsigned char* frac0 = level == 1 ? fine_fraction_.data() : nullptr;
-  auto child_role = [&](long long m) {
-    return role0 ? static_cast<CellRole>(role0[m]) : static_cast<CellRole>(static_cast<int>(f.role.data()[m]));
-  };
-  auto child_fraction = [&](long long m) { return frac0 ? frac0[m] * (1 / kFractionScale) : f.frac.data()[m]; };
   const long long fy = f.d.stride(1), fz = f.d.stride(2);
   for (int K = own.lo[2]; K < own.hi[2]; ++K)
     for (int J = own.lo[1]; J < own.hi[1]; ++J) {
@@ -204,10 +204,10 @@ void Multigrid::build_coarse(int level) {
         double sum = 0;
         for (int o = 0; o < 8; ++o) {
           const long long m = m0 + 2 * q + (o & 1) + fy * ((o >> 1) & 1) + fz * (o >> 2);
-          const CellRole r = child_role(m);
+          const CellRole r = role_at(f, level - 1, m);
           if (r == CellRole::None) continue;
           unknown = unknown || r == CellRole::Unknown;
-          sum += child_fraction(m);
+          sum += fraction_at(f, level - 1, m);
           ++counted;
         }
         const double frac = counted > 0 ? sum / counted : 0.0;

@@ -156,8 +156,12 @@ class Multigrid {
   };
   /// The role of cell (i,j,k) of level l (owned or ghost).
   CellRole role(const Level& l, int level, int i, int j, int k) const;
+  /// The same at linear index m of the level's fields (every field of a
+  /// level, and the fine level's roles and fractions, share one box).
+  CellRole role_at(const Level& l, int level, long long m) const;
   /// The liquid fraction of cell (i,j,k) of level l (FineOperator::fraction).
   double fraction(const Level& l, int level, int i, int j, int k) const;
+  double fraction_at(const Level& l, int level, long long m) const;
   void build_coarse(int level);
   /// Splits the runs of level - 1 where Run::regular changes.
   void mark_regular(int level);
