@@ -11,6 +11,10 @@
 #   cfl=C            cells per step at the fastest  (1.5, mantaflow's examples)
 #   tol=E            pressure CG accuracy           (1e-3, mantaflow's default)
 #   flip=R           FLIP ratio                     (0.97, mantaflow's examples)
+#   max_dt=S         the longest step, in seconds   (the frame's length, as
+#                    mantaflow's examples); the loop advects before it adds
+#                    gravity, so from rest the first step (as long as this,
+#                    the velocity being zero) moves nothing
 #   randomness=R     seeding jitter, in cells        (0.05, mantaflow's examples);
 #                    its random stream's seed is fixed, so another value is
 #                    another sample of the same seeding
@@ -46,7 +50,7 @@ s = Solver(name="main", gridSize=gs, dim=3)
 s.cfl = float(args.get("cfl", "1.5"))
 s.frameLength = 1.0 / fps
 s.timestepMin = 1e-6
-s.timestepMax = s.frameLength
+s.timestepMax = float(args.get("max_dt", s.frameLength))
 s.timestep = s.frameLength
 gravity = -9.81 / dx  # cells / s^2: positions are in cells, time in seconds
 

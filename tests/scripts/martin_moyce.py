@@ -10,7 +10,20 @@ Z(T - s), with the shift s that fits best, must match the data to an RMS of
 0.11 (half the 0.222 spacing of the marks the front was read at), and s must
 lie in [0, 0.35] (the gate delay: a shift, not a different speed). The same
 holds for the built-in profile=draft (docs/accuracy.md: its error and cost),
-the cheapest preset, whose documented bound is this one."""
+the cheapest preset, whose documented bound is this one.
+
+The column's first fall has no gate to fit and an exact value: from rest,
+the liquid's acceleration is g - grad p / rho with p harmonic in the column
+(base a, height 2a), p = 0 on its top and released face, and no normal
+acceleration at the back wall and floor. The series solution (below) has
+the top at the back wall fall at 0.8902 g, so its drop is 0.8902 g t^2 / 2
++ O(t^4). The check: the top particle at the back wall (x < a/8) at 5 and
+10 ms has fallen that far to within 0.5%. The budget: the O(t^4) term is
+under 0.25% at 10 ms (converged runs, a/16-a/32, fall 1.0-2.2% short at
+30 ms, and the term grows as t^2 relative), a/16 against a/32 differs by
+0.1%; a first-order free surface (-pressure_theta_min 1: p = 0 at the air
+cell's centre) falls 0.7% short, a symplectic-Euler kick from rest
+(time.scheme="symplectic_euler") 33% long at 5 ms."""
 import glob
 import os
 
@@ -27,17 +40,33 @@ data = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
 rows = [l.split(",") for l in open(data) if l.strip() and not l.startswith("#")][1:]
 Te = np.array([float(r[0]) for r in rows])
 Ze = np.array([float(r[1]) for r in rows])
+# The column top's acceleration from rest over g: p / (rho g a) = sum_n A_n
+# cos(k_n x) sinh(k_n (2 - y)), k_n = (n + 1/2) pi, A_n = 2 (-1)^n / (k_n^2
+# cosh 2 k_n) (x, y in a from the back wall and floor) meets p = 0 on top
+# (y = 2) and on the released face (x = 1), dp/dx = 0 at the wall and dp/dy
+# = -rho g on the floor; at (0, 2) the acceleration is -g (1 - sum_n 2
+# (-1)^n / (k_n cosh 2 k_n)).
+START = 1 - sum(2 * (-1) ** n / ((n + 0.5) * np.pi * np.cosh(2 * (n + 0.5) * np.pi)) for n in range(8))
 
 
 def front(name, overrides):
     out = gftest.fresh_dir(os.path.join(args.work, name))
     gftest.run(args, 2, os.path.join(args.scenes, "martin_moyce.toml"), [f"output.folder={out}"] + overrides)
-    T, Z = [], []
+    T, Z, top = [], [], []
     for path in sorted(glob.glob(os.path.join(out, "frame_*.h5"))):
         with h5py.File(path, "r") as h:
-            T.append(float(h.attrs["time"]) * np.sqrt(2 * g / a))
-            Z.append(float(np.max(h["particles/position"][:, 0])) / a)
+            t = float(h.attrs["time"])
+            x = h["particles/position"][:]
+        T.append(t * np.sqrt(2 * g / a))
+        Z.append(float(np.max(x[:, 0])) / a)
+        top.append((t, float(np.max(x[x[:, 0] < a / 8, 1]))))
     T, Z = np.array(T), np.array(Z)
+    for t, y in top[1:]:
+        if t <= 0.0101:
+            fall = (top[0][1] - y) / (0.5 * START * g * t * t)
+            print(f"{name}: the column top at {1000 * t:.0f} ms has fallen {fall:.4f} of 0.8902 g t^2 / 2")
+            c.check(abs(fall - 1) <= 0.005, f"{name}: column top's fall at {1000 * t:.0f} ms {fall:.4f} within 0.5% of "
+                    "the theory's")
     best = (1e9, 0.0)
     for s in np.arange(-0.5, 0.5001, 0.005):
         keep = (Te - s >= T[0]) & (Te - s <= T[-1])
