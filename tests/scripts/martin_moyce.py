@@ -61,12 +61,13 @@ def front(name, overrides):
         Z.append(float(np.max(x[:, 0])) / a)
         top.append((t, float(np.max(x[x[:, 0] < a / 8, 1]))))
     T, Z = np.array(T), np.array(Z)
-    for t, y in top[1:]:
-        if t <= 0.0101:
-            fall = (top[0][1] - y) / (0.5 * START * g * t * t)
-            print(f"{name}: the column top at {1000 * t:.0f} ms has fallen {fall:.4f} of 0.8902 g t^2 / 2")
-            c.check(abs(fall - 1) <= 0.005, f"{name}: column top's fall at {1000 * t:.0f} ms {fall:.4f} within 0.5% of "
-                    "the theory's")
+    early = [(t, y) for t, y in top[1:] if t <= 0.0101]
+    c.check(len(early) >= 2, f"{name}: {len(early)} frames by 10 ms for the column's first fall (expected 2 or more)")
+    for t, y in early:
+        fall = (top[0][1] - y) / (0.5 * START * g * t * t)
+        print(f"{name}: the column top at {1000 * t:.0f} ms has fallen {fall:.4f} of 0.8902 g t^2 / 2")
+        c.check(abs(fall - 1) <= 0.005, f"{name}: column top's fall at {1000 * t:.0f} ms {fall:.4f} within 0.5% of "
+                "the theory's")
     best = (1e9, 0.0)
     for s in np.arange(-0.5, 0.5001, 0.005):
         keep = (Te - s >= T[0]) & (Te - s <= T[-1])
