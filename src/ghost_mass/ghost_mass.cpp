@@ -5,6 +5,7 @@
 #include <cstdint>
 #include <cstdio>
 #include <cstring>
+#include <stdexcept>
 
 #include "src/core/compensated_sum.hpp"
 #include "src/ghost_mass/density.hpp"
@@ -32,20 +33,30 @@ GhostMass::GhostMass(double radius, const Decomposition& dec, Particles& p) : de
   sigma_target_ = dec.sum(local.value());  // Eq. 16
 }
 
-double GhostMass::pass(Particles& p) {
+double GhostMass::pass(Particles& p, const NeighbourGrid* given, double reach) {
   core::Phase ph(event_);
   // Eq. 15: rho_G = sum_j W_smooth(p_j - p_i, alpha5 d0), no masses, halo
   // particles included. Each term is summed in fixed point (multiples of
   // 2^-50; at most a few dozen terms in [0, 1]), so rho_G has the same bits
-  // whatever order the neighbours come in, hence on any decomposition.
-  const Particles halo = dec_.gather_halo_particles(p, radius_);
-  std::vector<const Vec3*> pos;
-  pos.reserve(p.size() + halo.size());
-  for (const Vec3& x : p.position) pos.push_back(&x);
-  for (const Vec3& x : halo.position) pos.push_back(&x);
-  const NeighbourGrid grid(pos, 2 * radius_);
+  // whatever order the neighbours come in, hence on any decomposition, and
+  // over any grid that holds every point within the radius.
   rho_.resize(p.size());
-  double rho_max = ghost_densities(grid, p.size(), radius_, rho_);
+  double rho_max = 0;
+  if (given && given->size() < p.size()) throw std::logic_error("ghost mass: the grid given holds fewer points than p");
+  // The same on every rank (the halo gather below is collective): the grid
+  // is given on all ranks or on none (SheetStage::pass decides by global
+  // counts), and the sizes are parameters.
+  if (given && given->cell() >= 2 * radius_ && reach >= radius_) {
+    rho_max = ghost_densities(*given, p.size(), radius_, rho_);
+  } else {
+    const Particles halo = dec_.gather_halo_particles(p, radius_);
+    std::vector<const Vec3*> pos;
+    pos.reserve(p.size() + halo.size());
+    for (const Vec3& x : p.position) pos.push_back(&x);
+    for (const Vec3& x : halo.position) pos.push_back(&x);
+    const NeighbourGrid grid(pos, 2 * radius_);
+    rho_max = ghost_densities(grid, p.size(), radius_, rho_);
+  }
   // Eq. 17: scale by the global maximum.
   rho_max = dec_.max(rho_max);
   // Eq. 18: the sum of the scaled values, in fixed point as well: each value

@@ -46,7 +46,7 @@ class GhostMass : public stage::Stage {
 
   std::string name() const override { return "ghost_mass"; }
   std::string describe() const override;
-  void run(stage::FluidState& s) override { pass(s.particles); }
+  void run(stage::FluidState& s) override { pass(s.particles, s.shared_grid.get(), s.shared_grid_reach); }
   std::vector<stage::Column> columns() const override;
   std::vector<double> values(const stage::FluidState& s) override;
   /// Eq. 16's target is the seeded mass: a restart's particles sum to it
@@ -55,8 +55,13 @@ class GhostMass : public stage::Stage {
 
   /// Eq. 15-19 for all particles (inserted ones included); returns the
   /// global max of rho_G (Eq. 17). Collective: one halo gather, one max and
-  /// one sum reduction.
-  double pass(Particles& p);
+  /// one sum reduction. grid (optional): a neighbour grid over p (owned
+  /// particles first, in their order) and halo copies within `reach` (m) of
+  /// the owned region, whose buckets are at least two radii wide: it stands
+  /// in for the halo gather and the grid of radius alpha5 d0 when it reaches
+  /// that far (else the pass builds its own). Points beyond the radius add
+  /// nothing and the sums are integers, so either way gives the same bits.
+  double pass(Particles& p, const particles::NeighbourGrid* grid = nullptr, double reach = 0);
   /// Sum, min and max of m_G over all particles. Collective.
   GhostReport report(const Particles& p) const;
 

@@ -753,7 +753,7 @@ void SheetStage::insert(Particles& p, const std::vector<Candidate>& all, const s
   next_id_ += static_cast<std::int64_t>(chosen.size());
 }
 
-SheetReport SheetStage::pass(Particles& p, bool exact_ratio) {
+SheetReport SheetStage::pass(Particles& p, bool exact_ratio, std::shared_ptr<const NeighbourGrid>* keep) {
   SheetReport rep;
   std::vector<char> dead;
   Particles halo;
@@ -774,7 +774,12 @@ SheetReport SheetStage::pass(Particles& p, bool exact_ratio) {
   std::vector<Candidate> all = candidates(p, *nb, dead);
   compact_removed(p, dead);
   last_.clear();
-  if (all.empty()) return rep;
+  if (all.empty()) {
+    // Nothing removed and nothing to insert: the grid still indexes the
+    // particles as they are (same set, order and positions).
+    if (keep && rep.removed == 0) *keep = std::make_shared<const NeighbourGrid>(std::move(nb->grid));
+    return rep;
+  }
   Phase ph(insertion_event_);
   // A deterministic order (Eq. 8 takes the lowest density first); identical
   // midpoints from different pairs are kept once.
@@ -791,6 +796,7 @@ SheetReport SheetStage::pass(Particles& p, bool exact_ratio) {
   const std::vector<size_t> chosen = select(all, dec_.sum(static_cast<long long>(p.size())), rep);
   insert(p, all, chosen);
   rep.inserted = static_cast<long long>(chosen.size());
+  if (keep && rep.inserted == 0 && rep.removed == 0) *keep = std::make_shared<const NeighbourGrid>(std::move(nb->grid));
   return rep;
 }
 
@@ -815,7 +821,10 @@ void SheetStage::connect(stage::FluidState& s) {
 
 void SheetStage::run(stage::FluidState& s) {
   // Paper section 3, steps 1-4: thin particles, candidates, insertion, removal.
-  const SheetReport r = pass(s.particles, s.output_follows);
+  // The grid is left for the ghost-mass stage, which runs next
+  // (FluidState::shared_grid), when the pass changed no particle.
+  const SheetReport r = pass(s.particles, s.output_follows, &s.shared_grid);
+  s.shared_grid_reach = prm_.alpha1 * d0_;
   frame_inserted_ += r.inserted;
   frame_removed_ += r.removed;
   frame_budget_ = frame_budget_ || r.budget_reached;

@@ -7,10 +7,12 @@
 #include <array>
 #include <cmath>
 #include <cstdint>
+#include <memory>
 #include <vector>
 
 #include "src/config/config.hpp"
 #include "src/core/log.hpp"
+#include "src/particles/neighbour_grid.hpp"
 #include "src/stage/stage.hpp"
 
 namespace ghostflip::sheets {
@@ -86,7 +88,11 @@ class SheetStage : public stage::Stage {
   /// exact_ratio = false (no frame is written after this pass): particles
   /// that a cheap bound shows far from thin keep that lower bound as
   /// sigma_ratio instead of the eigenvalue ratio; the thin flags are the same.
-  SheetReport pass(Particles& p, bool exact_ratio = true);
+  /// keep (not null): when the pass inserted and removed nothing, receives
+  /// its neighbour grid over the owned particles (in their order) and their
+  /// halo copies within alpha1 d0, buckets of alpha1 d0 / 2; else left alone.
+  SheetReport pass(Particles& p, bool exact_ratio = true,
+                   std::shared_ptr<const particles::NeighbourGrid>* keep = nullptr);
   /// The density (Eq. 11) weighs particles by this attribute (the ghost mass,
   /// paper section 3.2) instead of the stored mass, which stays the split
   /// bookkeeping. Empty: the stored mass.

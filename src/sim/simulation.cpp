@@ -180,8 +180,14 @@ void Simulation::step(double dt, bool output_follows) {
   else
     state_.kick_dt = dt;
   state_.output_follows = output_follows;
-  for (const auto& s : stages_)
-    if (s->when() == stage::Stage::When::Substep) s->run(state_);
+  for (const auto& s : stages_) {
+    if (s->when() != stage::Stage::When::Substep) continue;
+    // A grid left by the stage before serves this one only (FluidState::shared_grid).
+    const bool left_before = state_.shared_grid != nullptr;
+    s->run(state_);
+    if (left_before) state_.shared_grid.reset();
+  }
+  state_.shared_grid.reset();
   state_.time += dt;
   state_.last_dt = dt;
   ++state_.steps;

@@ -18,6 +18,7 @@
 
 #include "decomposition/decomposition.hpp"
 #include "src/grid/mac.hpp"
+#include "src/particles/neighbour_grid.hpp"
 #include "src/particles/particles.hpp"
 #include "src/solids/solids.hpp"
 
@@ -76,6 +77,15 @@ struct FluidState {
   double last_dt = 0;          ///< the previous substep (s); 0: none yet
   bool output_follows = true;  ///< a frame is written after this substep
   long long steps = 0;         ///< substeps completed
+  /// A neighbour grid over this substep's particles, owned ones first in
+  /// their order, then halo copies of the points within shared_grid_reach
+  /// (m) of the owned region, left by a stage for the one that runs right
+  /// after it: the sheet stage leaves its grid when its pass changed no
+  /// particle, and the ghost-mass stage sums over it instead of gathering
+  /// a halo and bucketing the same points again. Simulation::step drops it
+  /// once that next stage has run, so no later stage sees stale positions.
+  std::shared_ptr<const particles::NeighbourGrid> shared_grid;
+  double shared_grid_reach = 0;
 };
 
 /// One stats.csv column of a stage, and how the progress line shows it.

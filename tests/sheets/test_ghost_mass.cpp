@@ -175,6 +175,65 @@ SplitRun stretch(const Scene& s, Decomposition::Scope scope, int steps) {
 }
 }  // namespace
 
+TEST(GhostMass, OverTheSheetStagesGridTheSameBits) {
+  // The pipeline hands the sheet stage's grid (buckets of alpha1 d0 / 2,
+  // halo copies within alpha1 d0) to the ghost-mass stage when the pass
+  // changed no particle (FluidState::shared_grid). Over it Eq. 15-19 must
+  // give the bits of the stage's own halo gather and grid: the extra points
+  // lie beyond the radius and the sums are integers. A jittered block at
+  // rest across the ranks' boundaries (no pair moves apart, Eq. 7, so
+  // nothing is inserted) and a few points alone.
+  const Scene s = ghost_scene();
+  Decomposition dec(s.grid, 3);
+  const double d0 = s.constants.d0;
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> jitter(-0.3 * d0, 0.3 * d0);
+  Particles p;
+  std::int64_t id = 0;
+  for (int k = -8; k < 8; ++k)
+    for (int j = -8; j < 8; ++j)
+      for (int i = -8; i < 8; ++i, ++id) {
+        const Vec3 x{0.5 + (i + 0.5) * d0 + jitter(rng), 0.5 + (j + 0.5) * d0 + jitter(rng),
+                     0.5 + (k + 0.5) * d0 + jitter(rng)};
+        add_owned(p, dec, x, 1.0, id);
+      }
+  for (int q = 0; q < 5; ++q, ++id) add_owned(p, dec, {0.2 + 0.1 * q, 0.8, 0.3}, 1.0, id);
+  SheetStage st = test::sheet_stage(s, dec, p);
+  GhostMass g(s.flip.sharp_radius * d0, dec, p);
+  st.set_density_mass(g.attribute());
+  std::shared_ptr<const NeighbourGrid> grid;
+  const SheetReport r = st.pass(p, true, &grid);
+  ASSERT_EQ(r.inserted + r.removed, 0);
+  ASSERT_TRUE(grid) << "an unchanged pass leaves its grid";
+  g.pass(p);
+  const std::vector<double> rho_own = g.ghost_density(), mg_own = p[g.attribute()];
+  std::fill(p[g.attribute()].begin(), p[g.attribute()].end(), 0.0);
+  g.pass(p, grid.get(), test::sheet_params(s).alpha1 * d0);
+  ASSERT_EQ(g.ghost_density().size(), rho_own.size());
+  for (size_t i = 0; i < p.size(); ++i) {
+    EXPECT_EQ(g.ghost_density()[i], rho_own[i]) << p.id[i];  // integer sums: the same bits
+    EXPECT_EQ(p[g.attribute()][i], mg_own[i]) << p.id[i];
+  }
+  // A grid that does not reach the radius is not used: the pass builds its
+  // own and gives the same bits again.
+  g.pass(p, grid.get(), 0.5 * s.flip.sharp_radius * d0);
+  for (size_t i = 0; i < p.size(); ++i) EXPECT_EQ(p[g.attribute()][i], mg_own[i]) << p.id[i];
+  // A pass that inserts leaves no grid: its particles are no longer the
+  // grid's. A one-layer disc at spacing 2 d0 moving apart: every pair of
+  // neighbours has an empty midpoint (Eq. 5-7).
+  Particles q;
+  id = 0;
+  const Vec3 c{0.5, 0.5, 0.5 + 0.25 * d0};
+  for (int j = -6; j <= 6; ++j)
+    for (int i = -6; i <= 6; ++i, ++id)
+      if (i * i + j * j <= 36) add_owned(q, dec, c + Vec3{2 * i * d0, 2 * j * d0, 0}, 1.0, id);
+  SheetStage sq = test::sheet_stage(s, dec, q);
+  for (size_t i = 0; i < q.size(); ++i) q.velocity[i] = {q.position[i].x - c.x, q.position[i].y - c.y, 0};
+  std::shared_ptr<const NeighbourGrid> none;
+  ASSERT_GT(sq.pass(q, true, &none).inserted, 0);
+  EXPECT_FALSE(none);
+}
+
 TEST(GhostMass, NormalisedEveryStepAndIndependentOfRanks) {
   const Scene s = ghost_scene();
   const SplitRun par = stretch(s, Decomposition::Scope::World, 40);
