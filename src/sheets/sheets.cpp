@@ -774,12 +774,14 @@ SheetReport SheetStage::pass(Particles& p, bool exact_ratio, std::shared_ptr<con
   std::vector<Candidate> all = candidates(p, *nb, dead);
   compact_removed(p, dead);
   last_.clear();
-  if (all.empty()) {
-    // Nothing removed and nothing to insert: the grid still indexes the
-    // particles as they are (same set, order and positions).
-    if (keep && rep.removed == 0) *keep = std::make_shared<const NeighbourGrid>(std::move(nb->grid));
+  // A pass that removed and inserted nothing leaves the particles as the
+  // grid indexes them (same set, order and positions): the grid is kept.
+  auto done = [&]() {
+    if (keep && rep.inserted == 0 && rep.removed == 0)
+      *keep = std::make_shared<const NeighbourGrid>(std::move(nb->grid));
     return rep;
-  }
+  };
+  if (all.empty()) return done();
   Phase ph(insertion_event_);
   // A deterministic order (Eq. 8 takes the lowest density first); identical
   // midpoints from different pairs are kept once.
@@ -796,8 +798,7 @@ SheetReport SheetStage::pass(Particles& p, bool exact_ratio, std::shared_ptr<con
   const std::vector<size_t> chosen = select(all, dec_.sum(static_cast<long long>(p.size())), rep);
   insert(p, all, chosen);
   rep.inserted = static_cast<long long>(chosen.size());
-  if (keep && rep.inserted == 0 && rep.removed == 0) *keep = std::make_shared<const NeighbourGrid>(std::move(nb->grid));
-  return rep;
+  return done();
 }
 
 // --- the stage in the pipeline ---

@@ -25,6 +25,8 @@ under 0.25% at 10 ms (converged runs, a/16-a/32, fall 1.0-2.2% short at
 cell's centre) falls 0.7% short, a symplectic-Euler kick from rest
 (time.scheme="symplectic_euler") 33% long at 5 ms."""
 import glob
+import importlib.machinery
+import importlib.util
 import os
 
 import h5py
@@ -40,13 +42,14 @@ data = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
 rows = [l.split(",") for l in open(data) if l.strip() and not l.startswith("#")][1:]
 Te = np.array([float(r[0]) for r in rows])
 Ze = np.array([float(r[1]) for r in rows])
-# The column top's acceleration from rest over g: p / (rho g a) = sum_n A_n
-# cos(k_n x) sinh(k_n (2 - y)), k_n = (n + 1/2) pi, A_n = 2 (-1)^n / (k_n^2
-# cosh 2 k_n) (x, y in a from the back wall and floor) meets p = 0 on top
-# (y = 2) and on the released face (x = 1), dp/dx = 0 at the wall and dp/dy
-# = -rho g on the floor; at (0, 2) the acceleration is -g (1 - sum_n 2
-# (-1)^n / (k_n cosh 2 k_n)).
-START = 1 - sum(2 * (-1) ** n / ((n + 0.5) * np.pi * np.cosh(2 * (n + 0.5) * np.pi)) for n in range(8))
+# The column top's acceleration from rest over g (the series above), as
+# the study computes it: one formula for the test, the study and the
+# comparison with mantaflow.
+_loader = importlib.machinery.SourceFileLoader("study", os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))), "scripts", "study"))
+_spec = importlib.util.spec_from_loader("study", _loader)
+study = importlib.util.module_from_spec(_spec)
+_loader.exec_module(study)
+START = study.MM_START_ACCELERATION
 
 
 def front(name, overrides):
